@@ -1,0 +1,65 @@
+"""Robot bodies of the three platforms: size, wheel base and distance-sensor layout.
+
+Shared by the world (which ray-casts the sensors against this body) and the robot (which
+erects one force-let per sensor), so it lives in `swarm/`, not in `agents/` or `world/`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Body:
+    name: str
+    diameter: float  # m
+    wheel_base: float  # m, D_wheels of Appendix A
+    sensor_angles: tuple[float, ...]  # rad, mounting angle theta_s relative to the heading
+    sensor_width: float  # rad, angular width dtheta of each sensor
+    range_min: float  # m, readings below are clipped here
+    range_max: float  # m, a reading of range_max means "nothing seen"
+    max_speed: float  # m/s, wheel saturation
+    noise: float  # relative std of an IR reading (0 = exact)
+
+    @property
+    def radius(self) -> float:
+        return self.diameter / 2
+
+
+def _deg(*a: float) -> tuple[float, ...]:
+    return tuple(math.radians(x) for x in a)
+
+
+BODIES: dict[str, Body] = {
+    # Sect. 5.1: 30 cm disc, nine IR sensors 30 deg apart around the front, up to 60 cm.
+    # The wheel base is not given; 26 cm suits a 30 cm disc with its wheels inside.
+    "paper-sim": Body(
+        name="paper-sim", diameter=0.30, wheel_base=0.26,
+        sensor_angles=_deg(-120, -90, -60, -30, 0, 30, 60, 90, 120),
+        sensor_width=math.radians(30), range_min=0.0, range_max=0.60,
+        max_speed=1.0, noise=0.0,
+    ),
+    # Sect. 5.2: Khepera I, about 6 cm (5.5 cm), six front IR sensors reading 2 to 5.5 cm;
+    # the mounting angles are those of the Khepera's six front proximity sensors.
+    "khepera": Body(
+        name="khepera", diameter=0.055, wheel_base=0.053,
+        sensor_angles=_deg(-85, -45, -10, 10, 45, 85),
+        sensor_width=math.radians(30), range_min=0.02, range_max=0.055,
+        max_speed=0.1, noise=0.05,
+    ),
+    # Sect. 5.3: the in-house "Gusmao" robots, 30 cm, nine Sharp GP2D12 (10 to 80 cm).
+    "gusmao": Body(
+        name="gusmao", diameter=0.30, wheel_base=0.26,
+        sensor_angles=_deg(-120, -90, -60, -30, 0, 30, 60, 90, 120),
+        sensor_width=math.radians(30), range_min=0.10, range_max=0.80,
+        max_speed=0.5, noise=0.03,
+    ),
+}
+
+
+def body(name: str) -> Body:
+    try:
+        return BODIES[name]
+    except KeyError:
+        raise ValueError(f"robot: unknown platform {name!r} (known: {', '.join(BODIES)})") from None

@@ -1,0 +1,195 @@
+"""The behavioural dynamics of Monteiro & Bicho (2010), Sects. 4.1-4.3, as pure functions.
+
+Heading: column (3), oblique (6)-(11), line (oblique with dpsi = +-pi/2), obstacle
+force-lets (19)-(20), their sum (21), the obstacle potential (25). Path velocity: (4)-(5),
+the line rule (12)-(16) and a frame-invariant alternative, the obstacle rule (24), combined
+as in (22)-(23). Angles in radians, lengths in metres. Every function of `phi` also accepts
+a numpy array of headings, which is how the fixed points are found.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from agents.params import Params
+
+TWO_PI = 2 * math.pi
+
+
+def wrap(a):
+    """Angle(s) to (-pi, pi]."""
+    if isinstance(a, np.ndarray):
+        return np.pi - np.mod(np.pi - a, TWO_PI)
+    return math.pi - (math.pi - a) % TWO_PI
+
+
+def _sin(x):
+    return np.sin(x) if isinstance(x, np.ndarray) else math.sin(x)
+
+
+
+
+
+# --- heading: formation terms ---------------------------------------------------------------
+
+
+def f_column(phi, psi: float, lam: float):
+    """Eq. (3): an attractor at the direction psi in which the leader is seen."""
+    return -lam * _sin(phi - psi)
+
+
+def approach_strength(l: float, l_d: float, mu: float) -> float:
+    """Eq. (9): grows with the distance to the leader; 1/2 at the desired distance."""
+    z = -(l - l_d) / mu
+    if z > 700:  # exp overflows; the sigmoid is 0 to double precision there
+        return 0.0
+    return 1.0 / (1.0 + math.exp(z))
+
+
+def oblique_directions(psi: float, dpsi: float, gamma: float) -> tuple[float, float]:
+    """Eqs. (8), (10): the approach and divert directions, 2 gamma apart around psi + dpsi."""
+    s = math.copysign(1.0, dpsi) if dpsi != 0 else 0.0
+    return psi + dpsi - s * gamma, psi + dpsi + s * gamma
+
+
+def f_oblique(phi, psi: float, dpsi: float, l: float, l_d: float, lam: float, gamma: float,
+              mu: float):
+    """Eqs. (6)-(11), and line formation (Sect. 4.1.3) with dpsi = +-pi/2."""
+    lam_app = approach_strength(l, l_d, mu)
+    psi_app, psi_div = oblique_directions(psi, dpsi, gamma)
+    return -lam * (lam_app * _sin(phi - psi_app) + (1.0 - lam_app) * _sin(phi - psi_div))
+
+
+def f_target(phi, psi_tar: float, lam: float):
+    """The lead robot's attractor at the direction of its target (PAPER-NOTES 5)."""
+    return -lam * _sin(phi - psi_tar)
+
+
+# --- heading: obstacles ---------------------------------------------------------------------
+
+
+def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_width: float,
+                       range_max: float) -> list[tuple[float, float, float]]:
+    """(theta_s, lambda_s, sigma_s) of the repulsive force-let of each sensor that sees
+    something (PAPER-NOTES 4); its direction is psi_s = phi + theta_s.
+
+    lambda_s = beta1 exp(-d_s / beta2); sigma_s = arctan(tan(dtheta/2) + R / (R + d_s)). A
+    sensor reading its full range saw nothing and erects no force-let: otherwise a robot in
+    open space would be pushed by every sensor at beta1 exp(-range / beta2). Scalar maths:
+    for nine sensors it is several times faster than numpy."""
+    half = math.tan(sensor_width / 2)
+    out = []
+    for d, theta in zip(ranges, sensor_angles, strict=True):
+        if d < range_max - 1e-9:
+            out.append((theta, p.beta1 * math.exp(-d / p.beta2),
+                        math.atan(half + radius / (radius + d))))
+    return out
+
+
+def f_obstacles(phi, phi_now: float, forcelets):
+    """Eqs. (19)-(20) at heading(s) phi, for force-lets erected at heading phi_now."""
+    if isinstance(phi, np.ndarray):
+        total = np.zeros_like(phi, dtype=float)
+        for theta, lam, sig in forcelets:
+            d = wrap(phi - (phi_now + theta))
+            total += lam * d * np.exp(-d * d / (2 * sig * sig))
+        return total
+    total = 0.0
+    for theta, lam, sig in forcelets:
+        d = wrap(phi - (phi_now + theta))
+        total += lam * d * math.exp(-d * d / (2 * sig * sig))
+    return total
+
+
+_INV_SQRT_E = 1 / math.sqrt(math.e)
+
+
+def u_obstacles(phi, phi_now: float, forcelets):
+    """Eq. (25): positive where phi lies inside a repulsion range, negative outside."""
+    arr = isinstance(phi, np.ndarray)
+    ex = np.exp if arr else math.exp
+    total = np.zeros_like(phi, dtype=float) if arr else 0.0
+    for theta, lam, sig in forcelets:
+        d = wrap(phi - (phi_now + theta))
+        total = total + lam * sig * sig * (ex(-d * d / (2 * sig * sig)) - _INV_SQRT_E)
+    return total
+
+
+# --- path velocity --------------------------------------------------------------------------
+
+
+def v_column(l: float, l_d: float, v_ref: float, t_delta: float) -> float:
+    """Eq. (4): faster than the leader when too far; the reference flips sign when too close,
+    so that the follower can back away."""
+    if l >= l_d:
+        return v_ref - (l_d - l) / t_delta
+    return -v_ref - (l_d - l) / t_delta
+
+
+def _quadrant(a: float) -> int:
+    """0..3 for A..D of Fig. 8: [0, pi/2), [pi/2, pi), [pi, 3pi/2), [3pi/2, 2pi)."""
+    return int((a % TWO_PI) // (math.pi / 2)) % 4
+
+
+def v_line_paper(psi: float, phi: float, v_ref: float, k_v: float) -> float:
+    """Eqs. (12)-(16) as written: quadrant tests on the absolute angles psi and phi. This
+    depends on the world frame (PAPER-NOTES 7); kept as the "paper" option."""
+    qa, qb = _quadrant(psi), _quadrant(phi)
+    A, B, C, D = (qa == 0, qa == 1, qa == 2, qa == 3)
+    Ap, Bp, Cp, Dp = (qb == 0, qb == 1, qb == 2, qb == 3)
+    de1 = (A and Bp) or (B and Cp) or (Ap and (C or D))
+    de2 = (A and Cp) or (D and Bp) or (Dp and (B or C))
+    ac1 = (A and (Ap or Dp)) or (C and (Bp or Cp))
+    ac2 = (B and (Ap or Bp)) or (D and (Cp or Dp))
+    s, c = abs(math.sin(psi)), abs(math.cos(psi))
+    # the four terms are meant to be mutually exclusive; (13)-(16) overlap in a few cells,
+    # where the sum is what the equation says
+    return v_ref * (de1 * (1 - s) + de2 * (1 - c) + ac1 * (1 + k_v * s) + ac2 * (1 + k_v * c))
+
+
+def v_line_invariant(psi: float, phi: float, v_ref: float, k_v: float) -> float:
+    """What Sect. 4.1.3 says the rule does, from the leader's bearing psi - phi only: speed
+    up to v_ref (1 + K_v e) when the leader is ahead (e = cos(psi - phi) > 0, the follower is
+    behind), slow down to v_ref (1 - |e|) when it is behind; v_ref when beside."""
+    e = math.cos(psi - phi)
+    return v_ref * (1 + k_v * e) if e >= 0 else v_ref * (1 - abs(e))
+
+
+def v_obstacle(d_min: float, t2c: float) -> float:
+    """Eq. (24): a constant time to contact with the nearest sensed obstruction."""
+    return d_min / t2c
+
+
+def v_lead(dist: float, stop: float, v_cruise: float, t_delta: float) -> float:
+    """The lead robot cruises and slows to stop at `stop` from its target (PAPER-NOTES 5)."""
+    return min(v_cruise, max(0.0, (dist - stop) / t_delta))
+
+
+def relax(v: float, v_d: float, alpha: float, dt: float) -> float:
+    """Eq. (23) by one forward Euler step (Appendix A): v <- v + dt (-alpha (v - v_d))."""
+    return v - dt * alpha * (v - v_d)
+
+
+# --- fixed points ---------------------------------------------------------------------------
+
+_GRID = np.linspace(-math.pi, math.pi, 361)[:-1]
+
+
+def fixed_points(f, centre: float = 0.0, grid: np.ndarray = _GRID):
+    """Zeros of a heading vector field f (vectorised over phi) on the circle, with their
+    stability: (attractors, repellers) as angles in (-pi, pi]. An attractor is a zero where f
+    crosses from + to - as phi grows. Found on a 1 deg grid and refined linearly."""
+    phis = grid + centre
+    vals = np.asarray(f(phis), dtype=float)
+    pos = vals > 0
+    cross = np.nonzero(pos != np.append(pos[1:], pos[0]))[0]
+    step = float(grid[1] - grid[0])
+    n = len(vals)
+    att, rep = [], []
+    for i in cross.tolist():
+        a, b = float(vals[i]), float(vals[(i + 1) % n])
+        x = float(phis[i]) + step * (a / (a - b) if a != b else 0.5)
+        (att if a > 0 else rep).append(wrap(x))
+    return att, rep

@@ -1,0 +1,104 @@
+"""Parameters of the behavioural dynamics for the three platforms of Appendix B, in SI.
+
+Appendix B states the Khepera and large-robot rates as multiples of the cycle time dt, so
+they are rebuilt for each cycle's dt ("the relaxation rates are adapted automatically as a
+function of the computation cycle", Sect. 5.2). Entries written `k dt` for alpha are read as
+relaxation *times*, alpha = 1/(k dt): read as rates they would violate the hierarchy (26)
+(alpha_col = 4.5 dt would be far slower than lambda_col = 1/(40 dt)), read as times they keep it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from functools import lru_cache
+
+
+@dataclass(frozen=True)
+class Params:
+    beta1: float  # 1/s, maximal obstacle repulsion strength (lambda_obs at contact)
+    beta2: float  # m, decay length of the repulsion with distance
+    lambda_col: float  # 1/s
+    lambda_lin: float  # 1/s
+    lambda_obl: float  # 1/s
+    t_delta: float  # s, T_Delta of eq. (4)
+    alpha_obs: float  # 1/s
+    alpha_col: float  # 1/s
+    alpha_lin: float  # 1/s
+    alpha_obl: float  # 1/s
+    gamma: float  # rad, half separation of the approach and divert attractors
+    mu: float  # m, width of the sigmoid (9)
+    k_v: float  # gain of the line speed rule (12)
+    t2c_obs: float  # s, time to contact kept near obstacles (24)
+    v_cruise: float  # m/s, the lead robot's cruise speed and the followers' reference
+    v_max: float  # m/s, limit on the path velocity
+    lambda_tar: float  # 1/s, the lead robot's target attractor (PAPER-NOTES 5)
+    q_stoch: float  # rad^2/s, strength of the Gaussian white noise f_stoch (PAPER-NOTES 8)
+    q_wander: float  # rad^2/s, heading noise of a lead robot with no target
+    line_rule: str = "invariant"  # "paper": eqs. (12)-(16) as written; "invariant": PAPER-NOTES 7
+    leader_timeout: float = 1.0  # s a follower holds a silent leader's last estimate
+
+
+def paper_sim(dt: float = 0.02) -> Params:
+    """Sect. 5.1 simulation. Appendix B leaves alpha blank (PAPER-NOTES 6): alpha_k = 10/s is
+    well above lambda_k = 1.5/s (lambda_k << alpha_k), and alpha_obs = 1/dt = 50/s is the
+    fastest relaxation a forward Euler step of 20 ms can take, above lambda_obs <= beta1 = 20/s
+    (lambda_obs << alpha_obs as far as the step allows); lambda_k << lambda_obs holds too.
+    The paper gives no cruise speed (PAPER-NOTES 10): 0.4 m/s with a 1 m/s limit suits a
+    30 cm robot. T_Delta is 1.5 s, not the paper's 4 s: with 4 s a follower closes a gap
+    of 1 m at only 0.25 m/s over the reference and S_hex1 needs about 20 s from a line
+    start, the triangle from a column about 36 s; 1.5 s gives 16 s and 17 s
+    (docs/tuning.md has the sweep)."""
+    return Params(
+        beta1=20.0, beta2=0.20, lambda_col=1.5, lambda_lin=1.5, lambda_obl=1.5, t_delta=1.5,
+        alpha_obs=min(50.0, 1.0 / dt), alpha_col=10.0, alpha_lin=10.0, alpha_obl=10.0,
+        gamma=math.pi / 4, mu=0.15, k_v=6.0, t2c_obs=4.0, v_cruise=0.4, v_max=1.0,
+        lambda_tar=1.5, q_stoch=1e-3, q_wander=0.05,
+    )
+
+
+def khepera(dt: float = 0.06) -> Params:
+    """Sect. 5.2 Kheperas, matrices in mm (beta2 = 25 mm, mu = 100 mm). Cycle 40-80 ms."""
+    return Params(
+        beta1=1 / (4 * dt), beta2=0.025, lambda_col=1 / (40 * dt), lambda_lin=1 / (40 * dt),
+        lambda_obl=1 / (40 * dt), t_delta=7 * dt, alpha_obs=1 / (4.5 * dt),
+        alpha_col=1 / (4.5 * dt), alpha_lin=1 / (4.5 * dt), alpha_obl=1 / (4.5 * dt),
+        gamma=math.pi / 4, mu=0.100, k_v=4.0, t2c_obs=115 * dt, v_cruise=0.02, v_max=0.1,
+        lambda_tar=1 / (40 * dt), q_stoch=1e-4, q_wander=0.02,
+    )
+
+
+def gusmao(dt: float = 0.053) -> Params:
+    """Sect. 5.3 large robots with vision, lengths in cm (beta2 = 25 cm, mu = 10 cm). K_v is
+    not given (they ran no line formation); the Khepera value stands in."""
+    return Params(
+        beta1=1 / (5 * dt), beta2=0.25, lambda_col=1 / (20 * dt), lambda_lin=1 / (20 * dt),
+        lambda_obl=1 / (20 * dt), t_delta=6.0, alpha_obs=1 / dt, alpha_col=1 / (5 * dt),
+        alpha_lin=1 / (5 * dt), alpha_obl=1 / (5 * dt), gamma=math.pi / 4, mu=0.10, k_v=4.0,
+        t2c_obs=100 * dt, v_cruise=0.15, v_max=0.5, lambda_tar=1 / (20 * dt), q_stoch=1e-4,
+        q_wander=0.03,
+    )
+
+
+PLATFORMS = {"paper-sim": paper_sim, "khepera": khepera, "gusmao": gusmao}
+
+
+@lru_cache(maxsize=256)
+def for_platform(name: str, dt: float, **overrides) -> Params:
+    """The platform's parameters at cycle time dt, with named fields overridden."""
+    try:
+        p = PLATFORMS[name](dt)
+    except KeyError:
+        raise ValueError(f"robot: unknown platform {name!r} (known: {', '.join(PLATFORMS)})") from None
+    return replace(p, **overrides) if overrides else p
+
+
+def hierarchy_holds(p: Params, range_min: float = 0.0) -> bool:
+    """The relaxation-rate hierarchy (26): lambda_k < alpha_k, lambda_obs < alpha_obs,
+    lambda_k < lambda_obs (strict; "<<" is a matter of degree). lambda_obs is the strongest
+    repulsion a sensor can produce, at its shortest reading (PAPER-NOTES 4)."""
+    lam = (p.lambda_col, p.lambda_lin, p.lambda_obl)
+    alp = (p.alpha_col, p.alpha_lin, p.alpha_obl)
+    lam_obs = p.beta1 * math.exp(-range_min / p.beta2)
+    return (all(a > l for a, l in zip(alp, lam, strict=True)) and lam_obs < p.alpha_obs
+            and max(lam) < lam_obs)

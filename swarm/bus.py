@@ -1,0 +1,504 @@
+"""The only module that imports zenoh: sessions, pub/sub, liveliness, queries, the router.
+
+Everything above this module speaks bytes and plain callables; zenoh types never leak out
+(except the `zenoh.Config` that `make_config` returns, which only this module consumes).
+
+Callbacks (`subscribe`, `watch_liveliness`, `queryable`) run on a Python thread that
+zenoh-python starts for each declared callback, one thread per declaration, so one
+subscriber's callbacks run one at a time and in arrival order. Keep them short; hand work
+to your own thread through `subscribe_queue` if it is slow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import queue
+import re
+import signal
+import sys
+import threading
+import time
+import weakref
+from collections.abc import Callable, Iterable
+from typing import Any, NamedTuple
+
+import zenoh
+
+from swarm.topics import DEFAULT_ENDPOINT
+
+log = logging.getLogger(__name__)
+
+# zenoh's Rust side prints warnings (e.g. on every reconnect attempt) unless told otherwise;
+# RUST_LOG still wins for debugging.
+zenoh.init_log_from_env_or("error")
+
+_PRIORITIES = ("real_time", "interactive_high", "interactive_low", "data_high", "data",
+               "data_low", "background")
+
+
+class BusError(RuntimeError):
+    """A transport failure explained in one line, fit to show a user."""
+
+
+class QueryError(BusError):
+    """The queryable answered with an error (its handler raised)."""
+
+
+def _why(err: Exception) -> str:
+    """zenoh's message without the Rust source location it appends."""
+    text = str(err).split(" at /", 1)[0].strip().rstrip(".!")
+    return re.sub(r"\s+", " ", text)
+
+
+def _endpoints(value: str | Iterable[str]) -> list[str]:
+    return [value] if isinstance(value, str) else list(value)
+
+
+def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Iterable[str] = (),
+                lease_ms: int = 1000, multicast: bool = False, user: str | None = None,
+                password: str | None = None, extra: dict[str, Any] | None = None,
+                connect_timeout_ms: int = 2000) -> zenoh.Config:
+    """A session config: no multicast scouting, a short lease, fail fast without a router.
+
+    `lease_ms` is announced to the other side, which drops this process (and its liveliness
+    tokens) when it hears nothing for that long: it is what bounds the detection of a
+    frozen process. `extra` maps config paths to JSON-able values, inserted last.
+    """
+    if mode not in ("client", "peer", "router"):
+        raise BusError(f"mode must be client, peer or router, not {mode!r}")
+    connect, listen = _endpoints(connect), _endpoints(listen)
+    items: dict[str, Any] = {
+        "mode": mode,
+        "scouting/multicast/enabled": multicast,
+        # Peers need gossip (relayed by the router) to find each other without multicast;
+        # a client only ever talks to its router.
+        "scouting/gossip/enabled": mode != "client",
+        "transport/link/tx/lease": int(lease_ms),
+        # zenoh's own ratio: four keep-alives per lease survive one or two lost ones.
+        "transport/link/tx/keep_alive": 4,
+    }
+    if mode == "router" or not multicast:
+        # Opening waits scouting/delay (500 ms) for scouted peers; with nothing to scout
+        # that is dead time at every process start.
+        items["scouting/delay"] = 0
+    if connect:
+        items["connect/endpoints"] = connect
+        if mode != "router":
+            # Keep retrying a refused or silent router for this long, then fail the open:
+            # covers a router still starting, and bounds the wait on a dead one.
+            items["connect/timeout_ms"] = int(connect_timeout_ms)
+            items["connect/exit_on_failure"] = True
+            items["connect/retry"] = {"period_init_ms": 100, "period_max_ms": 500,
+                                      "period_increase_factor": 2}
+    if listen:
+        items["listen/endpoints"] = listen
+        items["listen/exit_on_failure"] = True  # a port in use must fail the open
+    if user is not None or password is not None:
+        items["transport/auth/usrpwd/user"] = user or ""
+        items["transport/auth/usrpwd/password"] = password or ""
+    items.update(extra or {})
+    config = zenoh.Config()
+    for path, value in items.items():
+        try:
+            config.insert_json5(path, json.dumps(value))
+        except zenoh.ZError as e:
+            raise BusError(f"bad zenoh config {path}={value!r}: {_why(e)}") from None
+    return config
+
+
+class Msg(NamedTuple):
+    key: str
+    payload: bytes
+    attachment: bytes | None
+
+
+class Handle:
+    """A declared entity; kept alive by its Bus until `undeclare()` or `Bus.close()`."""
+
+    def __init__(self, bus: Bus, entity: Any, key: str):
+        self._bus, self._entity, self.key = bus, entity, key
+
+    def undeclare(self) -> None:
+        entity, self._entity = self._entity, None
+        if entity is not None:
+            self._bus._forget(self)
+            try:
+                entity.undeclare()
+            except zenoh.ZError:
+                pass  # its session is already closed: nothing left to undeclare
+
+
+class Publisher(Handle):
+    def put(self, payload: bytes, attachment: bytes | None = None) -> None:
+        try:
+            self._entity.put(payload, attachment=attachment)
+        except (zenoh.ZError, AttributeError) as e:
+            raise BusError(f"cannot publish on {self.key}: {_why(e)}") from None
+
+
+class Receiver(Handle):
+    """Samples queued for a pulling reader. Bounded: when full the oldest sample is dropped
+    (and counted in `dropped`) so that zenoh's thread never waits on a slow reader."""
+
+    _CLOSED = object()
+
+    def __init__(self, bus: Bus, key: str, maxsize: int):
+        super().__init__(bus, None, key)
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._maxsize, self.dropped, self.closed = maxsize, 0, False
+
+    def _push(self, msg: Msg) -> None:
+        self._q.put(msg)
+        if self._q.qsize() > self._maxsize:
+            try:
+                self._q.get_nowait()
+                self.dropped += 1
+            except queue.Empty:
+                pass
+
+    def undeclare(self) -> None:
+        super().undeclare()
+        self._q.put(self._CLOSED)  # wakes a reader blocked in recv()
+
+    def recv(self, timeout: float | None = None) -> Msg | None:
+        """The next sample, or None after `timeout` seconds or once the bus is closed."""
+        if self.closed:
+            return None
+        try:
+            msg = self._q.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        if msg is self._CLOSED:
+            self.closed = True
+            self._q.put(msg)  # wake any other reader too
+            return None
+        return msg
+
+    def drain(self) -> list[Msg]:
+        """Everything queued now, without waiting."""
+        out = []
+        while (msg := self.recv(timeout=0)) is not None:
+            out.append(msg)
+        return out
+
+    def __len__(self) -> int:
+        return self._q.qsize()
+
+
+_open_buses: weakref.WeakSet[Bus] = weakref.WeakSet()
+
+
+def _close_open_buses() -> None:
+    for bus in list(_open_buses):
+        bus.close()
+
+
+# Each callback declaration owns a non-daemon thread, and interpreter shutdown joins those
+# before `atexit` runs: a Bus left open would hang the process forever. This hook runs before
+# that join. It is a safety net only; close buses explicitly.
+if hasattr(threading, "_register_atexit"):
+    threading._register_atexit(_close_open_buses)
+
+
+class Bus:
+    """One zenoh session and everything declared on it. Use as a context manager."""
+
+    def __init__(self, connect: str | Iterable[str] = (DEFAULT_ENDPOINT,), mode: str = "client",
+                 lease_ms: int = 1000, user: str | None = None, password: str | None = None,
+                 connect_timeout: float = 2.0, extra: dict[str, Any] | None = None):
+        self.endpoints = _endpoints(connect)
+        config = make_config(mode, connect=self.endpoints, lease_ms=lease_ms, user=user,
+                             password=password, extra=extra,
+                             connect_timeout_ms=int(connect_timeout * 1000))
+        try:
+            self._session = zenoh.open(config)
+        except zenoh.ZError as e:
+            where = ", ".join(self.endpoints) or "(no endpoint)"
+            if "Unable to connect" in str(e):
+                raise BusError(f"no router at {where} "
+                               f"(none answered within {connect_timeout:g} s)") from None
+            raise BusError(f"cannot connect to {where}: {_why(e)}") from None
+        self._lock = threading.RLock()  # _keep may undeclare, which re-enters
+        self._handles: set[Handle] = set()
+        self._closed = False
+        self.callback_errors = 0
+        self._last_logged: dict[str, float] = {}
+        _open_buses.add(self)
+
+    def __enter__(self) -> Bus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def close(self) -> None:
+        """Undeclare everything and close the session; safe to call twice or from a callback."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            handles, self._handles = list(self._handles), set()
+        for h in handles:
+            h.undeclare()
+        try:
+            self._session.close()
+        except zenoh.ZError as e:
+            log.debug("closing zenoh session: %s", _why(e))
+        _open_buses.discard(self)
+
+    # -- bookkeeping ------------------------------------------------------------------------
+
+    def _keep(self, handle: Handle) -> Handle:
+        with self._lock:
+            if self._closed:
+                handle.undeclare()
+                raise BusError("bus is closed")
+            self._handles.add(handle)
+        return handle
+
+    def _forget(self, handle: Handle) -> None:
+        with self._lock:
+            self._handles.discard(handle)
+
+    def _declare(self, what: str, key: str, fn: Callable[[], Any]) -> Any:
+        if self._closed:
+            raise BusError("bus is closed")
+        try:
+            return fn()
+        except zenoh.ZError as e:
+            raise BusError(f"cannot declare {what} on {key!r}: {_why(e)}") from None
+
+    def _callback_failed(self, key: str, err: BaseException) -> None:
+        # Counted always, logged at most once a second per key: a callback failing on every
+        # sample at 50 Hz must not flood the log.
+        with self._lock:
+            self.callback_errors += 1
+            now = time.monotonic()
+            if now - self._last_logged.get(key, -1e9) < 1.0:
+                return
+            self._last_logged[key] = now
+        log.error("callback for %s raised %s: %s (%d callback errors so far)",
+                  key, type(err).__name__, err, self.callback_errors, exc_info=err)
+
+    # -- publish / subscribe ----------------------------------------------------------------
+
+    def publisher(self, key: str, block: bool = False, express: bool = False,
+                  priority: str | None = None) -> Publisher:
+        """A declared publisher. `block=True` waits for room instead of dropping under load:
+        use it for traffic that a lockstep tick waits for. `priority` is one of _PRIORITIES."""
+        opts: dict[str, Any] = {"express": express, "congestion_control": (
+            zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP)}
+        if priority is not None:
+            if priority not in _PRIORITIES:
+                raise BusError(f"priority must be one of {', '.join(_PRIORITIES)}")
+            opts["priority"] = zenoh.Priority[priority.upper()]
+        pub = self._declare("a publisher", key,
+                            lambda: self._session.declare_publisher(key, **opts))
+        return self._keep(Publisher(self, pub, key))
+
+    def put(self, key: str, payload: bytes, block: bool = False,
+            attachment: bytes | None = None) -> None:
+        if self._closed:
+            raise BusError("bus is closed")
+        cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+        try:
+            self._session.put(key, payload, congestion_control=cc, attachment=attachment)
+        except zenoh.ZError as e:
+            raise BusError(f"cannot publish on {key!r}: {_why(e)}") from None
+
+    def subscribe(self, key_expr: str,
+                  callback: Callable[[str, bytes, bytes | None], Any]) -> Handle:
+        """Call `callback(key, payload, attachment)` on zenoh's thread for each sample.
+
+        Exceptions are counted in `callback_errors` and logged, never propagated; later
+        samples still arrive. DELETE samples are ignored (the swarm never deletes)."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            key = str(sample.key_expr)
+            att = sample.attachment
+            try:
+                callback(key, sample.payload.to_bytes(), None if att is None else att.to_bytes())
+            except Exception as e:
+                self._callback_failed(key, e)
+
+        sub = self._declare("a subscriber", key_expr,
+                            lambda: self._session.declare_subscriber(key_expr, on_sample))
+        return self._keep(Handle(self, sub, key_expr))
+
+    def subscribe_queue(self, key_expr: str, maxsize: int = 4096) -> Receiver:
+        """Samples for a pulling reader: `recv(timeout) -> Msg | None`, `drain()`.
+
+        A Python queue fed from a zenoh callback, not zenoh's FIFO channel: the FIFO handler
+        is ~25 us faster per message here, but its recv() cannot time out and a full FIFO
+        stalls zenoh's receive thread, hence every other subscriber of the session."""
+        rx = Receiver(self, key_expr, maxsize)
+        handle = self.subscribe(key_expr, lambda k, p, a: rx._push(Msg(k, p, a)))
+        # the receiver owns the subscriber: undeclaring either undeclares both
+        self._forget(handle)
+        rx._entity = handle._entity
+        return self._keep(rx)
+
+    # -- liveliness -------------------------------------------------------------------------
+
+    def token(self, key: str) -> Handle:
+        """Declare a liveliness token: watchers see `key` alive until undeclare/close, or
+        until this process dies or freezes (after its lease)."""
+        tok = self._declare("a liveliness token", key,
+                            lambda: self._session.liveliness().declare_token(key))
+        return self._keep(Handle(self, tok, key))
+
+    def watch_liveliness(self, key_expr: str, on_change: Callable[[str, bool], Any],
+                         history: bool = True) -> Handle:
+        """`on_change(key, alive)` for each token appearing or vanishing under `key_expr`;
+        with `history` the tokens already present are reported first. It can miss a return
+        after a partition heals: re-check with `alive_now` now and then."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)
+            try:
+                on_change(key, sample.kind == zenoh.SampleKind.PUT)
+            except Exception as e:
+                self._callback_failed(key, e)
+
+        sub = self._declare("a liveliness subscriber", key_expr,
+                            lambda: self._session.liveliness().declare_subscriber(
+                                key_expr, on_sample, history=history))
+        return self._keep(Handle(self, sub, key_expr))
+
+    def alive_now(self, key_expr: str, timeout: float = 1.0) -> set[str]:
+        """The keys of the liveliness tokens present now under `key_expr`."""
+        replies = self._declare("a liveliness query", key_expr,
+                                lambda: self._session.liveliness().get(key_expr,
+                                                                       timeout=timeout))
+        return {str(r.ok.key_expr) for r in replies if r.ok is not None}
+
+    # -- queries ----------------------------------------------------------------------------
+
+    def queryable(self, key: str, handler: Callable[[bytes], bytes]) -> Handle:
+        """Answer queries on `key` with `handler(payload)`. If it raises, the querier gets
+        an error reply carrying "ExceptionType: message" (`query` raises QueryError)."""
+        def on_query(q: zenoh.Query) -> None:
+            with q:  # a query not dropped leaves its querier waiting for the timeout
+                reply_key = key if "*" not in key else str(q.key_expr)
+                try:
+                    result = handler(b"" if q.payload is None else q.payload.to_bytes())
+                    if not isinstance(result, bytes | bytearray | memoryview):
+                        raise TypeError(f"handler returned {type(result).__name__}, not bytes")
+                except Exception as e:
+                    self._callback_failed(key, e)
+                    q.reply_err(f"{type(e).__name__}: {e}")
+                    return
+                q.reply(reply_key, bytes(result))
+
+        qbl = self._declare("a queryable", key,
+                            lambda: self._session.declare_queryable(key, on_query))
+        return self._keep(Handle(self, qbl, key))
+
+    def query(self, key: str, payload: bytes = b"", timeout: float = 2.0) -> list[bytes]:
+        """Ask every queryable on `key`; their answers. BusError when none answers within
+        `timeout` s, QueryError when one answers with an error."""
+        replies = self._declare("a query", key, lambda: self._session.get(
+            key, payload=payload or None, timeout=timeout))
+        out, errors = [], []
+        for r in replies:
+            if r.ok is not None:
+                out.append(r.ok.payload.to_bytes())
+            else:
+                errors.append(r.err.payload.to_string())
+        if errors:
+            raise QueryError(f"query {key} failed: {'; '.join(errors)}")
+        if not out:
+            raise BusError(f"no reply to query {key} within {timeout:g} s "
+                           "(is the process that answers it running?)")
+        return out
+
+
+# -- router -----------------------------------------------------------------------------------
+
+def _listen_error(endpoints: list[str], err: Exception) -> str:
+    text = str(err)
+    named = [ep for ep in endpoints if ep in text]
+    where = ", ".join(named or endpoints)
+    if "Address already in use" in text:
+        return f"cannot listen on {where}: address in use"
+    if "Cannot assign requested address" in text:
+        return f"cannot listen on {where}: no such address on this host"
+    return f"cannot listen on {where}: {_why(err)}"
+
+
+def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
+               stop: threading.Event | None = None,
+               ready: Callable[[list[str]], Any] | None = None,
+               extra: dict[str, Any] | None = None) -> None:
+    """Be a zenoh router on `listen` until `stop` is set or SIGTERM/SIGINT arrives.
+
+    `ready(endpoints)` is called once the listeners are bound. BusError names the endpoint
+    if one cannot be bound (zenoh-python 1.10 does fail the open on a port in use)."""
+    endpoints = _endpoints(listen)
+    if not endpoints:
+        raise BusError("a router needs at least one endpoint to listen on")
+    try:
+        config = make_config("router", listen=endpoints, lease_ms=lease_ms, extra=extra)
+    except BusError as e:
+        raise BusError(f"cannot listen on {', '.join(endpoints)}: {e}") from None
+    try:
+        session = zenoh.open(config)
+    except zenoh.ZError as e:
+        raise BusError(_listen_error(endpoints, e)) from None
+    stop = stop or threading.Event()
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        if ready is not None:
+            ready(endpoints)
+        while not stop.wait(0.5):  # a timed wait lets signal handlers run promptly
+            pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        session.close()
+
+
+def wait_for_router(endpoint: str, timeout: float) -> None:
+    """Return once a client can open a session on `endpoint`; BusError after `timeout` s."""
+    try:
+        Bus(endpoint, connect_timeout=timeout).close()
+    except BusError:
+        raise BusError(f"no router at {endpoint} after {timeout:g} s") from None
+
+
+def main_router(argv: list[str] | None = None) -> int:
+    """`python -m swarm.bus --listen tcp/127.0.0.1:7447`: a router process."""
+    parser = argparse.ArgumentParser(prog="python -m swarm.bus",
+                                     description="Run a zenoh router for the swarm.")
+    parser.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help=f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT})")
+    parser.add_argument("--lease-ms", type=int, default=1000,
+                        help="lease announced to clients (default 1000)")
+    parser.add_argument("--auth-file", metavar="FILE",
+                        help="usrpwd dictionary file (user:password per line)")
+    args = parser.parse_args(argv)
+    extra = {"transport/auth/usrpwd/dictionary_file": args.auth_file} if args.auth_file else None
+    endpoints = args.listen or [DEFAULT_ENDPOINT]
+
+    def ready(eps: list[str]) -> None:
+        print(f"router listening on {' '.join(eps)}", flush=True)
+
+    try:
+        run_router(endpoints, lease_ms=args.lease_ms, ready=ready, extra=extra)
+    except BusError as e:
+        print(f"swarm.bus: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main_router(sys.argv[1:]))

@@ -1,0 +1,130 @@
+"""`swarm` command line: argument parsing only, dispatching to each module's main.
+
+Exit codes (DESIGN.md): 0 done, 2 bad input (one line naming the field), 1 failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from swarm.errors import InputError
+from swarm.topics import DEFAULT_ENDPOINT
+
+
+def _connect(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", metavar="ENDPOINT", default=DEFAULT_ENDPOINT,
+                   help=f"Zenoh router to join (default {DEFAULT_ENDPOINT})")
+    p.add_argument("--prefix", default="swarm", help="key prefix of the swarm (default swarm)")
+
+
+def _run_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--clock", choices=("realtime", "lockstep"), help="world clock")
+    p.add_argument("--seed", type=int, help="seed of every random generator")
+    p.add_argument("--sensing", choices=("radio", "vision"), help="how followers locate leaders")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="swarm",
+        description="Attractor-dynamics formation control (Monteiro & Bicho 2010) as a "
+                    "distributed swarm of robot processes on Eclipse Zenoh.")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    up = sub.add_parser("up", help="run a whole swarm: router, world, robots, supervisor",
+                        description="Start an embedded Zenoh router, the world, N robot "
+                                    "processes and the supervisor; show progress; stop all "
+                                    "cleanly on Ctrl-C, SIGTERM or the end of --duration.")
+    up.add_argument("--n", type=int, help="number of robots (default 6, or the scenario's)")
+    up.add_argument("--formation", help="preset or generator name (default hexagon)")
+    up.add_argument("--scenario", metavar="FILE", help="scenario TOML file")
+    up.add_argument("--duration", type=float, help="simulated seconds to run (default: forever)")
+    up.add_argument("--record", metavar="FILE.mcap", help="record every sample to MCAP")
+    up.add_argument("--dt", type=float, help="cycle time in seconds (default 0.02)")
+    up.add_argument("--robot", help="platform: paper-sim, khepera, gusmao")
+    up.add_argument("--on-failure", choices=("keep", "reassign", "reshape"),
+                    help="re-planning when a robot fails (default reassign)")
+    up.add_argument("--listen", metavar="ENDPOINT", default=DEFAULT_ENDPOINT,
+                    help=f"where the embedded router listens (default {DEFAULT_ENDPOINT})")
+    up.add_argument("--connect", metavar="ENDPOINT",
+                    help="join an existing router instead of starting one")
+    up.add_argument("--prefix", default="swarm", help="key prefix of the swarm")
+    up.add_argument("--quiet", action="store_true", help="no progress line")
+    _run_args(up)
+
+    w = sub.add_parser("world", help="run the world process alone (for several hosts)")
+    w.add_argument("--scenario", metavar="FILE")
+    w.add_argument("--n", type=int)
+    w.add_argument("--formation")
+    w.add_argument("--duration", type=float)
+    _run_args(w)
+    _connect(w)
+
+    r = sub.add_parser("robot", help="run one robot process alone (for several hosts)")
+    r.add_argument("--id", type=int, required=True, help="robot id (1..N)")
+    r.add_argument("--scenario", metavar="FILE")
+    r.add_argument("--n", type=int)
+    r.add_argument("--formation")
+    _run_args(r)
+    _connect(r)
+
+    s = sub.add_parser("supervisor", help="run the supervisor process alone")
+    s.add_argument("--scenario", metavar="FILE")
+    s.add_argument("--n", type=int)
+    s.add_argument("--formation")
+    s.add_argument("--record", metavar="FILE.mcap")
+    s.add_argument("--on-failure", choices=("keep", "reassign", "reshape"))
+    _run_args(s)
+    _connect(s)
+
+    f = sub.add_parser("formation", help="describe formation matrices, or push one to a swarm")
+    fsub = f.add_subparsers(dest="action", metavar="ACTION", required=True)
+    show = fsub.add_parser("show", help="rows and slot positions of a matrix")
+    show.add_argument("spec", metavar="NAME|FILE", help="preset, generator (wedge-5) or TOML file")
+    show.add_argument("--n", type=int, help="size for a generator name")
+    show.add_argument("--json", action="store_true", help="machine-readable output")
+    fsub.add_parser("list", help="list presets and generators")
+    fset = fsub.add_parser("set", help="push a new S to a running swarm")
+    fset.add_argument("spec", metavar="NAME|FILE")
+    fset.add_argument("--team", type=int, default=1, help="team number (default 1)")
+    _connect(fset)
+
+    for name, what in (("kill", "make robot ID fail as a crashed process does"),
+                       ("stop", "make robot ID halt but stay alive")):
+        k = sub.add_parser(name, help=what)
+        k.add_argument("id", type=int, metavar="ID")
+        _connect(k)
+    st = sub.add_parser("status", help="each robot: alive, leader, row, errors")
+    st.add_argument("--json", action="store_true")
+    _connect(st)
+    return ap
+
+
+# command -> "module:function", imported lazily so that `swarm formation list` stays fast
+COMMANDS = {
+    "up": "swarm.launch:main",
+    "world": "world.world:main",
+    "robot": "agents.robot:main",
+    "supervisor": "swarm.supervisor:main",
+    "formation": "swarm.formation_cli:main",
+    "kill": "swarm.control:main",
+    "stop": "swarm.control:main",
+    "status": "swarm.control:main",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    modname, func = COMMANDS[args.command].split(":")
+    try:
+        return int(getattr(importlib.import_module(modname), func)(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except InputError as e:
+        print(f"swarm {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

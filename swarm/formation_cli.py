@@ -1,0 +1,54 @@
+"""`swarm formation show|list|set`: describe matrices without a swarm, or push one to it."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from swarm import formation as fm
+
+
+def load_spec(spec: str, n: int | None = None, robots: list[int] | None = None) -> fm.Formation:
+    """A NAME|FILE argument: a TOML file if it names one, else a preset or generator."""
+    if spec.endswith(".toml") or Path(spec).is_file():
+        f = fm.load_file(spec)
+        return f.renumbered(robots) if robots and list(f.rows) != robots else f
+    if n is not None and robots is None:
+        robots = list(range(1, n + 1))
+    return fm.resolve(spec, robots)
+
+
+def describe(f: fm.Formation) -> dict:
+    return {"name": f.name, "lead": f.lead,
+            "rows": {str(i): [r.leader, r.dpsi, r.l] for i, r in f.rows.items()},
+            "slots": {str(i): [round(x, 6), round(y, 6)] for i, (x, y) in f.slots().items()}}
+
+
+def show(f: fm.Formation) -> str:
+    lines = [f"{f.name}: lead robot {f.lead}, {len(f.rows)} robots (slots in the lead frame, m)",
+             f"{'robot':>5} {'leader':>6} {'dpsi(deg)':>9} {'l(m)':>6} {'kind':>8} "
+             f"{'slot x':>7} {'slot y':>7}"]
+    slots = f.slots()
+    for i, r in f.rows.items():
+        x, y = slots[i]
+        lines.append(f"{i:>5} {r.leader:>6} {math.degrees(r.dpsi):>9.1f} {r.l:>6.2f} "
+                     f"{r.kind():>8} {x:>7.2f} {y:>7.2f}")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    if args.action == "list":
+        print("presets (the paper's matrices, metres):")
+        for name, (desc, rows, _) in fm.PRESETS.items():
+            print(f"  {name:<9} {len(rows)} robots  {desc}")
+        print("generators (any size: NAME-N, or sized by the team):")
+        for g in fm.GENERATORS:
+            print(f"  {g}")
+        return 0
+    if args.action == "show":
+        f = load_spec(args.spec, args.n)
+        print(json.dumps(describe(f)) if args.json else show(f))
+        return 0
+    from swarm.control import formation_set
+    return formation_set(args)

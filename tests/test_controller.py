@@ -1,0 +1,122 @@
+"""One controller step: properties, and a closed loop with no transport."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agents.controller import Controller, Inputs
+from agents.dynamics import wrap
+from agents.params import for_platform
+from swarm.bodies import body
+from swarm.formation import formation_error, resolve
+
+B = body("paper-sim")
+P = for_platform("paper-sim", 0.02)
+
+angle = st.floats(-10, 10, allow_nan=False)
+dist = st.floats(0.0, 50.0, allow_nan=False)
+ranges = st.lists(st.floats(0.0, 0.6, allow_nan=False), min_size=9, max_size=9)
+rows = st.one_of(
+    st.tuples(st.just(0), st.just(0.0), st.floats(0.01, 3)),
+    st.tuples(st.just(1), st.sampled_from([0.0, math.pi / 2, -math.pi / 2, 0.7, -1.2]),
+              st.floats(0.1, 4)))
+
+
+def make_inputs(phi, ir, row, l, psi, vref, tdist, tdir, rot=0.0):
+    return Inputs(phi + rot, tuple(ir), 0.02, row, leader=(l, psi + rot), v_ref=vref,
+                  target=(tdist, tdir + rot))
+
+
+@settings(max_examples=300, deadline=None)
+@given(angle, ranges, rows, dist, angle, st.floats(-1, 1), dist, angle, st.floats(-2, 2))
+def test_outputs_finite_and_bounded(phi, ir, row, l, psi, vref, tdist, tdir, v0):
+    c = Controller(P, B, np.random.default_rng(0), v=v0)
+    o = c.step(make_inputs(phi, ir, row, l, psi, vref, tdist, tdir))
+    assert math.isfinite(o.speed) and math.isfinite(o.omega)
+    assert abs(o.v_left) <= B.max_speed + 1e-9 and abs(o.v_right) <= B.max_speed + 1e-9
+    # heading rate bounded by the sum of the strongest terms and the noise (6 sigma)
+    bound = 9 * P.beta1 * math.pi + 2 * P.lambda_obl + 6 * math.sqrt(P.q_wander / 0.02)
+    assert abs(o.omega) <= bound
+
+
+@settings(max_examples=200, deadline=None)
+@given(angle, ranges, rows, st.floats(0.05, 20), angle, st.floats(0, 1), st.floats(0.05, 20),
+       angle, st.floats(-math.pi, math.pi))
+def test_rotating_the_frame_rotates_the_heading(phi, ir, row, l, psi, vref, tdist, tdir, rot):
+    """Rotate every pose, bearing and target by the same angle: same commands, attractors
+    rotated by that angle (frame-invariant rules; Sect. 4.1: robots need no common frame)."""
+    a = Controller(P, B, np.random.default_rng(3)).step(
+        make_inputs(phi, ir, row, l, psi, vref, tdist, tdir))
+    b = Controller(P, B, np.random.default_rng(3)).step(
+        make_inputs(phi, ir, row, l, psi, vref, tdist, tdir, rot))
+    assert b.omega == pytest.approx(a.omega, rel=1e-6, abs=1e-6)
+    assert b.speed == pytest.approx(a.speed, rel=1e-6, abs=1e-9)
+    assert len(a.attractors) == len(b.attractors)
+    rotated = sorted(wrap(x + rot) for x in a.attractors)
+    for x, y in zip(rotated, sorted(b.attractors), strict=True):
+        assert abs(wrap(x - y)) < 2e-2
+
+
+def test_stopped_without_row_and_lost_leader_slows_down():
+    c = Controller(P, B, np.random.default_rng(0), v=0.5)
+    o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, None))
+    assert o.speed == 0.0 and o.omega == 0.0
+    c = Controller(P, B, np.random.default_rng(0), v=0.5)
+    for _ in range(300):
+        o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5), leader=None))
+    assert o.mode == "lost" and abs(o.speed) < 0.01
+
+
+def test_obstacle_ahead_switches_to_time_to_contact_speed():
+    ir = [0.6] * 9
+    ir[4] = 0.3
+    c = Controller(P, B, np.random.default_rng(0), v=0.4)
+    o = c.step(Inputs(0.0, tuple(ir), 0.02, (0, 0.0, 0.2), target=(10.0, 0.0)))
+    assert o.obstacle and o.v_des == pytest.approx(0.3 / P.t2c_obs)
+    assert len(o.attractors) >= 2
+
+
+def test_wheel_speeds_appendix_a():
+    c = Controller(P, B, np.random.default_rng(0))
+    o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (0, 0.0, 0.2), target=(10.0, 1.0)))
+    assert o.v_right - o.v_left == pytest.approx(B.wheel_base * o.omega)
+    assert (o.v_right + o.v_left) / 2 == pytest.approx(o.speed)
+
+
+def simulate(name, start, seconds, dt=0.02, target=(30.0, 0.0)):
+    """Dynamics plus unicycle kinematics in one process, leaders' poses of the last tick."""
+    f = resolve(name)
+    ctl = {i: Controller(P, B, np.random.default_rng(i), with_fixed_points=False) for i in f.rows}
+    pose = {i: np.array(p, float) for i, p in zip(f.rows, start, strict=True)}
+    speed = dict.fromkeys(f.rows, 0.0)
+    errors = []
+    for _ in range(int(seconds / dt)):
+        prev = {i: p.copy() for i, p in pose.items()}
+        for i, c in ctl.items():
+            r, (x, y, phi) = f.rows[i], prev[i]
+            if r.leader == 0:
+                u = Inputs(phi, (0.6,) * 9, dt, (0, 0.0, r.l),
+                           target=(math.hypot(target[0] - x, target[1] - y),
+                                   math.atan2(target[1] - y, target[0] - x)))
+            else:
+                lx, ly, _ = prev[r.leader]
+                u = Inputs(phi, (0.6,) * 9, dt, (r.leader, r.dpsi, r.l),
+                           leader=(math.hypot(lx - x, ly - y), math.atan2(ly - y, lx - x)),
+                           v_ref=speed[r.leader])
+            o = c.step(u)
+            speed[i] = o.speed
+            pose[i] = np.array([x + o.speed * math.cos(phi) * dt, y + o.speed * math.sin(phi) * dt,
+                                phi + o.omega * dt])
+        errors.append(formation_error(f, {i: tuple(p) for i, p in pose.items()}))
+    return np.array(errors)
+
+
+def test_closed_loop_triangle_from_column_within_30s():
+    e = simulate("triangle", [(0, 0, 0), (-1.25, 0, 0), (-2.5, 0, 0)], 30.0)
+    assert e[0] > 0.5  # it really starts out of formation
+    assert e[-1] < 0.15
+    print(f"triangle from a column: error {e[0]:.2f} m -> {e[-1]:.3f} m; under 0.15 m from "
+          f"t = {np.argmax(e < 0.15) * 0.02:.1f} s")

@@ -1,0 +1,198 @@
+"""Sensor models: IR ranges by ray casting, and the vision system's distance and bearing.
+
+Solids are the segment loops and circles of `obstacles.geometry()` plus the robots' discs. A
+ray that starts inside a solid reads 0: for a circle that is a test of the start point; for a
+loop of counter-clockwise segments it is the first edge being met from its inner side, which
+holds for concave and overlapping solids alike (a ray must enter a solid before leaving it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from swarm.bodies import Body
+from world.kinematics import wrap_angle
+
+_EPS_S = 1e-9  # slack along an edge, so a ray through a shared corner cannot slip between
+_EPS_T = 1e-9  # m; an exit this much before the first entry means the ray began inside
+_EPS_IN = 1e-9  # relative; a start point this close to a circle counts as on it, not in it
+
+
+def _segment_hits(ox, oy, dx, dy, seg, max_range):
+    """(t_any, t_front) of rays against segments, broadcast: nearest hit, nearest outer-side hit.
+
+    ox..dy broadcast against the columns of seg (…, 4); both results have the broadcast shape.
+    """
+    ax, ay, bx, by = seg[..., 0], seg[..., 1], seg[..., 2], seg[..., 3]
+    ex, ey = bx - ax, by - ay
+    denom = dx * ey - dy * ex  # < 0: the ray meets the edge from its right (outer) side
+    wx, wy = ax - ox, ay - oy
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        t = (wx * ey - wy * ex) / denom
+        s = (wx * dy - wy * dx) / denom
+    ok = (denom * denom > 1e-24 * (ex * ex + ey * ey)) & (s >= -_EPS_S) & (s <= 1 + _EPS_S)
+    ok &= (t >= -1e-12) & (t <= max_range)
+    t = np.where(ok, np.maximum(t, 0.0), np.inf)
+    return t, np.where(denom < 0, t, np.inf)
+
+
+def _circle_hits(ox, oy, dx, dy, circ, max_range):
+    """Nearest entry into solid discs, broadcast like `_segment_hits`; 0 when starting inside."""
+    cx, cy, r = circ[..., 0], circ[..., 1], circ[..., 2]
+    fx, fy = ox - cx, oy - cy
+    b = fx * dx + fy * dy
+    c = fx * fx + fy * fy - r * r
+    disc = b * b - c
+    inside = c < -_EPS_IN * r * r
+    t = -b - np.sqrt(np.maximum(disc, 0.0))
+    ok = inside | ((disc >= -_EPS_IN * r * r) & (t >= -1e-12) & (t <= max_range))
+    return np.where(ok, np.where(inside, 0.0, np.maximum(t, 0.0)), np.inf)
+
+
+def _settle(t_any, t_front, max_range):
+    """Distance per ray from the nearest hits: 0 if it began inside, max_range if nothing."""
+    d = np.where(t_any < t_front - _EPS_T, 0.0, t_front)
+    return np.minimum(d, max_range)
+
+
+def ray_cast(origins, angles, max_range: float, segments, circles,
+             solid: bool = True) -> np.ndarray:
+    """(R,) distance along each ray to the first thing it meets; max_range when none.
+
+    With `solid`, segments are taken as the closed counter-clockwise loops `geometry()` builds:
+    a ray meeting an edge from its inner (left) side first began inside that solid and reads
+    0. Without, every segment is a two-sided wall (loose segments, any winding). Circles are
+    solid discs either way.
+    """
+    origins = np.asarray(origins, float).reshape(-1, 2)
+    angles = np.asarray(angles, float).reshape(-1)
+    segments = np.asarray(segments, float).reshape(-1, 4)
+    circles = np.asarray(circles, float).reshape(-1, 3)
+    ox, oy = origins[:, 0:1], origins[:, 1:2]
+    dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    t_any = np.full(len(origins), np.inf)
+    t_front = t_any.copy()
+    if len(segments):
+        ta, tf = _segment_hits(ox, oy, dx, dy, segments, max_range)
+        t_any = ta.min(axis=1)
+        t_front = tf.min(axis=1) if solid else t_any
+    if len(circles):
+        tc = _circle_hits(ox, oy, dx, dy, circles, max_range).min(axis=1)
+        t_any, t_front = np.minimum(t_any, tc), np.minimum(t_front, tc)
+    return _settle(t_any, t_front, max_range)
+
+
+def ray_offsets(width: float, k: int) -> np.ndarray:
+    """Directions of a sensor's k rays about its axis: the centres of k equal slices of its
+    cone, so neighbouring sensors 30 deg apart and 30 deg wide never share a ray."""
+    return ((np.arange(k) + 0.5) / k - 0.5) * width
+
+
+def _pair_min(rows, vals, n):
+    """(n, Q) row-wise minimum of vals (P, Q) grouped by rows (P,), which must be sorted;
+    inf where a row has no pairs."""
+    out = np.full((n, vals.shape[1]), np.inf)
+    if len(rows):
+        starts = np.flatnonzero(np.concatenate(([True], rows[1:] != rows[:-1])))
+        out[rows[starts]] = np.minimum.reduceat(vals, starts, axis=0)
+    return out
+
+
+def _within(x, y, qx, qy, dist):
+    """(len(x), len(qx)) True where point (x, y) is within dist (per q) of point q."""
+    ddx, ddy = x[:, None] - qx, y[:, None] - qy
+    return ddx * ddx + ddy * ddy <= dist * dist
+
+
+def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor: int = 3,
+                exclude_self: bool = True, active=None) -> np.ndarray:
+    """(N, S) IR ranges of every robot, in metres from its rim, in [range_min, range_max].
+
+    Each sensor sits on the rim at its mounting angle and casts `rays_per_sensor` rays over
+    its width; it reads the nearest hit among obstacles and the other robots' discs, and
+    range_max when it sees nothing. Robots outside `active` are not in the world: they are
+    not seen, and their rows read range_max. With rng and body.noise > 0, a reading that saw
+    something gets relative Gaussian noise (std = noise * d) and is clipped again.
+    """
+    poses = np.asarray(poses, float).reshape(-1, 3)
+    segments = np.asarray(segments, float).reshape(-1, 4)
+    circles = np.asarray(circles, float).reshape(-1, 3)
+    n, r, reach = len(poses), body.radius, body.range_max
+    theta = np.asarray(body.sensor_angles, float)
+    s_count, k = len(theta), int(rays_per_sensor)
+    here = np.ones(n, bool) if active is None else np.asarray(active, bool).reshape(n)
+    idx = np.flatnonzero(here)
+    cx, cy, phi = poses[idx, 0], poses[idx, 1], poses[idx, 2]
+
+    # Rays by the angle-addition formulas: two trig calls per robot, not per ray.
+    cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    ray_ang = (theta[:, None] + ray_offsets(body.sensor_width, k)).reshape(-1)
+    mount = np.repeat(theta, k)  # each ray starts at its sensor
+    mc, ms = r * np.cos(mount), r * np.sin(mount)
+    ox, oy = cx[:, None] + cphi * mc - sphi * ms, cy[:, None] + sphi * mc + cphi * ms  # (n', Q)
+    rc, rs = np.cos(ray_ang), np.sin(ray_ang)
+    dx, dy = cphi * rc - sphi * rs, sphi * rc + cphi * rs
+
+    # Broad phase: anything hit lies within r + range_max of the robot's centre, so only
+    # (robot, edge) and (robot, disc) pairs whose bounding circles come that close are cast.
+    t_any = np.full(ox.shape, np.inf)
+    t_front = t_any.copy()
+    if len(segments):
+        mx, my = (segments[:, 0] + segments[:, 2]) / 2, (segments[:, 1] + segments[:, 3]) / 2
+        ex, ey = segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1]
+        i, j = np.nonzero(_within(cx, cy, mx, my, r + reach + np.sqrt(ex * ex + ey * ey) / 2))
+        hits = _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :], reach)
+        t_any, t_front = np.split(_pair_min(i, np.hstack(hits), len(idx)), 2, axis=1)
+    discs = np.vstack([circles, np.column_stack([cx, cy, np.full(len(idx), r)])])
+    near = _within(cx, cy, discs[:, 0], discs[:, 1], r + reach + discs[:, 2])
+    if exclude_self:
+        near[np.arange(len(idx)), len(circles) + np.arange(len(idx))] = False
+    i, j = np.nonzero(near)
+    if len(i):
+        tc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :], reach),
+                       len(idx))
+        t_any, t_front = np.minimum(t_any, tc), np.minimum(t_front, tc)
+
+    d = _settle(t_any, t_front, reach).reshape(len(idx), s_count, k).min(axis=2)
+    d = np.clip(d, body.range_min, reach)
+    if rng is not None and body.noise > 0:
+        z = rng.standard_normal(d.shape)  # drawn for every reading, so the stream is stable
+        d = np.where(d < reach, np.clip(d * (1 + body.noise * z), body.range_min, reach), d)
+    out = np.full((n, s_count), reach)
+    out[idx] = d
+    return out
+
+
+def vision_reading(follower, leader, rng=None, dist_err: float = 0.10,
+                   bearing_err: float = 0.05) -> tuple[float, float]:
+    """(distance, bearing) of the leader as the follower's camera measures them.
+
+    bearing is the leader's direction in the follower's frame, in (-pi, pi]. Sect. 5.3 quotes
+    maximum errors of 10 % in distance and 5 % in direction; they are taken as bounded uniform
+    noise: distance * (1 + U(-dist_err, dist_err)) and bearing + U(-1, 1) * bearing_err * pi,
+    i.e. 5 % of a half turn, at most 9 deg. With rng None the reading is exact.
+    """
+    d, b = vision_readings(np.array([follower, leader], float), np.array([1, -1]), rng,
+                           dist_err, bearing_err)
+    return float(d[0]), float(b[0])
+
+
+def vision_readings(poses, leaders, rng=None, dist_err: float = 0.10, bearing_err: float = 0.05):
+    """(distances (N,), bearings (N,)) of each robot's leader, as `vision_reading`.
+
+    leaders[i] is the row in poses of robot i's leader, or -1 for none (reads NaN). With rng,
+    two uniforms are drawn per robot, whether it has a leader or not.
+    """
+    poses = np.asarray(poses, float).reshape(-1, 3)
+    leaders = np.asarray(leaders, int).reshape(len(poses))
+    has = leaders >= 0
+    lead = poses[np.where(has, leaders, 0)]
+    ddx, ddy = lead[:, 0] - poses[:, 0], lead[:, 1] - poses[:, 1]
+    dist = np.sqrt(ddx * ddx + ddy * ddy)
+    bearing = np.arctan2(ddy, ddx) - poses[:, 2]
+    if rng is not None:
+        u = rng.uniform(-1.0, 1.0, size=(2, len(poses)))
+        dist = dist * (1 + dist_err * u[0])
+        bearing = bearing + bearing_err * np.pi * u[1]
+    bearing = wrap_angle(bearing)
+    return np.where(has, dist, np.nan), np.where(has, bearing, np.nan)

@@ -17,6 +17,7 @@ import logging
 import queue
 import re
 import signal
+import socket
 import sys
 import threading
 import time
@@ -30,9 +31,14 @@ from swarm.topics import DEFAULT_ENDPOINT
 
 log = logging.getLogger(__name__)
 
-# zenoh's Rust side prints warnings (e.g. on every reconnect attempt) unless told otherwise;
-# RUST_LOG still wins for debugging.
-zenoh.init_log_from_env_or("error")
+# zenoh's Rust side logs to stdout (where a CLI prints its results), and at error level on
+# every refused handshake retry, which BusError already reports. RUST_LOG still wins.
+zenoh.init_log_from_env_or("error,zenoh_transport::unicast::establishment=off")
+
+# Looked up once: these run for every sample. (pyo3 enums are fresh objects per access, so
+# compare with ==, never `is`.)
+_PUT = zenoh.SampleKind.PUT
+_BLOCK, _DROP = zenoh.CongestionControl.BLOCK, zenoh.CongestionControl.DROP
 
 _PRIORITIES = ("real_time", "interactive_high", "interactive_low", "data_high", "data",
                "data_low", "background")
@@ -48,7 +54,10 @@ class QueryError(BusError):
 
 def _why(err: Exception) -> str:
     """zenoh's message without the Rust source location it appends."""
-    text = str(err).split(" at /", 1)[0].strip().rstrip(".!")
+    text = str(err)
+    if m := re.search(r'msg: "(.*?)"', text):  # a Json5Err(Message { msg: "..." }) wrapper
+        text = m.group(1)
+    text = text.split(" at /", 1)[0].strip().rstrip(".!")
     return re.sub(r"\s+", " ", text)
 
 
@@ -104,8 +113,33 @@ def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Itera
         try:
             config.insert_json5(path, json.dumps(value))
         except zenoh.ZError as e:
+            if path.endswith("/endpoints"):
+                raise BusError(f"bad endpoint in {' '.join(value)}: {_why(e)}") from None
             raise BusError(f"bad zenoh config {path}={value!r}: {_why(e)}") from None
     return config
+
+
+def _tcp_listening(endpoint: str) -> bool:
+    m = re.fullmatch(r"tcp/\[?(.+?)\]?:(\d+)", re.split(r"[?#]", endpoint)[0])
+    if not m:
+        return False
+    try:
+        socket.create_connection((m.group(1), int(m.group(2))), timeout=0.5).close()
+    except OSError:
+        return False
+    return True
+
+
+def _connect_error(endpoints: list[str], err: Exception, timeout: float) -> str:
+    where = ", ".join(endpoints) or "(no endpoint)"
+    if "Unable to connect" not in str(err):
+        return f"cannot connect to {where}: {_why(err)}"
+    # zenoh says the same for "nobody there" and "handshake refused"; a bare TCP connect
+    # tells them apart, and a refused handshake is most often a wrong user/password.
+    if any(_tcp_listening(ep) for ep in endpoints):
+        return (f"cannot open a session with {where}: something listens there but did not "
+                f"accept within {timeout:g} s (not a zenoh router, or wrong user/password?)")
+    return f"no router at {where} (none answered within {timeout:g} s)"
 
 
 class Msg(NamedTuple):
@@ -134,7 +168,9 @@ class Publisher(Handle):
     def put(self, payload: bytes, attachment: bytes | None = None) -> None:
         try:
             self._entity.put(payload, attachment=attachment)
-        except (zenoh.ZError, AttributeError) as e:
+        except AttributeError:  # _entity is None
+            raise BusError(f"publisher on {self.key} is undeclared (or its bus closed)") from None
+        except zenoh.ZError as e:
             raise BusError(f"cannot publish on {self.key}: {_why(e)}") from None
 
 
@@ -215,11 +251,7 @@ class Bus:
         try:
             self._session = zenoh.open(config)
         except zenoh.ZError as e:
-            where = ", ".join(self.endpoints) or "(no endpoint)"
-            if "Unable to connect" in str(e):
-                raise BusError(f"no router at {where} "
-                               f"(none answered within {connect_timeout:g} s)") from None
-            raise BusError(f"cannot connect to {where}: {_why(e)}") from None
+            raise BusError(_connect_error(self.endpoints, e, connect_timeout)) from None
         self._lock = threading.RLock()  # _keep may undeclare, which re-enters
         self._handles: set[Handle] = set()
         self._closed = False
@@ -292,8 +324,8 @@ class Bus:
                   priority: str | None = None) -> Publisher:
         """A declared publisher. `block=True` waits for room instead of dropping under load:
         use it for traffic that a lockstep tick waits for. `priority` is one of _PRIORITIES."""
-        opts: dict[str, Any] = {"express": express, "congestion_control": (
-            zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP)}
+        opts: dict[str, Any] = {"express": express,
+                                "congestion_control": _BLOCK if block else _DROP}
         if priority is not None:
             if priority not in _PRIORITIES:
                 raise BusError(f"priority must be one of {', '.join(_PRIORITIES)}")
@@ -306,9 +338,9 @@ class Bus:
             attachment: bytes | None = None) -> None:
         if self._closed:
             raise BusError("bus is closed")
-        cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
         try:
-            self._session.put(key, payload, congestion_control=cc, attachment=attachment)
+            self._session.put(key, payload, congestion_control=_BLOCK if block else _DROP,
+                              attachment=attachment)
         except zenoh.ZError as e:
             raise BusError(f"cannot publish on {key!r}: {_why(e)}") from None
 
@@ -319,7 +351,7 @@ class Bus:
         Exceptions are counted in `callback_errors` and logged, never propagated; later
         samples still arrive. DELETE samples are ignored (the swarm never deletes)."""
         def on_sample(sample: zenoh.Sample) -> None:
-            if sample.kind != zenoh.SampleKind.PUT:
+            if sample.kind != _PUT:
                 return
             key = str(sample.key_expr)
             att = sample.attachment
@@ -362,7 +394,7 @@ class Bus:
         def on_sample(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
             try:
-                on_change(key, sample.kind == zenoh.SampleKind.PUT)
+                on_change(key, sample.kind == _PUT)
             except Exception as e:
                 self._callback_failed(key, e)
 
@@ -390,11 +422,17 @@ class Bus:
                     result = handler(b"" if q.payload is None else q.payload.to_bytes())
                     if not isinstance(result, bytes | bytearray | memoryview):
                         raise TypeError(f"handler returned {type(result).__name__}, not bytes")
+                    ok, body = True, bytes(result)
                 except Exception as e:
                     self._callback_failed(key, e)
-                    q.reply_err(f"{type(e).__name__}: {e}")
-                    return
-                q.reply(reply_key, bytes(result))
+                    ok, body = False, f"{type(e).__name__}: {e}"
+                try:
+                    if ok:
+                        q.reply(reply_key, body)
+                    else:
+                        q.reply_err(body)
+                except zenoh.ZError as e:  # e.g. the session closed while the handler ran
+                    log.warning("cannot reply to a query on %s: %s", key, _why(e))
 
         qbl = self._declare("a queryable", key,
                             lambda: self._session.declare_queryable(key, on_query))
@@ -410,7 +448,10 @@ class Bus:
             if r.ok is not None:
                 out.append(r.ok.payload.to_bytes())
             else:
-                errors.append(r.err.payload.to_string())
+                errors.append(r.err.payload.to_bytes().decode(errors="replace"))
+        # A queryable that is there but too slow yields zenoh's own error reply "Timeout";
+        # ours always read "ExceptionType: message".
+        errors = [e for e in errors if e != "Timeout"]
         if errors:
             raise QueryError(f"query {key} failed: {'; '.join(errors)}")
         if not out:
@@ -443,10 +484,7 @@ def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
     endpoints = _endpoints(listen)
     if not endpoints:
         raise BusError("a router needs at least one endpoint to listen on")
-    try:
-        config = make_config("router", listen=endpoints, lease_ms=lease_ms, extra=extra)
-    except BusError as e:
-        raise BusError(f"cannot listen on {', '.join(endpoints)}: {e}") from None
+    config = make_config("router", listen=endpoints, lease_ms=lease_ms, extra=extra)
     try:
         session = zenoh.open(config)
     except zenoh.ZError as e:
@@ -467,10 +505,11 @@ def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
         session.close()
 
 
-def wait_for_router(endpoint: str, timeout: float) -> None:
+def wait_for_router(endpoint: str, timeout: float, user: str | None = None,
+                    password: str | None = None) -> None:
     """Return once a client can open a session on `endpoint`; BusError after `timeout` s."""
     try:
-        Bus(endpoint, connect_timeout=timeout).close()
+        Bus(endpoint, connect_timeout=timeout, user=user, password=password).close()
     except BusError:
         raise BusError(f"no router at {endpoint} after {timeout:g} s") from None
 

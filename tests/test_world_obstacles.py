@@ -11,6 +11,7 @@ from world.obstacles import (
     disc_clearance,
     geometry,
     inside_solids,
+    loop_bounds,
     pairwise_clearance,
     parse_obstacles,
 )
@@ -168,3 +169,12 @@ def test_rect_clearance_is_the_signed_box_distance(cx, cy, w, h, angle, px, py):
     outside = math.hypot(max(qx, 0), max(qy, 0))
     expect = outside if outside > 0 else max(qx, qy)
     assert disc_clearance([[px, py]], 0.0, segs, circles)[0] == pytest.approx(expect, abs=1e-9)
+
+
+def test_loop_bounds_one_circle_per_solid():
+    segs, _ = geometry([Obstacle("rect", center=(0.0, 0.0), size=(2.0, 2.0)),
+                        Obstacle("rect", center=(5.0, 1.0), size=(0.6, 0.8), angle=0.4)], 0.0)
+    centres, radii = loop_bounds(segs)
+    np.testing.assert_allclose(centres, [[0.0, 0.0], [5.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(radii, [math.sqrt(2), 0.5])
+    assert loop_bounds(np.zeros((0, 4)))[0].shape == (0, 2)

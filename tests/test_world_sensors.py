@@ -129,6 +129,19 @@ def test_robots_not_in_the_world_are_not_seen():
     assert np.all(ir == SIM.range_max)
 
 
+def test_sensors_buried_in_an_obstacle_read_zero():
+    big = geometry([Obstacle("rect", center=(0.0, 0.0), size=(4.0, 4.0))], 0.0)
+    assert np.all(ir_readings([[0.0, 0.0, 1.0]], SIM, *big) == 0.0)  # no edge within range
+    # half in, facing out of the face x = 2: the rear sensors are inside, the front ones see
+    # nothing ahead, the +-90 deg ones sit exactly on the face
+    ir = ir_readings([[2.0, 0.0, 0.0]], SIM, *big)[0]
+    assert ir[0] == ir[-1] == 0.0
+    assert np.all(ir[2:7] == SIM.range_max)
+    gus = body("gusmao")
+    assert np.all(ir_readings([[0.0, 0.0, 1.0]], gus, *big) == gus.range_min)
+    assert ray_cast([[0.0, 0.0]], [0.0], 0.5, *big)[0] == 0.0
+
+
 def test_readings_clip_at_range_min():
     gus = body("gusmao")  # reads 0.10 to 0.80
     segs, circles = wall_at(1.0)
@@ -185,6 +198,9 @@ def random_scene(rng, n):
     obstacles.append(Obstacle("circle", center=tuple(rng.uniform(-2, 2, 2)), radius=0.3))
     obstacles.append(Obstacle("polygon", points=((0, 0), (0.6, 0), (0.3, 0.2), (0.6, 0.5),
                                                  (0, 0.5)), velocity=(0.3, -0.2)))
+    if rng.uniform() < 0.5:  # big enough to bury a robot out of reach of every edge
+        obstacles.append(Obstacle("rect", center=tuple(rng.uniform(-1, 1, 2)), size=(2.5, 1.8),
+                                  angle=float(rng.uniform(-3, 3))))
     poses = np.column_stack([rng.uniform(-2.5, 2.5, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
     return poses, geometry(obstacles, float(rng.uniform(0, 3)))
 

@@ -162,6 +162,24 @@ def inside_solids(points: np.ndarray, segments: np.ndarray) -> np.ndarray:
     return (up.astype(np.int32) - down).sum(axis=1) != 0
 
 
+def loop_bounds(segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounding circles (centres (L, 2), radii (L,)) of the loops in `segments`.
+
+    A loop is a run of edges each starting where the previous one ends, as `geometry()` lays
+    them out; two solids that happen to meet end to start merge into one larger circle, which
+    is still a bound. Lets a caller test "inside a solid" only near the solids.
+    """
+    if not len(segments):
+        return np.zeros((0, 2)), np.zeros(0)
+    new = np.ones(len(segments), bool)
+    new[1:] = np.any(segments[1:, :2] != segments[:-1, 2:], axis=1)
+    starts = np.flatnonzero(new)
+    counts = np.diff(np.append(starts, len(segments)))
+    centres = np.add.reduceat(segments[:, :2], starts, axis=0) / counts[:, None]
+    off = segments[:, :2] - np.repeat(centres, counts, axis=0)
+    return centres, np.sqrt(np.maximum.reduceat((off * off).sum(axis=1), starts))
+
+
 def disc_clearance(points, radius: float, segments, circles) -> np.ndarray:
     """(N,) gap from each disc's surface to the nearest obstacle surface; < 0 when overlapping."""
     points = np.asarray(points, float).reshape(-1, 2)

@@ -1,9 +1,10 @@
 """Sensor models: IR ranges by ray casting, and the vision system's distance and bearing.
 
 Solids are the segment loops and circles of `obstacles.geometry()` plus the robots' discs. A
-ray that starts inside a solid reads 0: for a circle that is a test of the start point; for a
-loop of counter-clockwise segments it is the first edge being met from its inner side, which
-holds for concave and overlapping solids alike (a ray must enter a solid before leaving it).
+ray that starts inside a solid reads 0 (a sensor buried in an obstacle, say one that moved
+onto the robot, sees it at once). For a disc that is a test of the start point; for the loops
+of counter-clockwise segments it is their winding number about the start point, which holds
+for concave and overlapping solids alike and needs no edge within range.
 """
 
 from __future__ import annotations
@@ -12,28 +13,27 @@ import numpy as np
 
 from swarm.bodies import Body
 from world.kinematics import wrap_angle
+from world.obstacles import inside_solids, loop_bounds
 
 _EPS_S = 1e-9  # slack along an edge, so a ray through a shared corner cannot slip between
-_EPS_T = 1e-9  # m; an exit this much before the first entry means the ray began inside
 _EPS_IN = 1e-9  # relative; a start point this close to a circle counts as on it, not in it
 
 
-def _segment_hits(ox, oy, dx, dy, seg, max_range):
-    """(t_any, t_front) of rays against segments, broadcast: nearest hit, nearest outer-side hit.
+def _segment_hits(ox, oy, dx, dy, seg):
+    """Distance along each ray to each segment it meets, either side; inf where it misses.
 
-    ox..dy broadcast against the columns of seg (…, 4); both results have the broadcast shape.
+    ox..dy broadcast against the columns of seg (..., 4); the result has the broadcast shape.
     """
     ax, ay, bx, by = seg[..., 0], seg[..., 1], seg[..., 2], seg[..., 3]
     ex, ey = bx - ax, by - ay
-    denom = dx * ey - dy * ex  # < 0: the ray meets the edge from its right (outer) side
+    denom = dx * ey - dy * ex
     wx, wy = ax - ox, ay - oy
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         t = (wx * ey - wy * ex) / denom
         s = (wx * dy - wy * dx) / denom
+    # a ray along an edge meets it nowhere in particular: the edges at its ends answer
     ok = (denom * denom > 1e-24 * (ex * ex + ey * ey)) & (s >= -_EPS_S) & (s <= 1 + _EPS_S)
-    ok &= (t >= -1e-12) & (t <= max_range)
-    t = np.where(ok, np.maximum(t, 0.0), np.inf)
-    return t, np.where(denom < 0, t, np.inf)
+    return np.where(ok & (t >= -1e-12), np.maximum(t, 0.0), np.inf)
 
 
 def _circle_hits(ox, oy, dx, dy, circ, max_range):
@@ -49,20 +49,13 @@ def _circle_hits(ox, oy, dx, dy, circ, max_range):
     return np.where(ok, np.where(inside, 0.0, np.maximum(t, 0.0)), np.inf)
 
 
-def _settle(t_any, t_front, max_range):
-    """Distance per ray from the nearest hits: 0 if it began inside, max_range if nothing."""
-    d = np.where(t_any < t_front - _EPS_T, 0.0, t_front)
-    return np.minimum(d, max_range)
-
-
 def ray_cast(origins, angles, max_range: float, segments, circles,
              solid: bool = True) -> np.ndarray:
     """(R,) distance along each ray to the first thing it meets; max_range when none.
 
-    With `solid`, segments are taken as the closed counter-clockwise loops `geometry()` builds:
-    a ray meeting an edge from its inner (left) side first began inside that solid and reads
-    0. Without, every segment is a two-sided wall (loose segments, any winding). Circles are
-    solid discs either way.
+    With `solid`, segments are taken as the closed counter-clockwise loops `geometry()` builds,
+    and a ray that starts inside one reads 0. Without, every segment is a bare two-sided wall
+    (loose segments, any winding). Circles are solid discs either way.
     """
     origins = np.asarray(origins, float).reshape(-1, 2)
     angles = np.asarray(angles, float).reshape(-1)
@@ -70,16 +63,14 @@ def ray_cast(origins, angles, max_range: float, segments, circles,
     circles = np.asarray(circles, float).reshape(-1, 3)
     ox, oy = origins[:, 0:1], origins[:, 1:2]
     dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
-    t_any = np.full(len(origins), np.inf)
-    t_front = t_any.copy()
+    d = np.full(len(origins), np.inf)
     if len(segments):
-        ta, tf = _segment_hits(ox, oy, dx, dy, segments, max_range)
-        t_any = ta.min(axis=1)
-        t_front = tf.min(axis=1) if solid else t_any
+        d = _segment_hits(ox, oy, dx, dy, segments).min(axis=1)
+        if solid:
+            d[inside_solids(origins, segments)] = 0.0
     if len(circles):
-        tc = _circle_hits(ox, oy, dx, dy, circles, max_range).min(axis=1)
-        t_any, t_front = np.minimum(t_any, tc), np.minimum(t_front, tc)
-    return _settle(t_any, t_front, max_range)
+        d = np.minimum(d, _circle_hits(ox, oy, dx, dy, circles, max_range).min(axis=1))
+    return np.minimum(d, max_range)
 
 
 def ray_offsets(width: float, k: int) -> np.ndarray:
@@ -104,6 +95,22 @@ def _within(x, y, qx, qy, dist):
     return ddx * ddx + ddy * ddy <= dist * dist
 
 
+def _buried(cx, cy, mx, my, r, segments):
+    """(n, S) True where a sensor's mount point (mx, my) lies inside a solid of segments.
+
+    Only robots whose disc reaches a solid's bounding circle are tested, against all edges:
+    a sensor deep inside a large obstacle has no edge within range to tell it so.
+    """
+    out = np.zeros(mx.shape, bool)
+    centres, radii = loop_bounds(segments)
+    if len(centres):
+        near = np.flatnonzero(_within(cx, cy, centres[:, 0], centres[:, 1], radii + r).any(axis=1))
+        if len(near):
+            pts = np.column_stack([mx[near].ravel(), my[near].ravel()])
+            out[near] = inside_solids(pts, segments).reshape(len(near), -1)
+    return out
+
+
 def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor: int = 3,
                 exclude_self: bool = True, active=None) -> np.ndarray:
     """(N, S) IR ranges of every robot, in metres from its rim, in [range_min, range_max].
@@ -120,6 +127,8 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
     n, r, reach = len(poses), body.radius, body.range_max
     theta = np.asarray(body.sensor_angles, float)
     s_count, k = len(theta), int(rays_per_sensor)
+    if k < 1:
+        raise ValueError("rays_per_sensor: must be >= 1")
     here = np.ones(n, bool) if active is None else np.asarray(active, bool).reshape(n)
     idx = np.flatnonzero(here)
     cx, cy, phi = poses[idx, 0], poses[idx, 1], poses[idx, 2]
@@ -135,25 +144,25 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
 
     # Broad phase: anything hit lies within r + range_max of the robot's centre, so only
     # (robot, edge) and (robot, disc) pairs whose bounding circles come that close are cast.
-    t_any = np.full(ox.shape, np.inf)
-    t_front = t_any.copy()
+    t_seg = np.full(ox.shape, np.inf)
     if len(segments):
         mx, my = (segments[:, 0] + segments[:, 2]) / 2, (segments[:, 1] + segments[:, 3]) / 2
         ex, ey = segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1]
         i, j = np.nonzero(_within(cx, cy, mx, my, r + reach + np.sqrt(ex * ex + ey * ey) / 2))
-        hits = _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :], reach)
-        t_any, t_front = np.split(_pair_min(i, np.hstack(hits), len(idx)), 2, axis=1)
+        t_seg = _pair_min(i, _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :]),
+                          len(idx))
     discs = np.vstack([circles, np.column_stack([cx, cy, np.full(len(idx), r)])])
     near = _within(cx, cy, discs[:, 0], discs[:, 1], r + reach + discs[:, 2])
     if exclude_self:
         near[np.arange(len(idx)), len(circles) + np.arange(len(idx))] = False
     i, j = np.nonzero(near)
     if len(i):
-        tc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :], reach),
-                       len(idx))
-        t_any, t_front = np.minimum(t_any, tc), np.minimum(t_front, tc)
+        t_disc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :],
+                                           reach), len(idx))
+        t_seg = np.minimum(t_seg, t_disc)
 
-    d = _settle(t_any, t_front, reach).reshape(len(idx), s_count, k).min(axis=2)
+    d = np.minimum(t_seg, reach).reshape(len(idx), s_count, k).min(axis=2)
+    d[_buried(cx, cy, ox[:, ::k], oy[:, ::k], r, segments)] = 0.0
     d = np.clip(d, body.range_min, reach)
     if rng is not None and body.noise > 0:
         z = rng.standard_normal(d.shape)  # drawn for every reading, so the stream is stable

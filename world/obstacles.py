@@ -4,16 +4,16 @@ An `Obstacle` is the validated form of one entry of `messages.WorldInfo.obstacle
 scenario's `[[obstacle]]`). For ray casting and contacts the arena is flattened once per tick
 by `geometry()` into plain arrays: edges of rects and polygons as segments, and circles.
 
-Every rect and polygon becomes a closed loop of segments wound counter-clockwise. The sensors
-and the inside tests below rely on that winding: the outward side of an edge is its right side,
-and a winding number tells whether a point lies inside any solid, even where solids overlap.
+Every rect and polygon becomes a closed loop of segments wound counter-clockwise, one loop
+after another. The inside tests rely on that: a non-zero winding number tells that a point is
+inside some solid, even where solids overlap; loose segments would count as solids.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from numbers import Real
+from numbers import Integral, Real
 from typing import Any
 
 import numpy as np
@@ -42,6 +42,10 @@ class Obstacle:
     velocity: Pair = (0.0, 0.0)  # m/s, constant
 
     def __post_init__(self) -> None:
+        # plain float tuples, so that equal obstacles compare and hash equal however built
+        for name in ("center", "size", "velocity"):
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        object.__setattr__(self, "points", tuple(tuple(float(v) for v in p) for p in self.points))
         _check(self.kind, self.radius, self.size, self.points, "obstacle")
         if self.kind == "polygon":
             object.__setattr__(self, "center", _centroid(np.asarray(self.points, float)))
@@ -49,7 +53,7 @@ class Obstacle:
     @classmethod
     def from_dict(cls, d: Any, where: int | str | None = None) -> Obstacle:
         """Parse and validate one obstacle map; `where` (an index or a name) labels errors."""
-        label = f"obstacle[{where}]" if isinstance(where, int) else (where or "obstacle")
+        label = f"obstacle[{where}]" if isinstance(where, Integral) else (where or "obstacle")
         if not isinstance(d, dict):
             raise ValueError(f"{label}: expected a table of fields")
         kind = d.get("kind")
@@ -171,13 +175,16 @@ def loop_bounds(segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     if not len(segments):
         return np.zeros((0, 2)), np.zeros(0)
-    new = np.ones(len(segments), bool)
-    new[1:] = np.any(segments[1:, :2] != segments[:-1, 2:], axis=1)
-    starts = np.flatnonzero(new)
-    counts = np.diff(np.append(starts, len(segments)))
-    centres = np.add.reduceat(segments[:, :2], starts, axis=0) / counts[:, None]
-    off = segments[:, :2] - np.repeat(centres, counts, axis=0)
-    return centres, np.sqrt(np.maximum.reduceat((off * off).sum(axis=1), starts))
+    x, y = segments[:, 0], segments[:, 1]
+    new = np.empty(len(segments), bool)
+    new[0] = True
+    new[1:] = (x[1:] != segments[:-1, 2]) | (y[1:] != segments[:-1, 3])
+    loop = np.cumsum(new) - 1
+    counts = np.bincount(loop)
+    cx, cy = np.bincount(loop, x) / counts, np.bincount(loop, y) / counts
+    ox, oy = x - cx[loop], y - cy[loop]
+    radii = np.sqrt(np.maximum.reduceat(ox * ox + oy * oy, np.flatnonzero(new)))
+    return np.column_stack([cx, cy]), radii
 
 
 def disc_clearance(points, radius: float, segments, circles) -> np.ndarray:

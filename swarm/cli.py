@@ -23,6 +23,15 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clock", choices=("realtime", "lockstep"), help="world clock")
     p.add_argument("--seed", type=int, help="seed of every random generator")
     p.add_argument("--sensing", choices=("radio", "vision"), help="how followers locate leaders")
+    p.add_argument("--duration", type=float, help="simulated seconds to run (default: forever)")
+    p.add_argument("--dt", type=float, help="cycle time in seconds (default 0.02)")
+    p.add_argument("--robot", help="platform: paper-sim, khepera, gusmao")
+
+
+def _scenario_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", metavar="FILE", help="scenario TOML file")
+    p.add_argument("--n", type=int, help="number of robots (default 6, or the scenario's)")
+    p.add_argument("--formation", help="preset or generator name (default hexagon)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -36,13 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Start an embedded Zenoh router, the world, N robot "
                                     "processes and the supervisor; show progress; stop all "
                                     "cleanly on Ctrl-C, SIGTERM or the end of --duration.")
-    up.add_argument("--n", type=int, help="number of robots (default 6, or the scenario's)")
-    up.add_argument("--formation", help="preset or generator name (default hexagon)")
-    up.add_argument("--scenario", metavar="FILE", help="scenario TOML file")
-    up.add_argument("--duration", type=float, help="simulated seconds to run (default: forever)")
+    _scenario_args(up)
     up.add_argument("--record", metavar="FILE.mcap", help="record every sample to MCAP")
-    up.add_argument("--dt", type=float, help="cycle time in seconds (default 0.02)")
-    up.add_argument("--robot", help="platform: paper-sim, khepera, gusmao")
     up.add_argument("--on-failure", choices=("keep", "reassign", "reshape"),
                     help="re-planning when a robot fails (default reassign)")
     up.add_argument("--listen", metavar="ENDPOINT", default=DEFAULT_ENDPOINT,
@@ -54,25 +58,18 @@ def build_parser() -> argparse.ArgumentParser:
     _run_args(up)
 
     w = sub.add_parser("world", help="run the world process alone (for several hosts)")
-    w.add_argument("--scenario", metavar="FILE")
-    w.add_argument("--n", type=int)
-    w.add_argument("--formation")
-    w.add_argument("--duration", type=float)
+    _scenario_args(w)
     _run_args(w)
     _connect(w)
 
     r = sub.add_parser("robot", help="run one robot process alone (for several hosts)")
     r.add_argument("--id", type=int, required=True, help="robot id (1..N)")
-    r.add_argument("--scenario", metavar="FILE")
-    r.add_argument("--n", type=int)
-    r.add_argument("--formation")
+    _scenario_args(r)
     _run_args(r)
     _connect(r)
 
     s = sub.add_parser("supervisor", help="run the supervisor process alone")
-    s.add_argument("--scenario", metavar="FILE")
-    s.add_argument("--n", type=int)
-    s.add_argument("--formation")
+    _scenario_args(s)
     s.add_argument("--record", metavar="FILE.mcap")
     s.add_argument("--on-failure", choices=("keep", "reassign", "reshape"))
     _run_args(s)

@@ -204,12 +204,14 @@ class Sensors(Message):
     ir: tuple[float, ...]  # metres; the platform's range where nothing is seen
     odom: tuple[float, float]  # (distance travelled, heading change) since the last tick
     vision: tuple[float, float] | None = None  # (distance, bearing in the robot frame) of its leader
+    fver: int | None = None  # lockstep: the version of S in force at this tick
+    halt: bool = False  # the robot's motors have failed (`swarm stop`): it cannot move
 
     SPEC: ClassVar = {
         "tick": _int, "t": _float, "dt": _float, "ir": _floats, "odom": _pair,
-        "vision": _optional(_pair),
+        "vision": _optional(_pair), "fver": _optional(_int), "halt": _bool,
     }
-    OPTIONAL: ClassVar = frozenset({"vision"})
+    OPTIONAL: ClassVar = frozenset({"vision", "fver", "halt"})
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,73 @@
+"""Commands that act on a running swarm through the supervisor's control queryable:
+`swarm kill|stop ID`, `swarm status [--json]`, `swarm formation set NAME|FILE [--team T]`.
+They work from any host on the same router."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from swarm import messages as m
+from swarm.bus import Bus, BusError
+from swarm.errors import InputError
+from swarm.formation_cli import load_spec
+from swarm.topics import Topics
+
+
+def request(args, req: dict, timeout: float = 5.0) -> dict:
+    """One control request; InputError (exit 2) if the supervisor refuses it."""
+    try:
+        with Bus(args.connect, connect_timeout=3.0) as bus:
+            replies = bus.query(Topics(args.prefix).query_control, m.pack(req), timeout=timeout)
+    except BusError as e:
+        raise SystemExit(_fail(f"{e} (is a swarm running? see swarm up)")) from None
+    if not replies:
+        raise SystemExit(_fail("no supervisor answered"))
+    reply = m.unpack(replies[0])
+    if not isinstance(reply, dict):
+        raise SystemExit(_fail("the supervisor's reply is not a map"))
+    if reply.get("ok") is False:
+        raise InputError(reply.get("error", "refused"))
+    return reply
+
+
+def _fail(msg: str) -> int:
+    print(f"swarm: {msg}", file=sys.stderr)
+    return 1
+
+
+def formation_set(args) -> int:
+    spec = args.spec
+    if spec.endswith(".toml"):
+        f = load_spec(spec)  # validated here, before anything is published
+        spec = [[r.leader, r.dpsi, r.l] for r in f.rows.values()]
+        if list(f.rows) != list(range(1, len(f.rows) + 1)):
+            raise InputError(f"{args.spec}: give robots in the file only as 1..n for now")
+    reply = request(args, {"op": "formation", "spec": spec, "team": args.team})
+    print(reply.get("did", "done"))
+    return 0
+
+
+def main(args) -> int:
+    if args.command == "status":
+        st = request(args, {"op": "status"})
+        if args.json:
+            print(json.dumps(st))
+            return 0
+        print(f"S version {st['version']}, t = {st['t']:.1f} s, formation error "
+              + ", ".join("-" if e is None or math.isnan(e) else f"{e:.3f} m"
+                          for e in st["formation_error"]))
+        print(f"{'robot':>5} {'team':>4} {'alive':>5} {'leader':>6} {'dpsi(deg)':>9} {'l(m)':>6} "
+              f"{'dist err(m)':>11} {'bearing err(deg)':>16}")
+        for rid, r in st["robots"].items():
+            row = r["row"] or [None, math.nan, math.nan]
+            de = "-" if r["distance_error"] is None else f"{r['distance_error']:+.3f}"
+            be = "-" if r["bearing_error"] is None else f"{math.degrees(r['bearing_error']):+.1f}"
+            print(f"{rid:>5} {r['team']:>4} {'yes' if r['alive'] else 'no':>5} "
+                  f"{'-' if row[0] is None else row[0]:>6} {math.degrees(row[1]):>9.1f} "
+                  f"{row[2]:>6.2f} {de:>11} {be:>16}")
+        return 0
+    reply = request(args, {"op": args.command, "id": args.id})
+    print(reply.get("did", "done"))
+    return 0

@@ -1,0 +1,279 @@
+"""`swarm up`: an embedded router, the supervisor, the world and N robot processes.
+
+Every process is a separate OS process talking only over Zenoh; the launcher watches them,
+shows a progress line and stops all of them cleanly on Ctrl-C, SIGTERM, the end of the run
+or the death of a vital process (router, world, supervisor). A robot dying is part of the
+experiment, not a reason to stop.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from swarm import formation as fm
+from swarm import messages as m
+from swarm import scenario as sc
+from swarm.bus import Bus, BusError
+from swarm.errors import InputError
+from swarm.topics import Topics
+
+PY = sys.executable
+
+
+def scenario_from_args(args) -> sc.Scenario:
+    """The scenario every process of a run builds the same way from the same arguments."""
+    if getattr(args, "scenario", None):
+        if getattr(args, "n", None) or getattr(args, "formation", None):
+            raise InputError("--scenario: give either a scenario file or --n/--formation")
+        s = sc.load(args.scenario)
+    else:
+        n = getattr(args, "n", None) or 6
+        if n < 1 or n > 500:
+            raise InputError(f"--n: between 1 and 500 robots, got {n}")
+        s = sc.default(n, getattr(args, "formation", None) or "hexagon",
+                       getattr(args, "duration", None))
+    changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot")
+               if getattr(args, k, None) is not None}
+    if getattr(args, "duration", None) is not None:
+        changes["duration"] = args.duration
+    if "robot" in changes and changes["robot"] not in ("paper-sim", "khepera", "gusmao"):
+        raise InputError(f"--robot: unknown platform {changes['robot']!r}")
+    if "dt" in changes and not changes["dt"] > 0:
+        raise InputError("--dt: must be > 0")
+    return dataclasses.replace(s, **changes) if changes else s
+
+
+def _die_with_parent() -> None:
+    """Child side: get SIGTERM if the launcher dies, so no process is ever left behind."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+
+
+def _port_free(endpoint: str) -> bool:
+    proto, _, addr = endpoint.partition("/")
+    if proto != "tcp":
+        return True
+    host, _, port = addr.rpartition(":")
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host.strip("[]"), int(port)))
+        except OSError:
+            return False
+    return True
+
+
+class Launcher:
+    def __init__(self, args, scenario: sc.Scenario):
+        self.args, self.sc = args, scenario
+        self.topics = Topics(args.prefix)
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.stop_reason: str | None = None
+        self.stopping = threading.Event()
+        self.truth: m.Truth | None = None
+        self.formation: m.FormationMsg | None = None
+        self.stats: dict | None = None
+        self.first_tick_wall: float | None = None
+        self.lost: list[int] = []
+
+    def common(self) -> list[str]:
+        a = self.args
+        out = ["--connect", self.endpoint, "--prefix", a.prefix]
+        if a.scenario:
+            out += ["--scenario", str(Path(a.scenario).resolve())]
+        else:
+            out += ["--n", str(a.n or 6), "--formation", a.formation or "hexagon"]
+        for flag in ("clock", "seed", "sensing", "duration", "dt", "robot"):
+            if getattr(a, flag) is not None:
+                out += [f"--{flag}", str(getattr(a, flag))]
+        return out
+
+    def spawn(self, name: str, argv: list[str], stdout=subprocess.DEVNULL) -> subprocess.Popen:
+        p = subprocess.Popen([PY, "-m", *argv], stdout=stdout, stdin=subprocess.DEVNULL,
+                             start_new_session=True, preexec_fn=_die_with_parent)
+        self.procs[name] = p
+        return p
+
+    def start(self) -> None:
+        a = self.args
+        if a.connect:
+            self.endpoint = a.connect
+        else:
+            self.endpoint = a.listen
+            if not _port_free(a.listen):
+                raise InputError(f"--listen: {a.listen} is in use (another swarm running? "
+                                 f"use --listen tcp/127.0.0.1:PORT or --connect)")
+            router = self.spawn("router", ["swarm.bus", "--listen", a.listen], subprocess.PIPE)
+            line = _readline(router, 15.0)
+            if "listening" not in line:
+                raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
+        common = self.common()
+        sup = ["swarm.cli", "supervisor", *common]
+        if a.record:
+            sup += ["--record", a.record]
+        if a.on_failure:
+            sup += ["--on-failure", a.on_failure]
+        self.spawn("supervisor", sup)
+        for rid in self.sc.robots:
+            self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common])
+        self.spawn("world", ["swarm.cli", "world", *common], None)
+
+    # --- watching ----------------------------------------------------------------------------
+    def on_truth(self, key, payload, attachment):
+        try:
+            self.truth = m.Truth.from_wire(payload)
+        except m.DecodeError:
+            return
+        if self.first_tick_wall is None:
+            self.first_tick_wall = time.monotonic()
+
+    def on_formation(self, key, payload, attachment):
+        try:
+            f = m.FormationMsg.from_wire(payload)
+        except m.DecodeError:
+            return
+        if self.formation is None or f.version > self.formation.version:
+            self.formation = f
+
+    def on_event(self, key, payload, attachment):
+        try:
+            e = m.Event.from_wire(payload)
+        except m.DecodeError:
+            return
+        if e.kind == "world_stats":
+            self.stats = e.info
+        elif e.kind == "robot_lost" and e.robot is not None:
+            self.lost.append(e.robot)
+
+    def error_now(self) -> float:
+        if self.truth is None or self.formation is None:
+            return math.nan
+        errs = []
+        for team in self.formation.teams:
+            try:
+                f = fm.Formation({i: fm.Row(*r) for i, r in team["rows"].items()})
+            except fm.FormationError:
+                continue
+            e = fm.formation_error(f, self.truth.robots)
+            if not math.isnan(e):
+                errs.append(e)
+        return sum(errs) / len(errs) if errs else math.nan
+
+    def progress(self, t0: float, tty: bool) -> str:
+        tr = self.truth
+        if tr is None:
+            return "waiting for the first tick..."
+        wall = time.monotonic() - (self.first_tick_wall or t0)
+        rate = tr.tick / wall if wall > 0 else 0.0
+        rtf = tr.t / wall if wall > 0 else 0.0
+        alive = len(self.sc.robots) - len(set(self.lost))
+        dur = f"/{self.sc.duration:.0f}" if self.sc.duration else ""
+        return (f"t {tr.t:7.1f}{dur} s | tick {tr.tick:6d} | {rate:6.0f} ticks/s "
+                f"(x{rtf:4.1f} real time) | formation error {self.error_now():6.3f} m | "
+                f"robots {alive}/{len(self.sc.robots)}")
+
+    def watch(self) -> int:
+        quiet = self.args.quiet
+        tty = sys.stderr.isatty()
+        t0 = time.monotonic()
+        last = 0.0
+        with Bus(self.endpoint) as bus:
+            bus.subscribe(self.topics.truth, self.on_truth)
+            bus.subscribe(self.topics.formation, self.on_formation)
+            bus.subscribe(self.topics.event, self.on_event)
+            while not self.stopping.wait(0.2):
+                world = self.procs["world"]
+                if world.poll() is not None:
+                    self.stop_reason = "done" if world.returncode == 0 else "world died"
+                    break
+                for vital in ("router", "supervisor"):
+                    p = self.procs.get(vital)
+                    if p is not None and p.poll() is not None:
+                        self.stop_reason = f"{vital} died (exit {p.returncode})"
+                        break
+                if self.stop_reason:
+                    break
+                now = time.monotonic()
+                if not quiet and (tty and now - last >= 0.5 or not tty and now - last >= 5.0):
+                    line = self.progress(t0, tty)
+                    print(("\r" + line) if tty else line, end="" if tty else "\n",
+                          file=sys.stderr, flush=True)
+                    last = now
+            time.sleep(0.3)  # let the world's last events arrive
+            if not quiet:
+                print(("\r" if tty else "") + self.progress(t0, tty), file=sys.stderr, flush=True)
+        return 0 if self.stop_reason in (None, "done", "signal") else 1
+
+    def shutdown(self) -> None:
+        """World first (no more ticks), then robots, then the supervisor (it closes the
+        recording), the router last; SIGKILL whatever does not go within its grace time."""
+        order = ["world"] + [n for n in self.procs if n.startswith("robot")] + ["supervisor", "router"]
+        for group in (order[:1], order[1:-2], order[-2:-1], order[-1:]):
+            live = [self.procs[n] for n in group if n in self.procs and self.procs[n].poll() is None]
+            for p in live:
+                p.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + 5.0
+            for p in live:
+                try:
+                    p.wait(max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait(5)
+
+
+def _readline(p: subprocess.Popen, timeout: float) -> str:
+    out: list[str] = []
+    t = threading.Thread(target=lambda: out.append(p.stdout.readline().decode(errors="replace")),
+                         daemon=True)
+    t.start()
+    t.join(timeout)
+    return out[0] if out else ""
+
+
+def main(args) -> int:
+    s = scenario_from_args(args)
+    if args.record:
+        parent = Path(args.record).resolve().parent
+        if not parent.is_dir() or not os.access(parent, os.W_OK):
+            raise InputError(f"--record: cannot write in {parent}")
+    launcher = Launcher(args, s)
+
+    def on_signal(signum, frame):
+        launcher.stop_reason = "signal"
+        launcher.stopping.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    t0 = time.monotonic()
+    try:
+        launcher.start()
+        code = launcher.watch()
+    except BusError as e:
+        print(f"swarm up: {e}", file=sys.stderr)
+        code = 1
+    finally:
+        launcher.shutdown()
+    wall = time.monotonic() - t0
+    st = launcher.stats
+    if st:
+        print(f"swarm up: {st.get('ticks')} ticks, {st.get('sim_s')} s simulated in "
+              f"{st.get('wall_s')} s: {st.get('tick_rate')} ticks/s; sensor->command latency "
+              f"p50 {st.get('latency_p50_ms')} ms, p99 {st.get('latency_p99_ms')} ms; "
+              f"late ticks {st.get('late_ticks')}", file=sys.stderr)
+    if launcher.stop_reason not in (None, "done", "signal"):
+        print(f"swarm up: stopped: {launcher.stop_reason}", file=sys.stderr)
+    if args.record:
+        print(f"swarm up: recording in {args.record} (wall time {wall:.1f} s)", file=sys.stderr)
+    return code

@@ -1,0 +1,292 @@
+"""The supervisor process: owns S, watches robots, re-plans, records everything.
+
+It validates and publishes S (versioned), answers queries for the S in force and control
+queries from the CLI (`formation set`, `kill`, `stop`, `status`), notices robots dying
+(liveliness token gone), freezing (lease run out) and coming back (also by a periodic
+re-check, since a liveliness subscriber can miss a return after a partition heals),
+re-plans on failure as `--on-failure` says, and records every sample on `swarm/**` to MCAP.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+
+from swarm import formation as fm
+from swarm import messages as m
+from swarm import replan
+from swarm.bus import Bus, BusError
+from swarm.decoding import Decoder
+from swarm.formation_cli import load_spec
+from swarm.recorder import Recorder
+from swarm.scenario import Scenario
+from swarm.topics import Topics
+
+log = logging.getLogger("swarm.supervisor")
+RECHECK = 1.0  # s between two presence re-checks
+
+
+class Supervisor:
+    def __init__(self, scenario: Scenario, bus: Bus, topics: Topics, on_failure: str,
+                 recorder: Recorder | None = None):
+        self.sc, self.bus, self.t = scenario, bus, topics
+        self.on_failure = on_failure
+        self.rec = recorder
+        self.lock = threading.RLock()
+        self.decoder = Decoder("supervisor")
+        self.teams = [t.formation for t in scenario.teams]
+        self.design = [t.formation for t in scenario.teams]  # the shapes asked for, for re-plans
+        self.targets = [t.target for t in scenario.teams]
+        self.version = 0
+        self.alive: set[int] = set()
+        self.ever_alive: set[int] = set()
+        self.lost_at: dict[int, float] = {}
+        self.poses: dict[int, tuple] = {}
+        self.sim_t = 0.0
+        self.next_event = 0
+        self.stopping = threading.Event()
+        self.msg: m.FormationMsg | None = None
+
+    # --- S -----------------------------------------------------------------------------------
+    def publish(self, why: str) -> m.FormationMsg:
+        with self.lock:
+            self.version += 1
+            teams = tuple({"lead": f.lead, "target": self.targets[k], "rows": f.to_wire_rows(),
+                           "name": f.name} for k, f in enumerate(self.teams) if f is not None)
+            self.msg = m.FormationMsg(self.version, teams)
+            self.bus.put(self.t.formation, self.msg.to_wire(), block=True)
+            self.event("formation", None, version=self.version, why=why,
+                       leads=",".join(str(f.lead) for f in self.teams if f is not None))
+            return self.msg
+
+    def event(self, kind: str, robot: int | None = None, **info) -> None:
+        self.bus.put(self.t.event, m.Event(self.sim_t, kind, robot, info).to_wire(), block=True)
+
+    def team_index(self, rid: int) -> int | None:
+        for k, f in enumerate(self.design):
+            if rid in f.rows:
+                return k
+        return None
+
+    def replan(self, why: str) -> bool:
+        """Re-plan every team for the robots alive now; publish if anything changed."""
+        if self.on_failure == "keep":
+            return False
+        changed = False
+        with self.lock:
+            for k, design in enumerate(self.design):
+                cur = self.teams[k] or design
+                members = set(design.rows)
+                active = self.alive & members
+                if active == set(cur.rows) & active and set(cur.rows) <= active:
+                    continue  # nobody of this team came or went
+                if self.on_failure == "reassign":
+                    new = replan.reassign(cur, design.slots(), active)
+                else:
+                    new = replan.reshape(cur, active, self.poses)
+                self.teams[k] = new
+                changed = True
+            if changed:
+                self.publish(why)
+        return changed
+
+    # --- robots coming and going -------------------------------------------------------------
+    def on_liveliness(self, key: str, alive: bool) -> None:
+        rid = self.t.robot_id_of(key)
+        if rid is None:
+            return
+        self.robot_seen(rid, alive, "liveliness")
+
+    def robot_seen(self, rid: int, alive: bool, how: str) -> None:
+        with self.lock:
+            if alive == (rid in self.alive):
+                return
+            if alive:
+                self.alive.add(rid)
+                back = rid in self.ever_alive
+                self.ever_alive.add(rid)
+                self.event("robot_up", rid, how=how, back=back)
+                if back and self.team_index(rid) is not None:
+                    self.replan(f"robot {rid} is back")
+            else:
+                self.alive.discard(rid)
+                self.lost_at[rid] = time.monotonic()
+                self.event("robot_lost", rid, how=how)
+                if self.team_index(rid) is not None:
+                    self.replan(f"robot {rid} lost")
+
+    def recheck(self) -> None:
+        """Presence by query: catches a return that the liveliness subscriber missed."""
+        try:
+            keys = self.bus.alive_now(self.t.alive_role("robot"), timeout=0.5)
+        except BusError:
+            return
+        now = {self.t.robot_id_of(k) for k in keys} - {None}
+        for rid in now - self.alive:
+            self.robot_seen(rid, True, "recheck")
+        for rid in self.alive - now:
+            self.robot_seen(rid, False, "recheck")
+
+    # --- truth, events, recording ------------------------------------------------------------
+    def on_sample(self, key: str, payload: bytes, attachment) -> None:
+        if self.rec is not None:
+            self.rec.write(key, payload)
+        if key == self.t.truth:
+            msg = self.decoder.decode(m.Truth, key, payload)
+            if msg is not None:
+                with self.lock:
+                    self.poses, self.sim_t = msg.robots, msg.t
+                if self.sc.clock == "realtime":
+                    self.run_due_events()
+
+    def run_due_events(self) -> None:
+        evs = self.sc.events
+        while self.next_event < len(evs) and evs[self.next_event].t <= self.sim_t + 1e-9:
+            i = self.next_event
+            self.next_event += 1
+            self.apply_event(i)
+
+    def apply_event(self, i: int) -> dict:
+        ev = self.sc.events[i]
+        if ev.action == "kill":
+            return self.kill(ev.kill, source="scenario")
+        if ev.action in ("stop", "resume"):
+            return self.order(getattr(ev, ev.action), ev.action, source="scenario")
+        if ev.action == "target":
+            with self.lock:
+                self.targets[ev.team - 1] = ev.target
+                msg = self.publish(f"scenario event {i}: target")
+            return {"ok": True, "version": msg.version, "formation": msg.to_dict()}
+        return self.set_formation(ev.formation, ev.team, f"scenario event {i}")
+
+    # --- commands ----------------------------------------------------------------------------
+    def set_formation(self, spec, team: int, why: str) -> dict:
+        k = team - 1
+        if not 0 <= k < len(self.design):
+            raise fm.FormationError(f"--team: there are {len(self.design)} teams, got {team}")
+        robots = None
+        if isinstance(spec, str) and not spec.endswith(".toml"):
+            base = spec.partition("-")[0]
+            if spec in fm.PRESETS:
+                robots = None if fm.preset(spec).robots == sorted(self.design[k].rows) else None
+            elif base in fm.GENERATORS:
+                robots = sorted(self.alive & set(self.design[k].rows)) or sorted(self.design[k].rows)
+        f = load_spec(spec, robots=robots) if isinstance(spec, str) else fm.from_rows(spec)
+        if isinstance(spec, str) and spec in fm.PRESETS and not set(f.rows) <= set(self.design[k].rows):
+            f = f.renumbered(sorted(self.design[k].rows)[:len(f.rows)])
+        others = {r for j, d in enumerate(self.design) if j != k for r in d.rows}
+        if set(f.rows) & others:
+            raise fm.FormationError(f"rows: robot {min(set(f.rows) & others)} is in another team")
+        with self.lock:
+            self.teams[k] = f
+            self.design[k] = f
+            msg = self.publish(why)
+        return {"ok": True, "version": msg.version, "formation": msg.to_dict(),
+                "did": f"team {team} now in {f.name} (S version {msg.version})"}
+
+    def kill(self, rid: int, source: str = "cli") -> dict:
+        if self.team_index(rid) is None:
+            raise fm.FormationError(f"ID: robot {rid} is not in the swarm")
+        self.bus.put(self.t.control(rid), m.Control("exit").to_wire(), block=True)
+        self.event("kill", rid, source=source)
+        # the process ends at once; do not wait for its token to vanish to re-plan
+        self.robot_seen(rid, False, source)
+        msg = self.msg
+        return {"ok": True, "version": msg.version if msg else 0,
+                "formation": msg.to_dict() if msg else None, "did": f"killed robot {rid}"}
+
+    def order(self, rid: int, order: str, source: str = "cli") -> dict:
+        if self.team_index(rid) is None:
+            raise fm.FormationError(f"ID: robot {rid} is not in the swarm")
+        self.bus.put(self.t.control(rid), m.Control(order).to_wire(), block=True)
+        self.event(order, rid, source=source)
+        return {"ok": True, "did": f"robot {rid}: {order}"}
+
+    def status(self) -> dict:
+        with self.lock:
+            robots = {}
+            for k, design in enumerate(self.design):
+                cur = self.teams[k]
+                for rid in design.rows:
+                    row = cur.rows.get(rid) if cur else None
+                    d_err = b_err = None
+                    if row and row.leader and rid in self.poses and row.leader in self.poses:
+                        x, y, phi, _ = self.poses[rid]
+                        lx, ly = self.poses[row.leader][:2]
+                        d_err = math.hypot(lx - x, ly - y) - row.l
+                        psi = math.atan2(ly - y, lx - x)
+                        b_err = math.remainder((phi - psi) - row.dpsi, 2 * math.pi)
+                    robots[str(rid)] = {
+                        "team": k + 1, "alive": rid in self.alive,
+                        "leader": row.leader if row else None,
+                        "row": [row.leader, row.dpsi, row.l] if row else None,
+                        "distance_error": d_err, "bearing_error": b_err}
+            return {"version": self.version, "t": self.sim_t, "robots": robots,
+                    "formation_error": [fm.formation_error(f, self.poses) if f else None
+                                        for f in self.teams]}
+
+    def on_control(self, payload: bytes) -> bytes:
+        try:
+            req = m.unpack(payload)
+            if not isinstance(req, dict):
+                raise m.DecodeError("a control request is a map")
+            op = req.get("op")
+            if op == "event":
+                reply = self.apply_event(int(req["index"]))
+            elif op == "formation":
+                reply = self.set_formation(req["spec"], int(req.get("team", 1)), "command")
+            elif op == "kill":
+                reply = self.kill(int(req["id"]))
+            elif op in ("stop", "resume"):
+                reply = self.order(int(req["id"]), op)
+            elif op == "status":
+                reply = self.status()
+            else:
+                raise m.DecodeError(f"unknown op {op!r}")
+        except (fm.FormationError, m.DecodeError, KeyError, ValueError, TypeError) as e:
+            reply = {"ok": False, "error": str(e)}
+        return m.pack(reply)
+
+    def on_query_formation(self, payload: bytes) -> bytes:
+        with self.lock:
+            return self.msg.to_wire() if self.msg else b""
+
+    def run(self) -> int:
+        t, bus = self.t, self.bus
+        bus.subscribe(t.everything, self.on_sample)
+        bus.queryable(t.query_formation, self.on_query_formation)
+        bus.queryable(t.query_control, self.on_control)
+        bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
+        self.publish("start")
+        bus.token(t.alive("supervisor", 0))
+        while not self.stopping.wait(RECHECK):
+            self.recheck()
+        return 0
+
+
+def main(args) -> int:
+    from swarm.launch import scenario_from_args
+
+    scenario = scenario_from_args(args)
+    on_failure = args.on_failure or scenario.on_failure
+    rec = None
+    try:
+        if args.record:
+            rec = Recorder(args.record, {"scenario": scenario.name, "seed": scenario.seed,
+                                         "clock": scenario.clock, "sensing": scenario.sensing,
+                                         "robot": scenario.robot, "dt": scenario.dt})
+        with Bus(args.connect) as bus:
+            sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec)
+            signal.signal(signal.SIGTERM, lambda *_: sup.stopping.set())
+            signal.signal(signal.SIGINT, lambda *_: sup.stopping.set())
+            return sup.run()
+    except BusError as e:
+        print(f"swarm supervisor: {e}", file=sys.stderr)
+        return 1
+    finally:
+        if rec is not None:
+            rec.close()

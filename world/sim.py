@@ -1,0 +1,95 @@
+"""The world's true state and one tick of it, with no transport: robots' poses, obstacles,
+sensors, odometry, vision and contacts. The world process wraps it in Zenoh; the
+single-process benchmark and the tests step it directly."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from swarm.bodies import body
+from swarm.scenario import Scenario
+from world import kinematics as kin
+from world import obstacles as obs
+from world import sensors as sen
+
+
+class WorldSim:
+    def __init__(self, scenario: Scenario):
+        self.sc = scenario
+        self.body = body(scenario.robot)
+        self.ids = list(scenario.robots)
+        self.index = {rid: k for k, rid in enumerate(self.ids)}
+        start = scenario.initial_poses()
+        self.poses = np.array([start[i] for i in self.ids], float)
+        self.speed = np.zeros(len(self.ids))
+        self.obstacles = obs.parse_obstacles(list(scenario.obstacles))
+        seed = scenario.seed
+        self.rng_ir = np.random.default_rng([seed, 101])
+        self.rng_odom = np.random.default_rng([seed, 102])
+        self.rng_vision = np.random.default_rng([seed, 103])
+        self.rng_dt = np.random.default_rng([seed, 104])
+        self.odom = np.zeros((len(self.ids), 2))  # (ds, dphi) of the last step, as encoders read
+        self.tick, self.t = 0, 0.0
+        self.dt = self._next_dt()
+
+    def _next_dt(self) -> float:
+        """This tick's cycle time: fixed, or drawn in the scenario's jitter range (Sect. 5.2)."""
+        if self.sc.dt_jitter is None:
+            return self.sc.dt
+        lo, hi = self.sc.dt_jitter
+        return round(float(self.rng_dt.uniform(lo, hi)), 6)
+
+    def geometry(self):
+        return obs.geometry(self.obstacles, self.t)
+
+    def sense(self, leaders: dict[int, int] | None = None):
+        """(ir (N, S), vision {id: (distance, bearing)}) at the current tick. `leaders` maps
+        a robot to the robot it follows, for the camera of vision mode."""
+        segs, circs = self.geometry()
+        ir = sen.ir_readings(self.poses, self.body, segs, circs, rng=self.rng_ir)
+        vision: dict[int, tuple[float, float]] = {}
+        if leaders:
+            rows = np.array([self.index.get(leaders.get(i, -1), -1) for i in self.ids])
+            d, b = sen.vision_readings(self.poses, rows, self.rng_vision)
+            vision = {i: (float(d[k]), float(b[k])) for k, i in enumerate(self.ids)
+                      if rows[k] >= 0}
+        return ir, vision
+
+    def step(self, speed: np.ndarray, omega: np.ndarray) -> list[int]:
+        """Move every robot by its command over this tick's dt; return the ids that collided."""
+        dt = self.dt
+        v, w = kin.saturate(np.asarray(speed, float), np.asarray(omega, float),
+                            self.body.wheel_base, self.body.max_speed)
+        new = kin.unicycle_step(self.poses, v, w, dt)
+        t_next = self.t + dt
+        segs, circs = obs.geometry(self.obstacles, t_next)
+        new, hit = kin.resolve_contacts(self.poses, new, self.body.radius, segs, circs)
+        moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
+        ds_true = np.where(hit, 0.0, v * dt)
+        ds_true = np.where(hit, np.sign(v) * moved, ds_true)
+        dphi_true = kin.wrap_angle(new[:, 2] - self.poses[:, 2])
+        scale_err, bias = self.sc.odometry_drift
+        ds, dphi = kin.odometry(ds_true, dphi_true, self.rng_odom, scale_err, bias)
+        self.odom = np.column_stack([ds, dphi])
+        self.poses, self.speed = new, np.where(hit, 0.0, v)
+        self.t, self.tick = t_next, self.tick + 1
+        self.dt = self._next_dt()
+        return [self.ids[k] for k in np.flatnonzero(hit)]
+
+    def truth_robots(self) -> dict[int, tuple[float, float, float, float]]:
+        return {i: (float(p[0]), float(p[1]), float(p[2]), float(v))
+                for i, p, v in zip(self.ids, self.poses, self.speed, strict=True)}
+
+    def obstacle_centres(self) -> tuple[tuple[float, float], ...]:
+        return tuple(tuple(map(float, o.center_at(self.t))) for o in self.obstacles)
+
+    def clearances(self) -> tuple[float, float]:
+        """(min robot-robot, min robot-obstacle) surface distance now, m."""
+        pts = self.poses[:, :2]
+        rr = obs.pairwise_clearance(pts, self.body.radius)
+        segs, circs = self.geometry()
+        ro = obs.disc_clearance(pts, self.body.radius, segs, circs)
+        return (float(rr.min()) if len(pts) > 1 else math.inf,
+                float(ro.min()) if len(ro) else math.inf)

@@ -1,0 +1,296 @@
+"""The world process: plays kinematics and sensors for every robot, over Zenoh.
+
+Lockstep: publish tick k (truth, then each robot's sensors), wait for every live robot's
+command for tick k, step. Scenario events fall on exact ticks: the world applies stop and
+resume itself and asks the supervisor to carry out kills and formation changes before it
+goes on, so that a run with a seed repeats exactly. Realtime: tick on the wall clock with
+each robot's latest command; a robot whose commands stop is stopped by a watchdog.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+
+from swarm import messages as m
+from swarm.bus import Bus, BusError
+from swarm.decoding import Decoder
+from swarm.scenario import Scenario
+from swarm.topics import Topics
+from world.sim import WorldSim
+
+log = logging.getLogger("swarm.world")
+LOCKSTEP_WAIT = 2.0  # s a lockstep tick waits for a robot before counting it failed
+START_WAIT = 30.0  # s to wait for the supervisor and every robot before the first tick
+WATCHDOG = 0.25  # s, realtime: a command older than this stops the robot
+
+
+class World:
+    def __init__(self, scenario: Scenario, bus: Bus, topics: Topics, duration: float | None):
+        self.sc, self.bus, self.t = scenario, bus, topics
+        self.sim = WorldSim(scenario)
+        self.duration = duration if duration is not None else scenario.duration
+        self.lockstep = scenario.clock == "lockstep"
+        self.cond = threading.Condition()
+        self.decoder = Decoder("world")
+        n = len(self.sim.ids)
+        self.cmd = np.zeros((n, 2))
+        self.cmd_tick = np.full(n, -1)
+        self.cmd_time = np.zeros(n)
+        self.alive: set[int] = set()
+        self.dead: set[int] = set()  # killed: stays in the world, where it stopped, an obstacle
+        self.silent: set[int] = set()  # lockstep: failed to answer a tick; not waited for
+        self.halted: set[int] = set()  # `swarm stop`: motors failed, process alive
+        self.formations: dict[int, m.FormationMsg] = {}
+        self.supervisor_up = threading.Event()
+        self.stopping = threading.Event()
+        self.latencies: list[float] = []
+        self.sent_at = 0.0
+        self.late = 0
+        self.next_event = 0
+
+    # --- callbacks ---------------------------------------------------------------------------
+    def on_cmd(self, key, payload, attachment):
+        rid = self.t.robot_id_of(key)
+        k = self.sim.index.get(rid) if rid is not None else None
+        msg = self.decoder.decode(m.Cmd, key, payload)
+        if msg is None or k is None:
+            return
+        now = time.monotonic()
+        with self.cond:
+            if msg.tick >= self.cmd_tick[k]:
+                self.cmd[k] = (msg.speed, msg.omega)
+                self.cmd_tick[k] = msg.tick
+                self.cmd_time[k] = now
+                if msg.tick == self.sim.tick:
+                    self.latencies.append(now - self.sent_at)
+                if rid in self.silent:  # it answers again: wait for it from now on
+                    self.silent.discard(rid)
+                self.cond.notify_all()
+
+    def on_formation(self, key, payload, attachment):
+        msg = self.decoder.decode(m.FormationMsg, key, payload)
+        if msg is not None:
+            with self.cond:
+                self.formations[msg.version] = msg
+                self.cond.notify_all()
+
+    def on_control(self, key, payload, attachment):
+        rid = self.t.robot_id_of(key)
+        msg = self.decoder.decode(m.Control, key, payload)
+        if msg is None or rid not in self.sim.index:
+            return
+        with self.cond:
+            if msg.order == "stop":
+                self.halted.add(rid)
+            elif msg.order == "resume":
+                self.halted.discard(rid)
+
+    def on_robot_liveliness(self, key, alive):
+        rid = self.t.robot_id_of(key)
+        if rid in self.sim.index:
+            with self.cond:
+                (self.alive.add if alive else self.alive.discard)(rid)
+                self.cond.notify_all()
+
+    def on_supervisor(self, key, alive):
+        if alive:
+            self.supervisor_up.set()
+        else:
+            self.supervisor_up.clear()
+
+    # --- helpers -----------------------------------------------------------------------------
+    def formation(self) -> m.FormationMsg | None:
+        return self.formations[max(self.formations)] if self.formations else None
+
+    def waiting_for(self) -> set[int]:
+        return (self.alive - self.dead - self.silent) & set(self.sim.index)
+
+    def event(self, kind: str, robot: int | None = None, **info) -> None:
+        self.bus.put(self.t.event, m.Event(self.sim.t, kind, robot, info).to_wire(), block=True)
+
+    def publish_info(self) -> None:
+        self.bus.put(self.t.world_info, m.WorldInfo(
+            self.sim.t, self.sc.robot, self.sim.body.diameter, self.sc.sensing, self.sc.clock,
+            self.sc.dt, tuple(self.sim.ids), tuple(o.to_dict() for o in self.sim.obstacles),
+        ).to_wire(), block=True)
+
+    def wait_start(self) -> None:
+        """Lockstep: start only when the supervisor (and its recorder), S and every robot are
+        there, so that the run is whole and repeats; realtime waits for S alone."""
+        deadline = time.monotonic() + START_WAIT
+        with self.cond:
+            while not self.stopping.is_set() and time.monotonic() < deadline:
+                ready = self.formations and self.supervisor_up.is_set()
+                if ready and (not self.lockstep or self.alive >= set(self.sim.index)):
+                    return
+                self.cond.wait(0.1)
+        if not self.stopping.is_set():
+            missing = sorted(set(self.sim.index) - self.alive)
+            log.warning("world: starting without robots %s after %.0f s", missing, START_WAIT)
+
+    def apply_events(self) -> None:
+        """Scenario events due at this tick (lockstep only; in realtime the supervisor runs
+        them by the clock)."""
+        evs = self.sc.events
+        while self.next_event < len(evs) and evs[self.next_event].t <= self.sim.t + 1e-9:
+            i, ev = self.next_event, evs[self.next_event]
+            self.next_event += 1
+            if ev.action in ("stop", "resume"):
+                rid = getattr(ev, ev.action)
+                (self.halted.add if ev.action == "stop" else self.halted.discard)(rid)
+                self.event(ev.action, rid, source="scenario")
+                continue
+            try:
+                replies = self.bus.query(self.t.query_control, m.pack({"op": "event", "index": i}),
+                                         timeout=10.0)
+                reply = m.unpack(replies[0])
+            except (BusError, m.DecodeError, IndexError) as e:
+                log.error("world: supervisor did not carry out event %d (%s): %s", i, ev.action, e)
+                continue
+            if isinstance(reply, dict) and reply.get("formation") is not None:
+                try:
+                    f = m.FormationMsg.from_dict(reply["formation"])
+                    with self.cond:
+                        self.formations[f.version] = f
+                except m.DecodeError as e:
+                    log.error("world: bad formation in the supervisor's reply: %s", e)
+            if ev.action == "kill":
+                with self.cond:
+                    self.dead.add(ev.kill)
+
+    def publish_tick(self, pubs) -> None:
+        sim = self.sim
+        form = self.formation()
+        leaders = None
+        if self.sc.sensing == "vision" and form is not None:
+            leaders = {}
+            for team in form.teams:
+                for rid, row in team["rows"].items():
+                    if row[0] != 0:
+                        leaders[rid] = row[0]
+        ir, vision = sim.sense(leaders)
+        self.bus.put(self.t.truth, m.Truth(sim.tick, sim.t, sim.truth_robots(),
+                                           sim.obstacle_centres()).to_wire(), block=self.lockstep)
+        fver = form.version if (form is not None and self.lockstep) else None
+        self.sent_at = time.monotonic()
+        for rid, k in sim.index.items():
+            if rid in self.dead:
+                continue
+            pubs[rid].put(m.Sensors(sim.tick, sim.t, sim.dt, tuple(ir[k].tolist()),
+                                    (float(sim.odom[k, 0]), float(sim.odom[k, 1])),
+                                    vision.get(rid), fver, rid in self.halted).to_wire())
+
+    def commands(self) -> tuple[np.ndarray, np.ndarray]:
+        cmd = self.cmd.copy()
+        stale = np.zeros(len(cmd), bool)
+        if not self.lockstep:
+            stale = time.monotonic() - self.cmd_time > WATCHDOG
+        for rid, k in self.sim.index.items():
+            if rid in self.dead or rid in self.halted or stale[k] or rid not in self.alive:
+                cmd[k] = 0.0
+        return cmd[:, 0], cmd[:, 1]
+
+    def step(self) -> None:
+        hit = self.sim.step(*self.commands())
+        for rid in hit:
+            self.event("collision", rid)
+
+    def done(self) -> bool:
+        return self.duration is not None and self.sim.t >= self.duration - 1e-9
+
+    def run(self) -> int:
+        t, bus = self.t, self.bus
+        bus.subscribe(t.all_cmd, self.on_cmd)
+        bus.subscribe(t.formation, self.on_formation)
+        bus.subscribe(f"{t.prefix}/robot/*/control", self.on_control)
+        bus.watch_liveliness(t.alive_role("robot"), self.on_robot_liveliness)
+        bus.watch_liveliness(t.alive_role("supervisor"), self.on_supervisor)
+        pubs = {rid: bus.publisher(t.sensors(rid), block=self.lockstep, express=True)
+                for rid in self.sim.ids}
+        bus.token(t.alive("world", 0))
+        self.wait_start()
+        self.publish_info()
+        wall0 = time.monotonic()
+        next_wall = wall0
+        while not self.stopping.is_set() and not self.done():
+            if self.lockstep:
+                self.apply_events()
+            self.publish_tick(pubs)
+            if self.lockstep:
+                self.wait_commands()
+            else:
+                next_wall += self.sim.dt
+                delay = next_wall - time.monotonic()
+                if delay > 0:
+                    self.stopping.wait(delay)
+                else:
+                    self.late += 1
+                    if delay < -1.0:  # far behind: do not try to catch up in a burst
+                        next_wall = time.monotonic()
+            self.step()
+            if self.sim.tick % 250 == 0:
+                self.publish_info()
+        wall = time.monotonic() - wall0
+        self.finish(wall)
+        return 0
+
+    def wait_commands(self) -> None:
+        tick = self.sim.tick
+        deadline = time.monotonic() + LOCKSTEP_WAIT
+        with self.cond:
+            while not self.stopping.is_set():
+                missing = [r for r in self.waiting_for() if self.cmd_tick[self.sim.index[r]] < tick]
+                if not missing:
+                    return
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    break
+                self.cond.wait(left)
+            else:
+                return
+            self.silent.update(missing)
+        for rid in missing:
+            log.warning("world: robot %d did not answer tick %d; not waiting for it", rid, tick)
+            self.event("robot_silent", rid, tick=tick)
+
+    def finish(self, wall: float) -> None:
+        ticks = self.sim.tick
+        lat = np.array(self.latencies) * 1e3 if self.latencies else np.array([math.nan])
+        stats = {"ticks": ticks, "wall_s": round(wall, 3), "sim_s": round(self.sim.t, 3),
+                 "tick_rate": round(ticks / wall, 1) if wall > 0 else 0.0,
+                 "late_ticks": self.late, "latency_p50_ms": round(float(np.percentile(lat, 50)), 3),
+                 "latency_p99_ms": round(float(np.percentile(lat, 99)), 3),
+                 "bad_samples": self.decoder.total_bad}
+        try:
+            self.event("world_stats", None, **stats)
+        except BusError:
+            pass
+        print("world: " + " ".join(f"{k}={v}" for k, v in stats.items()), flush=True)
+
+
+def main(args) -> int:
+    from swarm.launch import scenario_from_args
+
+    scenario = scenario_from_args(args)
+    try:
+        with Bus(args.connect) as bus:
+            world = World(scenario, bus, Topics(args.prefix), args.duration)
+
+            def stop(*_):
+                world.stopping.set()
+                with world.cond:
+                    world.cond.notify_all()
+
+            signal.signal(signal.SIGTERM, stop)
+            signal.signal(signal.SIGINT, stop)
+            return world.run()
+    except BusError as e:
+        print(f"swarm world: {e}", file=sys.stderr)
+        return 1

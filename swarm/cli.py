@@ -95,6 +95,34 @@ def build_parser() -> argparse.ArgumentParser:
     st = sub.add_parser("status", help="each robot: alive, leader, row, errors")
     st.add_argument("--json", action="store_true")
     _connect(st)
+
+    rp = sub.add_parser("replay", help="republish a recording on the bus, like ros2 bag play")
+    rp.add_argument("file", metavar="FILE.mcap")
+    rp.add_argument("--rate", type=float, default=1.0, help="speed factor (default 1)")
+    rp.add_argument("--loop", action="store_true", help="start again at the end")
+    rp.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                    help="skip the first S seconds")
+    rp.add_argument("--duration", type=float, metavar="S", help="play only S seconds")
+    rp.add_argument("--topics", metavar="PATTERN", action="append",
+                    help="key expression(s) to play, e.g. 'swarm/robot/*/pose' (default all)")
+    rp.add_argument("--exclude", metavar="PATTERN", action="append", help="key expression(s) to skip")
+    rp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _connect(rp)
+
+    pl = sub.add_parser("plot", help="figures in the manner of the paper (PNG)")
+    pl.add_argument("file", metavar="FILE.mcap")
+    pl.add_argument("--out", metavar="DIR", default="plots", help="output folder (default plots)")
+    pl.add_argument("--robot", type=int, help="robot for the attractor figure (default: last)")
+    pl.add_argument("--every", type=float, default=5.0,
+                    help="seconds between robot bodies drawn on the trajectories (default 5)")
+
+    rep = sub.add_parser("report", help="metrics of a recording")
+    rep.add_argument("file", metavar="FILE.mcap")
+    rep.add_argument("--json", action="store_true")
+
+    rec = sub.add_parser("recover", help="rewrite a truncated recording as a valid indexed file")
+    rec.add_argument("file", metavar="IN.mcap")
+    rec.add_argument("-o", "--output", metavar="OUT.mcap", required=True)
     return ap
 
 
@@ -108,6 +136,10 @@ COMMANDS = {
     "kill": "swarm.control:main",
     "stop": "swarm.control:main",
     "status": "swarm.control:main",
+    "replay": "tools.replay:main",
+    "plot": "tools.plot:main",
+    "report": "tools.report:main",
+    "recover": "tools.recover:main",
 }
 
 

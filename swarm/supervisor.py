@@ -50,6 +50,7 @@ class Supervisor:
         self.next_event = 0
         self.stopping = threading.Event()
         self.msg: m.FormationMsg | None = None
+        self.run_over = False
 
     # --- S -----------------------------------------------------------------------------------
     def publish(self, why: str) -> m.FormationMsg:
@@ -74,7 +75,7 @@ class Supervisor:
 
     def replan(self, why: str) -> bool:
         """Re-plan every team for the robots alive now; publish if anything changed."""
-        if self.on_failure == "keep":
+        if self.on_failure == "keep" or self.run_over:
             return False
         changed = False
         with self.lock:
@@ -135,7 +136,9 @@ class Supervisor:
     def on_sample(self, key: str, payload: bytes, attachment) -> None:
         if self.rec is not None:
             self.rec.write(key, payload)
-        if key == self.t.truth:
+        if key == self.t.event and b"world_stats" in bytes(payload):
+            self.run_over = True  # robots are being shut down, not failing: no re-plans
+        elif key == self.t.truth:
             msg = self.decoder.decode(m.Truth, key, payload)
             if msg is not None:
                 with self.lock:

@@ -49,9 +49,6 @@ class DeadReckoning:
 
 class Robot:
     def __init__(self, rid: int, scenario: sc.Scenario, bus: Bus, topics: Topics):
-        if rid not in scenario.robots:
-            raise sc.ScenarioError(f"--id: robot {rid} is not in the scenario (robots: "
-                                   f"{', '.join(map(str, scenario.robots))})")
         self.id, self.sc, self.bus, self.t = rid, scenario, bus, topics
         self.body = body(scenario.robot)
         self.lockstep = scenario.clock == "lockstep"
@@ -295,6 +292,9 @@ def main(args) -> int:
     from swarm.launch import scenario_from_args
 
     scenario = scenario_from_args(args)
+    if args.id not in scenario.robots:
+        raise sc.ScenarioError(f"--id: robot {args.id} is not in the scenario (robots: "
+                               f"{', '.join(map(str, scenario.robots))})")
     topics = Topics(args.prefix)
     try:
         with Bus(args.connect) as bus:

@@ -37,7 +37,8 @@ def scenario_from_args(args) -> sc.Scenario:
             raise InputError("--scenario: give either a scenario file or --n/--formation")
         s = sc.load(args.scenario)
     else:
-        n = getattr(args, "n", None) or 6
+        n = getattr(args, "n", None)
+        n = 6 if n is None else n
         if n < 1 or n > 500:
             raise InputError(f"--n: between 1 and 500 robots, got {n}")
         s = sc.default(n, getattr(args, "formation", None) or "hexagon",

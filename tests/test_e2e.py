@@ -1,0 +1,126 @@
+"""Whole swarms as real processes over real Zenoh on loopback (`swarm up`)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from tools.recording import error_series, load, samples
+
+pytestmark = pytest.mark.e2e
+
+
+def swarm(*args: str) -> list[str]:
+    return [sys.executable, "-m", "swarm.cli", *args]
+
+
+def swarm_pids(marker: str) -> list[int]:
+    """Processes of ours whose command line carries the marker (the run's port)."""
+    out = subprocess.run(["pgrep", "-f", marker], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split() if int(p) != os.getpid()]
+
+
+def up(spawn, port: int, *args: str):
+    return spawn(swarm("up", "--listen", f"tcp/127.0.0.1:{port}", "--quiet", *args))
+
+
+def test_lockstep_hexagon_converges_and_records(spawn, free_port, tmp_path):
+    rec = tmp_path / "run.mcap"
+    child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "lockstep",
+               "--duration", "25", "--seed", "3", "--record", str(rec))
+    assert child.wait(timeout=100) == 0, child.err[-10:]
+    run = load(rec)
+    ticks = [t.tick for t in run.truth]
+    assert ticks == list(range(len(ticks))) and len(ticks) >= 1249
+    t, e = map(np.array, error_series(run))
+    assert e[t < 1].mean() > 0.3  # started out of formation
+    assert e[t > 20].mean() < 0.15, e[t > 20].mean()
+    kinds = {ev.kind for ev in run.events}
+    assert {"formation", "robot_up", "world_stats"} <= kinds
+    for rid in range(1, 7):
+        assert run.counts[f"swarm/robot/{rid}/cmd"] >= 1249
+    assert not swarm_pids(f"127.0.0.1:{free_port}")
+
+
+def test_lockstep_repeats_exactly(spawn, tmp_path):
+    truths = []
+    for k in range(2):
+        port = socket.socket()
+        port.bind(("127.0.0.1", 0))
+        p = port.getsockname()[1]
+        port.close()
+        rec = tmp_path / f"r{k}.mcap"
+        child = up(spawn, p, "--n", "4", "--formation", "wedge", "--clock", "lockstep",
+                   "--duration", "6", "--seed", "7", "--record", str(rec))
+        assert child.wait(timeout=60) == 0, child.err[-10:]
+        truths.append([s.data for s in samples(rec, ["swarm/world/truth"])])
+    assert len(truths[0]) == 300
+    assert truths[0] == truths[1]
+
+
+def test_sigkill_follower_swarm_keeps_running(spawn, free_port, tmp_path):
+    rec = tmp_path / "kill.mcap"
+    child = up(spawn, free_port, "--n", "6", "--formation", "hex1", "--clock", "realtime",
+               "--duration", "8", "--seed", "1", "--record", str(rec))
+    marker = f"robot --id 5 --connect tcp/127.0.0.1:{free_port}"
+    deadline = time.monotonic() + 30
+    while not swarm_pids(marker) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    pids = swarm_pids(marker)
+    assert pids, "robot 5 never started"
+    time.sleep(3.0)  # let it run for a while first
+    os.kill(pids[0], signal.SIGKILL)
+    assert child.wait(timeout=60) == 0, child.err[-10:]
+    run = load(rec)
+    lost = [e for e in run.events if e.kind == "robot_lost" and e.robot == 5]
+    assert lost, [(e.kind, e.robot) for e in run.events]
+    t_lost = lost[0].t
+    assert run.truth[-1].t > t_lost + 2.0  # the rest went on
+    after = [s for s in samples(rec, ["swarm/robot/4/cmd"])]
+    assert len(after) > 0
+    # a new S without robot 5 came right after the loss
+    forms = [f for f in run.formations if all(5 not in team["rows"] for team in f[1].teams)]
+    assert forms
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--formation", "hexagn"], "unknown name 'hexagn'"),
+    (["--n", "0"], "--n"),
+])
+def test_bad_input_exits_2(spawn, free_port, args, needle):
+    child = up(spawn, free_port, *args, "--duration", "1")
+    assert child.wait(timeout=30) == 2
+    assert needle in "\n".join(child.err)
+    assert not swarm_pids(f"127.0.0.1:{free_port}")
+
+
+def test_misspelt_scenario_key_exits_2(spawn, free_port, tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text('duraton = 5\n[[team]]\nformation = "triangle"\nrobots = [1, 2, 3]\n')
+    child = up(spawn, free_port, "--scenario", str(f))
+    assert child.wait(timeout=30) == 2
+    err = "\n".join(child.err)
+    assert "duraton: unknown key" in err and len(child.err) == 1
+
+
+def test_robot_id_outside_team_exits_2(spawn, free_port):
+    child = spawn(swarm("robot", "--id", "9", "--n", "6", "--connect", f"tcp/127.0.0.1:{free_port}"))
+    assert child.wait(timeout=30) == 2
+    assert "--id: robot 9 is not in the scenario" in "\n".join(child.err)
+
+
+def test_port_in_use_exits_2(spawn, free_port):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", free_port))
+        s.listen()
+        child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--duration", "1")
+        assert child.wait(timeout=30) == 2
+    assert f"tcp/127.0.0.1:{free_port} is in use" in "\n".join(child.err)
+    assert not swarm_pids(f"127.0.0.1:{free_port}")

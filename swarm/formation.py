@@ -253,18 +253,29 @@ def from_slots(slots: dict[int, tuple[float, float]], lead: int, stop: float = 0
     rows = {lead: Row(0, 0.0, stop)}
     order = sorted((i for i in rel if i != lead), key=lambda i: (-rel[i][0], abs(rel[i][1]), i))
     for i in order:
-        xi, yi = rel[i]
-        cands = []
-        for j, depth in placed.items():
-            dx, dy = rel[j][0] - xi, rel[j][1] - yi
-            cands.append((math.hypot(dx, dy), depth, j, dx, dy))
-        dmin = min(c[0] for c in cands)
-        near = [c for c in cands if c[0] <= dmin * max_ratio + 1e-9]
-        ahead = [c for c in near if c[3] > 1e-6] or near
-        d, depth, j, dx, dy = min(ahead, key=lambda c: (c[1], c[0], c[2]))
-        rows[i] = Row(j, -math.atan2(dy, dx), d)
-        placed[i] = depth + 1
+        j = pick_leader(i, rel, placed, max_ratio)
+        rows[i] = row_between(i, j, rel)
+        placed[i] = placed[j] + 1
     return Formation({i: rows[i] for i in slots}, name)
+
+
+def pick_leader(i: int, slots, depth: dict[int, int], max_ratio: float = 1.6) -> int:
+    """A leader for robot i among the robots in `depth` (already linked to the lead, with
+    their chain length): one ahead of or beside it (a leader behind makes the follower drive
+    away from it), among the nearest such, with the shortest chain."""
+    xi, yi = slots[i]
+    cands = [(math.hypot(slots[j][0] - xi, slots[j][1] - yi), d, j, slots[j][0] - xi)
+             for j, d in depth.items() if j != i]
+    ahead = [c for c in cands if c[3] >= -1e-6] or cands
+    dmin = min(c[0] for c in ahead)
+    near = [c for c in ahead if c[0] <= dmin * max_ratio + 1e-9]
+    return min(near, key=lambda c: (c[1], c[0], c[2]))[2]
+
+
+def row_between(i: int, j: int, slots) -> Row:
+    """The row that puts robot i at its slot when it follows robot j at j's slot."""
+    dx, dy = slots[j][0] - slots[i][0], slots[j][1] - slots[i][1]
+    return Row(j, -math.atan2(dy, dx), math.hypot(dx, dy))
 
 
 def resolve(spec, robots: list[int] | None = None, scale: float = 1.0) -> Formation:

@@ -3,11 +3,16 @@
 One channel per key, message encoding `msgpack`, a JSON Schema per channel. Payloads are
 written as they came off the bus, bad ones included (they are part of what happened). The
 open chunk is closed at least every second, so a killed recorder loses about a second.
+
+From what it records the recorder also derives the Foxglove channels `/viz/scene` and
+`/viz/metrics` (swarm/viz.py), so that the file opens in Foxglove without a plugin and no
+process has to publish them; a failure there is counted and never stops the recording.
 """
 
 from __future__ import annotations
 
 import json
+import logging
 import threading
 import time
 from pathlib import Path
@@ -15,6 +20,9 @@ from pathlib import Path
 from mcap.writer import CompressionType, Writer
 
 from swarm import messages as m
+from swarm import viz
+
+log = logging.getLogger("swarm.recorder")
 
 # key suffix -> wire type, for the channel's schema
 FAMILIES: list[tuple[str, type[m.Message]]] = [
@@ -34,7 +42,7 @@ def family(key: str) -> type[m.Message] | None:
 
 class Recorder:
     def __init__(self, path: str | Path, metadata: dict[str, str] | None = None,
-                 chunk_size: int = 256 * 1024):
+                 chunk_size: int = 256 * 1024, derive_viz: bool = True):
         self.path = Path(path)
         self._f = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self._w = Writer(self._f, chunk_size=chunk_size, compression=CompressionType.ZSTD)
@@ -48,6 +56,8 @@ class Recorder:
         self._last_flush = time.monotonic()
         self.count = 0
         self.closed = False
+        self._viz = viz.Viz() if derive_viz else None
+        self.viz_errors = 0
         self._stop = threading.Event()
         self._timer = threading.Thread(target=self._flusher, daemon=True, name="mcap-flush")
         self._timer.start()
@@ -76,12 +86,26 @@ class Recorder:
         with self._lock:
             if self.closed:
                 return
-            cid = self._channel(key, encoding, schema)
-            self._seq[cid] += 1
-            self._w.add_message(cid, now, bytes(payload), now, self._seq[cid])
-            self.count += 1
+            self._add(key, payload, now, encoding, schema)
+            if self._viz is not None and encoding == "msgpack" and not key.startswith("/viz/"):
+                self._derive(key, payload, now)
             if time.monotonic() - self._last_flush >= FLUSH_EVERY:
                 self._flush_locked()
+
+    def _add(self, key: str, payload: bytes, now: int, encoding: str, schema) -> None:
+        cid = self._channel(key, encoding, schema)
+        self._seq[cid] += 1
+        self._w.add_message(cid, now, bytes(payload), now, self._seq[cid])
+        self.count += 1
+
+    def _derive(self, key: str, payload: bytes, now: int) -> None:
+        try:
+            for channel, data in self._viz.feed(key, payload, now):
+                self._add(channel, data, now, "json", viz.SCHEMAS[channel])
+        except Exception as e:  # noqa: BLE001 - a view must never cost the recording
+            self.viz_errors += 1
+            if self.viz_errors == 1:
+                log.error("deriving %s from %s failed: %s: %s", viz.SCENE, key, type(e).__name__, e)
 
     def _flush_locked(self) -> None:
         self._w.flush()  # closes the open chunk and writes it out

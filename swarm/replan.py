@@ -31,21 +31,6 @@ def _rooted(rows: dict[int, fm.Row], lead: int) -> dict[int, int]:
     return depth
 
 
-def _pick_leader(i: int, slots, depth: dict[int, int], max_ratio: float = 1.6) -> int:
-    xi, yi = slots[i]
-    cands = [(math.hypot(slots[j][0] - xi, slots[j][1] - yi), d, j, slots[j][0] - xi)
-             for j, d in depth.items() if j != i]
-    dmin = min(c[0] for c in cands)
-    near = [c for c in cands if c[0] <= dmin * max_ratio + 1e-9]
-    ahead = [c for c in near if c[3] > 1e-6] or near
-    return min(ahead, key=lambda c: (c[1], c[0], c[2]))[2]
-
-
-def _row(i: int, j: int, slots) -> fm.Row:
-    dx, dy = slots[j][0] - slots[i][0], slots[j][1] - slots[i][1]
-    return fm.Row(j, -math.atan2(dy, dx), math.hypot(dx, dy))
-
-
 def reassign(current: fm.Formation, design_slots: dict[int, tuple[float, float]],
              active: set[int], stop: float | None = None) -> fm.Formation | None:
     """S for the `active` robots on the design's slots; None if no robot of it is active.
@@ -63,13 +48,21 @@ def reassign(current: fm.Formation, design_slots: dict[int, tuple[float, float]]
             if i in active and i != lead and r.leader in active}
     rows[lead] = fm.Row(0, 0.0, stop)
     depth = _rooted(rows, lead)
-    rows = {i: r for i, r in rows.items() if i in depth}  # drop chains cut off from the lead
+    # front to back: a robot whose leader lives keeps its row once that leader is linked
+    # to the lead again; an orphan (or a joiner) takes a new leader
     todo = sorted((i for i in members if i not in depth),
                   key=lambda i: (-design_slots[i][0], abs(design_slots[i][1]), i))
     for i in todo:
-        j = _pick_leader(i, design_slots, depth)
-        rows[i] = _row(i, j, design_slots)
-        depth[i] = depth[j] + 1
+        if i in depth:
+            continue
+        keep = rows.get(i)
+        if keep is not None and keep.leader in depth:
+            depth[i] = depth[keep.leader] + 1
+        else:
+            j = fm.pick_leader(i, design_slots, depth)
+            rows[i] = fm.row_between(i, j, design_slots)
+            depth[i] = depth[j] + 1
+        depth.update({k: d for k, d in _rooted(rows, lead).items() if k not in depth})
     return fm.Formation({i: rows[i] for i in members}, current.name)
 
 

@@ -171,19 +171,29 @@ class Supervisor:
         k = team - 1
         if not 0 <= k < len(self.design):
             raise fm.FormationError(f"--team: there are {len(self.design)} teams, got {team}")
-        robots = None
-        if isinstance(spec, str) and not spec.endswith(".toml"):
-            base = spec.partition("-")[0]
-            if spec in fm.PRESETS:
-                robots = None if fm.preset(spec).robots == sorted(self.design[k].rows) else None
-            elif base in fm.GENERATORS:
-                robots = sorted(self.alive & set(self.design[k].rows)) or sorted(self.design[k].rows)
-        f = load_spec(spec, robots=robots) if isinstance(spec, str) else fm.from_rows(spec)
-        if isinstance(spec, str) and spec in fm.PRESETS and not set(f.rows) <= set(self.design[k].rows):
-            f = f.renumbered(sorted(self.design[k].rows)[:len(f.rows)])
+        team_ids = sorted(self.design[k].rows)
+        alive = sorted(self.alive & set(team_ids)) or team_ids
+        if isinstance(spec, str) and spec in fm.PRESETS:
+            f = fm.preset(spec)
+            if not set(f.rows) <= set(team_ids):  # a preset for other ids: take the team's
+                if len(f.rows) > len(alive):
+                    raise fm.FormationError(f"formation: {spec!r} needs {len(f.rows)} robots, "
+                                            f"team {team} has {len(alive)} alive")
+                f = f.renumbered(alive[:len(f.rows)])
+        elif isinstance(spec, str) and spec.partition("-")[0] in fm.GENERATORS:
+            f = fm.resolve(spec, None if "-" in spec else alive)
+            if "-" in spec:
+                f = f.renumbered(alive[:len(f.rows)]) if len(f.rows) <= len(alive) else f
+        elif isinstance(spec, str):
+            f = load_spec(spec)
+        else:
+            f = fm.from_rows(spec)
         others = {r for j, d in enumerate(self.design) if j != k for r in d.rows}
         if set(f.rows) & others:
             raise fm.FormationError(f"rows: robot {min(set(f.rows) & others)} is in another team")
+        unknown = set(f.rows) - set(team_ids)
+        if unknown:
+            raise fm.FormationError(f"rows: robot {min(unknown)} is not in team {team}")
         with self.lock:
             self.teams[k] = f
             self.design[k] = f

@@ -1,22 +1,102 @@
 """Reading recordings: every reader in the project goes through here.
 
-A file whose recorder was killed has no summary section and may end mid-chunk; it is read
-with the non-seeking reader up to its last complete chunk instead of failing.
+A file whose recorder was killed has no summary section and may end mid-chunk. It is read
+record by record (the streaming reader, chunk CRCs checked) up to its last complete chunk
+instead of failing; `ReadEnd` tells the caller how the read ended.
+Key filters are Zenoh key expressions: `*` is one chunk, `**` any number of chunks.
 """
 
 from __future__ import annotations
 
 import fnmatch
 import math
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, make_reader
+import numpy as np
+from mcap import records as mr
+from mcap.stream_reader import StreamReader
 
 from swarm import formation as fm
 from swarm import messages as m
+from swarm.errors import InputError
+
+MAGIC = b"\x89MCAP0\r\n"
+VIZ_KEYS = "/viz/**"  # derived Foxglove channels: not samples of the bus
+
+
+def check_file(path: str | Path) -> Path:
+    """The path, if it names a readable MCAP file; InputError (one line) otherwise."""
+    p = Path(path)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(len(MAGIC))
+    except FileNotFoundError:
+        raise InputError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise InputError(f"{p}: is a directory, not an MCAP file") from None
+    except OSError as e:
+        raise InputError(f"{p}: cannot read ({e.strerror})") from None
+    if head != MAGIC:
+        raise InputError(f"{p}: not an MCAP file (no MCAP magic at its start)")
+    return p
+
+
+# --- key expressions -----------------------------------------------------------------------
+
+
+def key_matches(pattern: str, key: str) -> bool:
+    """Zenoh-style match: `*` one chunk, `**` zero or more chunks, `$*` inside a chunk."""
+    return _match(pattern.split("/"), key.split("/"))
+
+
+def _match(p: list[str], k: list[str]) -> bool:
+    if not p:
+        return not k
+    if p[0] == "**":
+        return any(_match(p[1:], k[i:]) for i in range(len(k) + 1))
+    if not k:
+        return False
+    head = p[0] == "*" or p[0] == k[0] or ("$*" in p[0] and fnmatch.fnmatchcase(
+        k[0], p[0].replace("$*", "*")))
+    return head and _match(p[1:], k[1:])
+
+
+def key_filter(keys: Iterable[str] | None = None, exclude: Iterable[str] | None = None):
+    """A predicate on keys: any of `keys` (all when None) and none of `exclude`."""
+    want, drop = (None if keys is None else list(keys)), list(exclude or ())
+
+    def keep(key: str) -> bool:
+        return ((want is None or any(key_matches(p, key) for p in want))
+                and not any(key_matches(p, key) for p in drop))
+    return keep
+
+
+# --- records and samples -------------------------------------------------------------------
+
+
+@dataclass
+class ReadEnd:
+    """How a read ended: `complete` once the footer was read, else `error` says why."""
+
+    complete: bool = False
+    error: str | None = None
+
+
+def records(path: str | Path, end: ReadEnd | None = None) -> Iterator[mr.McapRecord]:
+    """Every record in file order, chunks opened (their CRCs checked). A record cut off, or a
+    chunk that fails its CRC, ends the iteration quietly; `end` records what happened."""
+    end = end if end is not None else ReadEnd()
+    with open(check_file(path), "rb") as f:
+        reader = StreamReader(f, validate_crcs=True, record_size_limit=1 << 30)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, mr.Footer):
+                    end.complete = True
+                yield rec
+        except Exception as e:  # noqa: BLE001 - a cut-off file fails in many ways
+            end.error = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
 
 
 @dataclass(frozen=True)
@@ -25,36 +105,37 @@ class Sample:
     log_time: int  # ns
     data: bytes
     encoding: str
+    publish_time: int = 0
+    sequence: int = 0
 
 
-def samples(path: str | Path, keys: list[str] | None = None) -> Iterator[Sample]:
-    """Samples in file order (the order they were recorded), optionally only some keys
-    (fnmatch patterns, e.g. "swarm/robot/*/state"). Stops quietly at a truncated end."""
-    want = None if keys is None else list(keys)
-
-    def keep(topic: str) -> bool:
-        return want is None or any(fnmatch.fnmatchcase(topic, k) for k in want)
-
-    with open(path, "rb") as f:
-        try:
-            reader = NonSeekingReader(f, record_size_limit=None)
-            for _schema, channel, message in reader.iter_messages():
-                if keep(channel.topic):
-                    yield Sample(channel.topic, message.log_time, message.data,
-                                 channel.message_encoding)
-        except (McapError, EOFError, ValueError, OSError, Exception) as e:  # noqa: BLE001
-            if isinstance(e, GeneratorExit):
-                raise
-            return  # the recorder died mid-chunk: everything before it has been yielded
+def samples(path: str | Path, keys: list[str] | None = None, exclude: list[str] | None = None,
+            end: ReadEnd | None = None) -> Iterator[Sample]:
+    """Samples in file order (the order they were recorded), optionally only the keys that
+    match `keys` and none of `exclude` (key expressions). Stops quietly at a truncated end."""
+    keep = key_filter(keys, exclude)
+    channels: dict[int, tuple[mr.Channel, bool]] = {}
+    for rec in records(path, end):
+        if isinstance(rec, mr.Channel):
+            channels[rec.id] = (rec, keep(rec.topic))
+        elif isinstance(rec, mr.Message):
+            ch, wanted = channels.get(rec.channel_id, (None, False))
+            if wanted:
+                yield Sample(ch.topic, rec.log_time, rec.data, ch.message_encoding,
+                             rec.publish_time, rec.sequence)
 
 
 def is_complete(path: str | Path) -> bool:
-    """True if the file has its summary (the recorder closed it)."""
-    try:
-        with open(path, "rb") as f:
-            return make_reader(f).get_summary() is not None
-    except Exception:  # noqa: BLE001
-        return False
+    """True if the file reads to its footer (the recorder closed it)."""
+    end = ReadEnd()
+    for _ in records(path, end):
+        pass
+    return end.complete
+
+
+# --- the decoded run -----------------------------------------------------------------------
+
+TICKED = ("/cmd", "/state", "/sensors", "/pose")  # per-robot families whose samples carry a tick
 
 
 @dataclass
@@ -68,6 +149,10 @@ class Run:
     info: m.WorldInfo | None
     counts: dict[str, int]
     bad: int
+    event_wall: list[int] = field(default_factory=list)  # log time (ns) of each event
+    ticks: dict[str, list[int]] = field(default_factory=dict)  # key -> ticks, per-robot keys
+    wall: tuple[int, int] = (0, 0)  # log time (ns) of the first and last sample
+    end: ReadEnd = field(default_factory=ReadEnd)
 
     def formation_at(self, t: float) -> m.FormationMsg | None:
         cur = None
@@ -76,37 +161,45 @@ class Run:
                 cur = f
         return cur
 
+    @property
+    def run_over_at(self) -> float:
+        """Sim time at which the world reported its end (robots lost after it are shut down)."""
+        return next((e.t for e in self.events if e.kind == "world_stats"), math.inf)
+
 
 def load(path: str | Path, with_states: bool = True) -> Run:
-    truth: list[m.Truth] = []
-    formations: list[tuple[float, m.FormationMsg]] = []
-    events: list[m.Event] = []
-    states: dict[int, list[m.State]] = {}
-    info = None
-    counts: dict[str, int] = {}
-    bad = 0
+    run = Run([], [], [], {}, None, {}, 0)
     sim_t = 0.0
-    for s in samples(path):
-        counts[s.key] = counts.get(s.key, 0) + 1
+    first = last = None
+    for s in samples(path, exclude=[VIZ_KEYS], end=run.end):
+        run.counts[s.key] = run.counts.get(s.key, 0) + 1
+        first = s.log_time if first is None else first
+        last = s.log_time
         try:
             if s.key.endswith("world/truth"):
                 tr = m.Truth.from_wire(s.data)
-                truth.append(tr)
+                run.truth.append(tr)
                 sim_t = tr.t
             elif s.key.endswith("/formation"):
-                formations.append((sim_t, m.FormationMsg.from_wire(s.data)))
+                run.formations.append((sim_t, m.FormationMsg.from_wire(s.data)))
             elif s.key.endswith("/event"):
-                events.append(m.Event.from_wire(s.data))
+                run.events.append(m.Event.from_wire(s.data))
+                run.event_wall.append(s.log_time)
             elif s.key.endswith("world/info"):
-                info = m.WorldInfo.from_wire(s.data)
-            elif with_states and s.key.endswith("/state"):
-                st = m.State.from_wire(s.data)
-                rid = int(s.key.split("/")[-2])
-                states.setdefault(rid, []).append(st)
-        except (m.DecodeError, ValueError):
-            bad += 1
-    truth.sort(key=lambda x: x.tick)
-    return Run(truth, formations, events, states, info, counts, bad)
+                run.info = run.info or m.WorldInfo.from_wire(s.data)  # the arena at the start
+            elif s.key.endswith(TICKED):
+                if with_states and s.key.endswith("/state"):
+                    st = m.State.from_wire(s.data)
+                    run.states.setdefault(int(s.key.split("/")[-2]), []).append(st)
+                    tick = st.tick
+                else:
+                    tick = m.unpack(s.data)["tick"]
+                run.ticks.setdefault(s.key, []).append(int(tick))
+        except (m.DecodeError, ValueError, KeyError, TypeError):
+            run.bad += 1
+    run.truth.sort(key=lambda x: x.tick)
+    run.wall = (first or 0, last or 0)
+    return run
 
 
 def team_formations(msg: m.FormationMsg) -> list[fm.Formation]:
@@ -120,22 +213,53 @@ def team_formations(msg: m.FormationMsg) -> list[fm.Formation]:
     return out
 
 
-def error_series(run: Run, team: int = 0) -> tuple[list[float], list[float]]:
-    """(times, formation error (36)) of one team, against the S in force at each tick."""
-    ts, es = [], []
-    fi, cur = 0, None
-    forms = sorted(run.formations, key=lambda x: x[1].version)
-    by_time = sorted(forms, key=lambda x: x[0])
+@dataclass
+class Series:
+    """One team over the run, tick by tick, against the S in force at each tick."""
+
+    t: np.ndarray  # s, sim time
+    error: np.ndarray  # m, formation error (36); nan where undefined
+    spacing: np.ndarray  # m, desired inter-robot distance of the S in force
+    version: np.ndarray  # version of the S in force
+    pos: dict[int, np.ndarray]  # robot id -> position error (34), nan when not in S
+
+    @property
+    def relative(self) -> np.ndarray:
+        return self.error / self.spacing
+
+
+def team_series(run: Run, team: int = 0) -> Series:
+    """Formation and position errors of team `team` (index into S's teams) at every tick."""
+    by_time = sorted(run.formations, key=lambda x: x[0])
+    robots = sorted({r for _, f in by_time if team < len(f.teams) for r in f.teams[team]["rows"]})
+    ts, es, sp, ver = [], [], [], []
+    pos: dict[int, list[float]] = {r: [] for r in robots}
+    fi, cur, teams = 0, None, []
     for tr in run.truth:
         while fi < len(by_time) and by_time[fi][0] <= tr.t + 1e-9:
             if cur is None or by_time[fi][1].version > cur.version:
                 cur = by_time[fi][1]
+                teams = team_formations(cur)
             fi += 1
-        if cur is None:
+        if cur is None or team >= len(teams):
             continue
-        teams = team_formations(cur)
-        if team >= len(teams):
-            continue
+        f = teams[team]
+        pe = fm.position_errors(f, tr.robots)
         ts.append(tr.t)
-        es.append(fm.formation_error(teams[team], tr.robots))
-    return ts, [e if not math.isnan(e) else math.nan for e in es]
+        es.append(sum(pe.values()) / len(pe) if pe else math.nan)
+        sp.append(f.spacing() or math.nan)
+        ver.append(cur.version)
+        for r in robots:
+            pos[r].append(pe.get(r, math.nan))
+    return Series(np.array(ts), np.array(es), np.array(sp), np.array(ver, dtype=int),
+                  {r: np.array(v) for r, v in pos.items()})
+
+
+def team_count(run: Run) -> int:
+    return max((len(f.teams) for _, f in run.formations), default=0)
+
+
+def error_series(run: Run, team: int = 0) -> tuple[list[float], list[float]]:
+    """(times, formation error (36)) of one team, against the S in force at each tick."""
+    s = team_series(run, team)
+    return s.t.tolist(), s.error.tolist()

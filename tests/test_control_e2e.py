@@ -1,0 +1,101 @@
+"""Supervisor control on running swarms: kill, re-plan, formation set, failure detection."""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from swarm import messages as m
+from tests.test_e2e import swarm, swarm_pids, up
+from tools.recording import error_series, load, samples
+
+pytestmark = pytest.mark.e2e
+
+
+def wait_for(pred, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.1)
+    pytest.fail(f"timed out waiting for {what}")
+
+
+def cli(spawn, port, *args):
+    c = spawn(swarm(*args, "--connect", f"tcp/127.0.0.1:{port}"))
+    rc = c.wait(timeout=30)
+    return rc, "\n".join(c.out), "\n".join(c.err)
+
+
+def test_kill_lead_realtime_replans_and_reforms(spawn, free_port, tmp_path):
+    rec = tmp_path / "kill.mcap"
+    child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
+               "--duration", "50", "--record", str(rec))
+    ep = f"tcp/127.0.0.1:{free_port}"
+    wait_for(lambda: swarm_pids(f"robot --id 6 --connect {ep}"), 30, "robots")
+    time.sleep(17)
+    rc, out, err = cli(spawn, free_port, "kill", "1")
+    assert rc == 0 and "killed robot 1" in out, err
+    rc, out, err = cli(spawn, free_port, "status", "--json")
+    st = json.loads(out)
+    assert st["robots"]["1"]["alive"] is False and st["robots"]["2"]["alive"] is True
+    assert child.wait(timeout=90) == 0
+    lost = [s for s in samples(rec, ["swarm/event"])
+            if (e := m.Event.from_wire(s.data)).kind == "robot_lost" and e.robot == 1]
+    forms = [(s.log_time, m.FormationMsg.from_wire(s.data)) for s in samples(rec, ["swarm/formation"])]
+    after = [(lt, f) for lt, f in forms if lt >= lost[0].log_time]
+    assert after, "no new S after the lead robot was lost"
+    delay_ms = (after[0][0] - lost[0].log_time) / 1e6
+    print(f"new S {delay_ms:.1f} ms after the loss was detected; new lead {after[0][1].teams[0]['lead']}")
+    assert delay_ms < 100 and after[0][1].teams[0]["lead"] != 1
+    run = load(rec)
+    t, e = map(np.array, error_series(run))
+    t_kill = next(ev.t for ev in run.events if ev.kind == "robot_lost" and ev.robot == 1)
+    late = e[(t > t_kill) & (t <= t_kill + 30)]
+    print(f"survivors' error: {late.max():.3f} m at worst, {late[-1]:.3f} m 30 s after the kill")
+    assert np.nanmin(e[(t > t_kill + 5) & (t <= t_kill + 30)]) < 0.15
+
+
+def test_mid_chain_kill_reparents_followers(spawn, free_port, tmp_path):
+    sc = tmp_path / "mid.toml"
+    sc.write_text('duration = 12.0\nclock = "lockstep"\n[[team]]\nformation = "hex1"\n'
+                  'robots = [1, 2, 3, 4, 5, 6]\ntarget = [30.0, 0.0]\n'
+                  'start = { layout = "line", order = "slots" }\n[[event]]\nt = 5.0\nkill = 2\n')
+    rec = tmp_path / "mid.mcap"
+    child = up(spawn, free_port, "--scenario", str(sc), "--record", str(rec))
+    assert child.wait(timeout=90) == 0, child.err[-5:]
+    run = load(rec)
+    last = max((f for _, f in run.formations), key=lambda f: f.version)
+    rows = last.teams[0]["rows"]
+    assert 2 not in rows and rows[4][0] != 2  # robot 4 followed robot 2
+    assert all(r[0] in rows or r[0] == 0 for r in rows.values())
+    # every robot's state names a live leader from the tick after the re-plan on
+    t_new = next(ft for ft, f in run.formations if 2 not in f.teams[0]["rows"])
+    for rid, states in run.states.items():
+        assert all(s.leader != 2 for s in states if s.t > t_new + 0.1), rid
+
+
+def test_invalid_formation_set_is_refused(spawn, free_port, tmp_path):
+    child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--clock", "realtime",
+               "--duration", "30")
+    ep = f"tcp/127.0.0.1:{free_port}"
+    wait_for(lambda: swarm_pids(f"robot --id 3 --connect {ep}"), 30, "robots")
+    time.sleep(2)
+    bad = tmp_path / "cycle.toml"
+    bad.write_text("rows = [[0, 0, 1], [3, 0.5, 1], [2, 0.1, 1]]\n")
+    v0 = json.loads(cli(spawn, free_port, "status", "--json")[1])["version"]
+    rc, out, err = cli(spawn, free_port, "formation", "set", str(bad))
+    assert rc == 2 and "row 2" in err
+    rc, out, err = cli(spawn, free_port, "formation", "set", "hexagon")
+    assert rc == 2 and "needs 6 robots" in err
+    assert json.loads(cli(spawn, free_port, "status", "--json")[1])["version"] == v0
+    rc, out, err = cli(spawn, free_port, "formation", "set", "line")
+    assert rc == 0 and "line" in out
+    assert json.loads(cli(spawn, free_port, "status", "--json")[1])["version"] == v0 + 1
+    child.proc.send_signal(signal.SIGTERM)
+    assert child.wait(timeout=30) == 0

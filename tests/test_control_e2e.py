@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
+import threading
 import time
 
 import numpy as np
 import pytest
 
 from swarm import messages as m
+from swarm.bus import Bus
+from swarm.topics import Topics
 from tests.test_e2e import swarm, swarm_pids, up
 from tools.recording import error_series, load, samples
 
@@ -97,5 +101,67 @@ def test_invalid_formation_set_is_refused(spawn, free_port, tmp_path):
     rc, out, err = cli(spawn, free_port, "formation", "set", "line")
     assert rc == 0 and "line" in out
     assert json.loads(cli(spawn, free_port, "status", "--json")[1])["version"] == v0 + 1
+    child.proc.send_signal(signal.SIGTERM)
+    assert child.wait(timeout=30) == 0
+
+
+def test_failure_detection_times(spawn, free_port):
+    """SIGKILL of a robot 20 times: time to the supervisor's robot_lost event; then SIGSTOP,
+    declared lost within the lease plus a margin, and back after SIGCONT."""
+    ep = f"tcp/127.0.0.1:{free_port}"
+    child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--clock", "realtime",
+               "--duration", "300")
+    marker = f"robot --id 3 --connect {ep}"
+    events: list[tuple[str, int | None, float]] = []
+    cond = threading.Condition()
+
+    def on_event(key, payload, att):
+        e = m.Event.from_wire(payload)
+        with cond:
+            events.append((e.kind, e.robot, time.monotonic()))
+            cond.notify_all()
+
+    def wait_kind(kind, since, timeout):
+        deadline = time.monotonic() + timeout
+        with cond:
+            while time.monotonic() < deadline:
+                for k, r, ts in events:
+                    if k == kind and r == 3 and ts >= since:
+                        return ts
+                cond.wait(0.1)
+        pytest.fail(f"no {kind} for robot 3 after {since}: {events}")
+
+    delays = []
+    with Bus(ep) as bus:
+        bus.subscribe(Topics().event, on_event)
+        alive = Topics().alive("robot", 3)
+        for k in range(20):
+            wait_for(lambda: bus.alive_now(alive, timeout=0.5), 30, "robot 3's token")
+            if k == 0:
+                time.sleep(2.0)  # the supervisor has seen it come up
+            else:
+                wait_kind("robot_up", t_kill, 20)
+            pid = wait_for(lambda: swarm_pids(marker), 20, "robot 3")[0]
+            t_kill = time.monotonic()
+            os.kill(pid, signal.SIGKILL)
+            delays.append(wait_kind("robot_lost", t_kill, 10) - t_kill)
+            spawn(swarm("robot", "--id", "3", "--connect", ep, "--n", "3", "--formation",
+                        "triangle", "--clock", "realtime", "--duration", "300"))
+        d = np.array(delays) * 1e3
+        print(f"\nSIGKILL -> robot_lost over {len(d)} kills: p50 {np.percentile(d, 50):.1f} ms, "
+              f"p99 {np.percentile(d, 99):.1f} ms")
+        assert len(d) == 20
+        wait_kind("robot_up", t_kill, 20)
+        pid = swarm_pids(marker)[0]
+        t0 = time.monotonic()
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            lost = wait_kind("robot_lost", t0, 10) - t0
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        print(f"SIGSTOP -> robot_lost after {lost * 1e3:.0f} ms (lease 1000 ms)")
+        assert lost < 1.0 + 0.5
+        back = wait_kind("robot_up", t0 + lost, 15) - t0
+        print(f"SIGCONT -> robot_up again {back * 1e3:.0f} ms after the freeze began")
     child.proc.send_signal(signal.SIGTERM)
     assert child.wait(timeout=30) == 0

@@ -82,18 +82,20 @@ def reshape(current: fm.Formation, active: set[int], poses: dict[int, tuple],
     if len(have) < n:  # no positions known: keep robot order
         mapping = dict(zip(sorted(slots), members, strict=True))
     else:
-        # anchor the shape's lead slot at the surviving robot nearest the old lead's place,
-        # facing the team's mean heading
-        ox, oy = poses[current.lead][:2] if current.lead in poses else poses[members[0]][:2]
-        anchor_id = min(members, key=lambda i: (math.hypot(poses[i][0] - ox, poses[i][1] - oy), i))
-        ax, ay = poses[anchor_id][0], poses[anchor_id][1]
+        # lay the shape over the team: centroid on the survivors' centroid, facing their
+        # mean heading; then least total travel decides who goes where (and who leads), so
+        # that robots do not cross each other's paths to reach their slots
         if heading is None:
             heading = math.atan2(np.mean([math.sin(poses[i][2]) for i in members]),
                                  np.mean([math.cos(poses[i][2]) for i in members]))
         c, s = math.cos(heading), math.sin(heading)
         order = sorted(slots)
-        world = np.array([(ax + c * slots[k][0] - s * slots[k][1],
-                           ay + s * slots[k][0] + c * slots[k][1]) for k in order])
+        mx = np.mean([slots[k][0] for k in order])
+        my = np.mean([slots[k][1] for k in order])
+        ax = float(np.mean([poses[i][0] for i in members]))
+        ay = float(np.mean([poses[i][1] for i in members]))
+        world = np.array([(ax + c * (slots[k][0] - mx) - s * (slots[k][1] - my),
+                           ay + s * (slots[k][0] - mx) + c * (slots[k][1] - my)) for k in order])
         pos = np.array([poses[i][:2] for i in members])
         cost = np.linalg.norm(pos[:, None, :] - world[None, :, :], axis=2)
         r, cidx = linear_sum_assignment(cost)

@@ -126,11 +126,11 @@ class Supervisor:
             keys = self.bus.alive_now(self.t.alive_role("robot"), timeout=0.5)
         except BusError:
             return
+        # only returns: a reply can be partial under load, and losses come reliably from the
+        # liveliness subscriber (token gone, or lease run out)
         now = {self.t.robot_id_of(k) for k in keys} - {None}
         for rid in now - self.alive:
             self.robot_seen(rid, True, "recheck")
-        for rid in self.alive - now:
-            self.robot_seen(rid, False, "recheck")
 
     # --- truth, events, recording ------------------------------------------------------------
     def on_sample(self, key: str, payload: bytes, attachment) -> None:

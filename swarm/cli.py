@@ -88,7 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     _connect(fset)
 
     for name, what in (("kill", "make robot ID fail as a crashed process does"),
-                       ("stop", "make robot ID halt but stay alive")):
+                       ("stop", "make robot ID halt but stay alive"),
+                       ("resume", "let a stopped robot ID move again")):
         k = sub.add_parser(name, help=what)
         k.add_argument("id", type=int, metavar="ID")
         _connect(k)
@@ -135,6 +136,7 @@ COMMANDS = {
     "formation": "swarm.formation_cli:main",
     "kill": "swarm.control:main",
     "stop": "swarm.control:main",
+    "resume": "swarm.control:main",
     "status": "swarm.control:main",
     "replay": "tools.replay:main",
     "plot": "tools.plot:main",

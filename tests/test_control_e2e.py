@@ -89,7 +89,12 @@ def test_invalid_formation_set_is_refused(spawn, free_port, tmp_path):
                "--duration", "30")
     ep = f"tcp/127.0.0.1:{free_port}"
     wait_for(lambda: swarm_pids(f"robot --id 3 --connect {ep}"), 30, "robots")
-    time.sleep(2)
+
+    def all_alive():
+        rc, out, _ = cli(spawn, free_port, "status", "--json")
+        return rc == 0 and all(r["alive"] for r in json.loads(out)["robots"].values())
+
+    wait_for(all_alive, 30, "all robots alive")
     bad = tmp_path / "cycle.toml"
     bad.write_text("rows = [[0, 0, 1], [3, 0.5, 1], [2, 0.1, 1]]\n")
     v0 = json.loads(cli(spawn, free_port, "status", "--json")[1])["version"]
@@ -101,6 +106,23 @@ def test_invalid_formation_set_is_refused(spawn, free_port, tmp_path):
     rc, out, err = cli(spawn, free_port, "formation", "set", "line")
     assert rc == 0 and "line" in out
     assert json.loads(cli(spawn, free_port, "status", "--json")[1])["version"] == v0 + 1
+    # `swarm stop`: the robot halts (its motors fail) but its process stays alive
+    rc, out, err = cli(spawn, free_port, "stop", "2")
+    assert rc == 0 and "robot 2: stop" in out
+    speeds = []
+
+    def on_truth(key, payload, att):
+        speeds.append(m.Truth.from_wire(payload).robots[2][3])
+
+    time.sleep(0.5)
+    with Bus(f"tcp/127.0.0.1:{free_port}") as bus:
+        bus.subscribe(Topics().truth, on_truth)
+        time.sleep(1.0)
+    assert speeds and max(abs(v) for v in speeds) == 0.0
+    st = json.loads(cli(spawn, free_port, "status", "--json")[1])
+    assert st["robots"]["2"]["alive"] is True
+    rc, out, err = cli(spawn, free_port, "kill", "9")
+    assert rc == 2 and "robot 9 is not in the swarm" in err
     child.proc.send_signal(signal.SIGTERM)
     assert child.wait(timeout=30) == 0
 

@@ -153,6 +153,15 @@ class Run:
     ticks: dict[str, list[int]] = field(default_factory=dict)  # key -> ticks, per-robot keys
     wall: tuple[int, int] = (0, 0)  # log time (ns) of the first and last sample
     end: ReadEnd = field(default_factory=ReadEnd)
+    formation_from: list[int] = field(default_factory=list)  # truth samples recorded before each S
+
+    def in_force(self) -> list[tuple[float, m.FormationMsg]]:
+        """(first sim time it governs, S), by version. An S recorded after truth tick k is in
+        force from tick k + 1, as it is for the robots (and for the live /viz/metrics)."""
+        out = []
+        for (at, f), n in zip(self.formations, self.formation_from, strict=True):
+            out.append((self.truth[n].t if n < len(self.truth) else at + 1e-6, f))
+        return sorted(out, key=lambda x: (x[1].version, x[0]))
 
     def formation_at(self, t: float) -> m.FormationMsg | None:
         cur = None
@@ -163,8 +172,14 @@ class Run:
 
     @property
     def run_over_at(self) -> float:
-        """Sim time at which the world reported its end (robots lost after it are shut down)."""
+        """Sim time at which the world reported its end."""
         return next((e.t for e in self.events if e.kind == "world_stats"), math.inf)
+
+    def live_events(self) -> list[tuple[m.Event, int]]:
+        """(event, log time) of the run proper: those recorded before the world's end report
+        (the robots lost after it are being shut down, not failing)."""
+        end = next((i for i, e in enumerate(self.events) if e.kind == "world_stats"), len(self.events))
+        return list(zip(self.events[:end], self.event_wall[:end], strict=True))
 
 
 def load(path: str | Path, with_states: bool = True) -> Run:
@@ -182,6 +197,7 @@ def load(path: str | Path, with_states: bool = True) -> Run:
                 sim_t = tr.t
             elif s.key.endswith("/formation"):
                 run.formations.append((sim_t, m.FormationMsg.from_wire(s.data)))
+                run.formation_from.append(len(run.truth))
             elif s.key.endswith("/event"):
                 run.events.append(m.Event.from_wire(s.data))
                 run.event_wall.append(s.log_time)
@@ -230,7 +246,7 @@ class Series:
 
 def team_series(run: Run, team: int = 0) -> Series:
     """Formation and position errors of team `team` (index into S's teams) at every tick."""
-    by_time = sorted(run.formations, key=lambda x: x[0])
+    by_time = sorted(run.in_force(), key=lambda x: x[0])
     robots = sorted({r for _, f in by_time if team < len(f.teams) for r in f.teams[team]["rows"]})
     ts, es, sp, ver = [], [], [], []
     pos: dict[int, list[float]] = {r: [] for r in robots}

@@ -1,0 +1,265 @@
+"""`swarm report FILE.mcap [--json]`: the metrics of a recording (docs/recordings.md).
+
+Rules, so that the numbers mean one thing:
+- A team's time line is split where its own S changes (rows, lead or target; a new version
+  that leaves the team as it was does not split it). In each piece the team is *formed* at
+  the first tick from which the formation error (36) stays under GOOD (10 %) of the desired
+  distance (Formation.spacing()) for HOLD (1 s) of sim time; errors "once formed" are over
+  the rest of the piece.
+- Clearances are surface to surface, bodies at their real size (WorldInfo diameter).
+- A failure is a robot_lost event before the world's end (later ones are the shutdown). It
+  failed at its kill event if there is one, else at its last truth movement; it is detected
+  at the robot_lost event; the team has recovered once its error is good again (same rule).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from tools.recording import Run, Series, check_file, load, team_count, team_series
+from world import obstacles as obs
+
+GOOD, HOLD = 0.10, 1.0
+MOVED = 1e-6  # m: a truth step shorter than this is standing still
+
+
+def formed_at(t: np.ndarray, rel: np.ndarray, start: float, stop: float) -> float | None:
+    """First tick time in [start, stop) from which rel < GOOD holds for HOLD seconds."""
+    ok = rel < GOOD  # nan compares False: an undefined error is not good
+    since = None
+    for ti, good in zip(t, ok, strict=True):
+        if ti < start - 1e-9 or ti >= stop - 1e-9:
+            continue
+        if not good:
+            since = None
+        elif since is None:
+            since = ti
+        if since is not None and ti - since >= HOLD - 1e-9:
+            return float(since)
+    return None
+
+
+def _team_key(team: dict) -> tuple:
+    return (team["lead"], team.get("target"), tuple(sorted(team["rows"].items())))
+
+
+def segments(run: Run, k: int, s: Series) -> list[dict]:
+    """The pieces of team k's time line, one per distinct S of that team."""
+    out: list[dict] = []
+    end_t = run.truth[-1].t if run.truth else 0.0
+    for at, f in sorted(run.in_force(), key=lambda x: (x[0], x[1].version)):
+        if k >= len(f.teams):
+            continue
+        team = f.teams[k]
+        if out and _team_key(team) == out[-1]["_key"]:
+            continue
+        if out:
+            out[-1]["t_end"] = at
+        out.append({"_key": _team_key(team), "version": f.version, "formation": team.get("name"),
+                    "lead": team["lead"], "robots": sorted(team["rows"]), "t_start": at,
+                    "t_end": end_t})
+    for i, seg in enumerate(out):
+        del seg["_key"]
+        stop = out[i + 1]["t_start"] if i + 1 < len(out) else math.inf  # half-open pieces
+        sel = (s.t >= seg["t_start"] - 1e-9) & (s.t < stop - 1e-9)
+        spacing = float(np.nanmedian(s.spacing[sel])) if sel.any() else math.nan
+        seg.update(spacing=spacing, threshold=GOOD * spacing)
+        t0 = formed_at(s.t, s.relative, seg["t_start"], stop)
+        seg["formed_at"] = t0
+        seg["time_to_formation"] = None if t0 is None else t0 - seg["t_start"]
+        after = sel & (s.t >= (t0 if t0 is not None else math.inf))
+        e = s.error[after]
+        e = e[~np.isnan(e)]
+        seg["mean_error"] = float(e.mean()) if len(e) else None
+        seg["max_error"] = float(e.max()) if len(e) else None
+        fin = s.error[sel][~np.isnan(s.error[sel])]
+        seg["final_error"] = float(fin[-1]) if len(fin) else None
+    return out
+
+
+def clearances(run: Run) -> dict:
+    """Minimum robot-robot and robot-obstacle gaps over the run, and overlap episodes."""
+    d = run.info.diameter if run.info else 0.0
+    obstacles = obs.parse_obstacles(list(run.info.obstacles)) if run.info else ()
+    best = {"robot_robot": None, "robot_obstacle": None}
+    overlaps: list[dict] = []
+    open_: dict[tuple, dict] = {}
+    for tr in run.truth:
+        ids = sorted(tr.robots)
+        pts = np.array([tr.robots[i][:2] for i in ids]).reshape(-1, 2)
+        now: dict[tuple, float] = {}
+        if len(ids) > 1:
+            gap = obs.pairwise_clearance(pts, d / 2)
+            a, b = np.unravel_index(np.argmin(gap), gap.shape)
+            if best["robot_robot"] is None or gap[a, b] < best["robot_robot"]["min"]:
+                best["robot_robot"] = {"min": float(gap[a, b]), "t": tr.t, "robots": [ids[a], ids[b]]}
+            for i, j in zip(*np.nonzero(np.triu(gap < 0, 1)), strict=True):
+                now[("robot", ids[i], ids[j])] = float(gap[i, j])
+        if obstacles and ids:
+            segs, circs = obs.geometry(obstacles, tr.t)
+            gap = obs.disc_clearance(pts, d / 2, segs, circs)
+            i = int(np.argmin(gap))
+            if best["robot_obstacle"] is None or gap[i] < best["robot_obstacle"]["min"]:
+                best["robot_obstacle"] = {"min": float(gap[i]), "t": tr.t, "robot": ids[i]}
+            for i in np.nonzero(gap < 0)[0]:
+                now[("obstacle", ids[i])] = float(gap[i])
+        for key in list(open_):  # an episode lasts while the same bodies overlap
+            if key not in now:
+                overlaps.append(open_.pop(key))
+        for key, g in now.items():
+            ep = open_.setdefault(key, {"kind": key[0], "robots": list(key[1:]), "t_start": tr.t,
+                                        "t_end": tr.t, "depth": 0.0})
+            ep["t_end"], ep["depth"] = tr.t, max(ep["depth"], -g)
+    overlaps += open_.values()
+    return {**best, "overlaps": sorted(overlaps, key=lambda e: e["t_start"])}
+
+
+def failures(run: Run, series: list[Series]) -> list[dict]:
+    out = []
+    live = run.live_events()
+    for ev, wall in live:
+        if ev.kind != "robot_lost" or ev.robot is None:
+            continue
+        rid = ev.robot
+        kill = next(((e, w) for e, w in live if e.kind == "kill" and e.robot == rid
+                     and e.t <= ev.t + 1e-9), None)
+        if kill is not None:
+            failed, source = kill[0].t, "kill event"
+        else:
+            failed, source = _last_move(run, rid, ev.t), "last truth movement"
+        f = {"robot": rid, "failed_at": failed, "source": source, "detected_at": ev.t,
+             "how": ev.info.get("how"), "detection_s": ev.t - failed,
+             "detection_wall_ms": (wall - kill[1]) / 1e6 if kill else None,
+             "team": None, "recovered_at": None, "recovery_s": None}
+        for k, s in enumerate(series):
+            if rid in s.pos:
+                f["team"] = k + 1
+                t0 = formed_at(s.t, s.relative, failed, math.inf)
+                if t0 is not None:
+                    f["recovered_at"], f["recovery_s"] = t0, t0 - failed
+        out.append(f)
+    return out
+
+
+def _last_move(run: Run, rid: int, before: float) -> float:
+    last, prev = 0.0, None
+    for tr in run.truth:
+        if tr.t > before + 1e-9 or rid not in tr.robots:
+            break
+        p = tr.robots[rid][:2]
+        if prev is not None and math.hypot(p[0] - prev[0], p[1] - prev[1]) > MOVED:
+            last = tr.t
+        prev = p
+    return last
+
+
+def tick_gaps(ticks: list[int]) -> dict:
+    u = sorted(set(ticks))
+    gaps = [[a + 1, b - 1] for a, b in zip(u, u[1:], strict=False) if b - a > 1]
+    return {"first": u[0], "last": u[-1], "missing": (u[-1] - u[0] + 1) - len(u),
+            "duplicates": len(ticks) - len(u), "gaps": gaps[:20]}
+
+
+def messages(run: Run) -> dict:
+    keys = {}
+    for key, n in sorted(run.counts.items()):
+        keys[key] = {"count": n}
+        ticks = [t.tick for t in run.truth] if key.endswith("world/truth") else run.ticks.get(key)
+        if ticks:
+            keys[key].update(tick_gaps(ticks))
+    return {"total": sum(run.counts.values()), "undecodable": run.bad, "keys": keys}
+
+
+def analyse(path) -> dict:
+    run = load(check_file(path))
+    series = [team_series(run, k) for k in range(team_count(run))]
+    events = [{"t": e.t, "kind": e.kind, "robot": e.robot} for e, _ in run.live_events()
+              if e.kind == "collision"]
+    cl = clearances(run)
+    return {
+        "file": str(path), "complete": run.end.complete, "read_error": run.end.error,
+        "sim_s": run.truth[-1].t if run.truth else 0.0, "ticks": len(run.truth),
+        "wall_s": (run.wall[1] - run.wall[0]) / 1e9,
+        "robot": run.info.robot if run.info else None,
+        "diameter": run.info.diameter if run.info else None,
+        "rule": {"good": GOOD, "hold_s": HOLD},
+        "teams": [{"team": k + 1, "segments": segments(run, k, s)} for k, s in enumerate(series)],
+        "clearance": {"robot_robot": cl["robot_robot"], "robot_obstacle": cl["robot_obstacle"]},
+        "collisions": {"events": events, "overlaps": cl["overlaps"]},
+        "failures": failures(run, series),
+        "messages": messages(run),
+    }
+
+
+def _clean(x):
+    """JSON has no nan: undefined numbers are null."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
+# --- the table ------------------------------------------------------------------------------
+
+def _f(x, fmt: str = ".2f", unit: str = "") -> str:
+    return "-" if x is None else f"{x:{fmt}}{unit}"
+
+
+def render(r: dict) -> str:
+    state = "complete" if r["complete"] else f"cut off ({r['read_error']}), read to its last chunk"
+    out = [f"{r['file']}: {state}; {r['sim_s']:.2f} s simulated ({r['ticks']} ticks) in "
+           f"{r['wall_s']:.2f} s of recording; robots {r['robot']}, {_f(r['diameter'])} m", "",
+           f"Formation (good: error < {100 * GOOD:.0f} % of the desired distance, held {HOLD:g} s)",
+           f"  {'team':<5}{'S':>3}  {'formation':<12}{'from':>8}{'to':>8}{'spacing':>9}{'formed at':>11}"
+           f"{'to form':>10}{'mean once formed':>20}{'max once formed':>20}"]
+
+    def rel(e, sp):
+        return "-" if e is None else f"{e:.3f} m ({100 * e / sp:.1f} %)"
+    for team in r["teams"]:
+        for g in team["segments"]:
+            sp = g["spacing"] or math.nan
+            out.append(f"  {team['team']:<5}{g['version']:>3}  {str(g['formation']):<12}"
+                       f"{g['t_start']:>7.2f}s{g['t_end']:>7.2f}s{_f(g['spacing'], '.2f', ' m'):>9}"
+                       f"{_f(g['formed_at'], '.2f', ' s'):>11}{_f(g['time_to_formation'], '.2f', ' s'):>10}"
+                       f"{rel(g['mean_error'], sp):>20}{rel(g['max_error'], sp):>20}")
+    c = r["clearance"]
+    rr, ro = c["robot_robot"], c["robot_obstacle"]
+    out += ["", "Clearance (surface to surface)",
+            "  robot-robot:    " + ("-" if rr is None else
+                                    f"{rr['min']:.3f} m at t = {rr['t']:.2f} s (robots {rr['robots'][0]}"
+                                    f" and {rr['robots'][1]})"),
+            "  robot-obstacle: " + ("no obstacles" if ro is None else
+                                    f"{ro['min']:.3f} m at t = {ro['t']:.2f} s (robot {ro['robot']})")]
+    col = r["collisions"]
+    out += ["", f"Collisions: {len(col['events'])} collision events, {len(col['overlaps'])} overlaps"]
+    out += [f"  t = {e['t']:.2f} s: robot {e['robot']} (event)" for e in col["events"][:10]]
+    out += [f"  {o['t_start']:.2f}-{o['t_end']:.2f} s: {o['kind']} overlap, robots {o['robots']}, "
+            f"{o['depth']:.3f} m deep" for o in col["overlaps"][:10]]
+    out += ["", "Failures" + ("" if r["failures"] else ": none")]
+    for f in r["failures"]:
+        wall = "" if f["detection_wall_ms"] is None else f" ({f['detection_wall_ms']:.1f} ms wall)"
+        out.append(f"  robot {f['robot']} (team {f['team']}) failed at {f['failed_at']:.2f} s "
+                   f"({f['source']}); lost at {f['detected_at']:.2f} s by {f['how']}: detected "
+                   f"after {f['detection_s']:.2f} s{wall}; team good again "
+                   + ("never" if f["recovered_at"] is None else
+                      f"at {f['recovered_at']:.2f} s, {f['recovery_s']:.2f} s after the failure"))
+    m = r["messages"]
+    out += ["", f"Messages: {m['total']} samples on {len(m['keys'])} keys, {m['undecodable']} undecodable",
+            f"  {'key':<28}{'count':>7}{'ticks':>14}{'missing':>9}  gaps"]
+    for key, k in m["keys"].items():
+        ticks = f"{k['first']}-{k['last']}" if "first" in k else "-"
+        gaps = ", ".join(f"{a}-{b}" if a != b else str(a) for a, b in k.get("gaps", [])[:5])
+        out.append(f"  {key:<28}{k['count']:>7}{ticks:>14}{k.get('missing', '-'):>9}  {gaps}")
+    return "\n".join(out)
+
+
+def main(args) -> int:
+    result = _clean(analyse(args.file))
+    print(json.dumps(result, indent=2, allow_nan=False) if args.json else render(result))
+    return 0

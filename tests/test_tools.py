@@ -1,0 +1,398 @@
+"""Tools over recordings: reader, report, plot, recover, replay, Foxglove channels.
+
+Most tests use a synthetic recording written with the real Recorder, whose numbers are known
+by construction (below); the others run real processes over real Zenoh. Nothing asserts
+speed: timings are printed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from swarm import messages as m
+from swarm.bus import Bus
+from swarm.cli import main as cli
+from swarm.errors import InputError
+from swarm.formation import preset, world_slots
+from swarm.recorder import Recorder
+from tools.recording import ReadEnd, is_complete, key_matches, load, samples, team_series
+from tools.recover import recover
+
+T0 = 1_800_000_000_000_000_000  # ns: log time of sim time 0 (log time = sim time here)
+DT, TICKS = 0.02, 1000  # 20 s
+KILL_AT = 15.0  # robot 3 fails; robot 2 is thrown 0.5 m off its slot until 1 s after it
+OBSTACLE = {"kind": "rect", "center": [11.0, 4.0], "size": [2.0, 2.0], "velocity": [0.0, 0.0]}
+GAP = range(100, 103)  # ticks missing from robot 1's commands
+
+
+def error_at(t: float) -> float:
+    """Each follower's position error at t: 1 m falling at 0.1 m/s to 0 at 10 s."""
+    return max(0.0, 1.0 - 0.1 * t)
+
+
+def synthetic(path: Path, chunk_size: int = 64 * 1024) -> Path:
+    """Three robots in S_triangle (spacing 1.5 m), the lead at 1 m/s along +x, the followers
+    off their slots outwards by error_at(t); robot 3 killed at KILL_AT, S v2 without it."""
+    rec = Recorder(path, {"scenario": "synthetic"}, chunk_size=chunk_size)
+    tri = preset("triangle")
+    two = {1: tri.rows[1], 2: tri.rows[2]}
+
+    def put(key, msg, t, extra_ns=0):
+        rec.write(key, msg.to_wire(), T0 + int(round(t * 1e9)) + extra_ns)
+
+    def formation(version, rows, t):
+        team = {"lead": 1, "target": (30.0, 0.0), "name": "triangle",
+                "rows": {i: (r.leader, r.dpsi, r.l) for i, r in rows.items()}}
+        put("swarm/formation", m.FormationMsg(version, (team,)), t)
+        put("swarm/event", m.Event(t, "formation", None, {"version": version}), t, 1000)
+
+    put("swarm/world/info", m.WorldInfo(0.0, "paper-sim", 0.3, "radio", "lockstep", DT, (1, 2, 3),
+                                        (OBSTACLE,)), 0)
+    formation(1, tri.rows, 0.0)
+    for rid in (1, 2, 3):
+        put("swarm/event", m.Event(0.0, "robot_up", rid), 0.0, 2000 + rid)
+    frozen = None
+    for k in range(TICKS):
+        t = k * DT
+        slots = world_slots(tri, (t, 0.0, 0.0))
+        e = error_at(t)
+        poses = {1: (t, 0.0, 0.0, 1.0),
+                 2: (slots[2][0], slots[2][1] + (0.5 if KILL_AT < t < KILL_AT + 1 else e), 0.0, 1.0),
+                 3: (slots[3][0], slots[3][1] - e, 0.0, 1.0)}
+        if t >= KILL_AT:
+            frozen = frozen or (poses[3][0], poses[3][1], 0.0, 0.0)
+            poses[3] = frozen
+        put("swarm/world/truth", m.Truth(k, t, poses, ((11.0, 4.0),)), t)
+        for rid in (1, 2, 3):
+            if (rid == 3 and t >= KILL_AT) or (rid == 1 and k in GAP):
+                continue
+            put(f"swarm/robot/{rid}/cmd", m.Cmd(k, 1.0, 0.0), t, 10_000 + rid)
+        fixed = k % 5 == 0  # the robots search their fixed points every 5th tick
+        put("swarm/robot/2/state", m.State(k, t, 0.0, 1.0, 0.0, "oblique", 1, False, 0.0, 1.0,
+                                           (0.01,) if fixed else (), (3.1,) if fixed else ()), t, 20_000)
+        if k == round(KILL_AT / DT):
+            put("swarm/event", m.Event(t, "kill", 3, {"source": "scenario"}), t, 30_000)
+            put("swarm/event", m.Event(t, "robot_lost", 3, {"how": "scenario"}), t, 40_000_000)
+            formation(2, two, t)
+    end = TICKS * DT
+    put("swarm/event", m.Event(end, "world_stats", None, {"ticks": TICKS}), end)
+    for rid in (1, 2):  # the shutdown: not failures
+        put("swarm/event", m.Event(end - DT, "robot_lost", rid, {"how": "liveliness"}), end, rid)
+    rec.close()
+    return path
+
+
+@pytest.fixture(scope="module")
+def synth(tmp_path_factory) -> Path:
+    return synthetic(tmp_path_factory.mktemp("synth") / "synthetic.mcap")
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "swarm.cli", *args], capture_output=True, text=True,
+                          timeout=60)
+
+
+# --- reading -----------------------------------------------------------------------------------
+
+
+def test_key_expressions():
+    assert key_matches("swarm/robot/*/cmd", "swarm/robot/12/cmd")
+    assert not key_matches("swarm/robot/*", "swarm/robot/12/cmd")
+    assert key_matches("swarm/**", "swarm/robot/12/cmd") and key_matches("swarm/**", "swarm")
+    assert key_matches("**/cmd", "swarm/robot/1/cmd") and not key_matches("**/cmd", "swarm/robot/1/pose")
+    assert key_matches("swarm/robot/1$*/cmd", "swarm/robot/12/cmd")
+    assert not key_matches("swarm/robot/1$*/cmd", "swarm/robot/2/cmd")
+
+
+def test_bad_files_are_one_line_input_errors(tmp_path, capsys):
+    junk = tmp_path / "junk.mcap"
+    junk.write_text("not an mcap file\n")
+    for cmd in (["report"], ["plot", "--out", str(tmp_path)], ["replay", "--connect", "tcp/127.0.0.1:9"],
+                ["recover", "-o", str(tmp_path / "o.mcap")]):
+        for f, why in ((tmp_path / "missing.mcap", "no such file"), (junk, "not an MCAP file")):
+            assert cli([cmd[0], str(f), *cmd[1:]]) == 2
+            err = capsys.readouterr().err
+            assert why in err and err.count("\n") == 1, err
+
+
+def test_bad_flags_are_input_errors(synth, tmp_path, capsys):
+    assert cli(["replay", str(synth), "--rate", "0"]) == 2
+    assert "--rate" in capsys.readouterr().err
+    assert cli(["plot", str(synth), "--out", str(tmp_path), "--robot", "9"]) == 2
+    assert "--robot: robot 9 has no state samples" in capsys.readouterr().err
+
+
+def test_recorder_round_trip_with_foxglove_channels(synth):
+    run = load(synth)
+    assert run.end.complete and run.bad == 0
+    assert [t.tick for t in run.truth] == list(range(TICKS))
+    assert run.counts["swarm/robot/1/cmd"] == TICKS - len(GAP)
+    assert "/viz/scene" not in run.counts  # the analysis reads bus samples only
+    viz = [s for s in samples(synth, keys=["/viz/**"])]
+    scenes = [json.loads(s.data) for s in viz if s.key == "/viz/scene"]
+    metrics = [json.loads(s.data) for s in viz if s.key == "/viz/metrics"]
+    assert {s.encoding for s in viz} == {"json"}
+    assert len(metrics) == TICKS and len(scenes) == pytest.approx(TICKS * DT / 0.1, abs=1)
+    # the metrics carry eq. (36) as the analysis computes it
+    series = team_series(run)
+    assert [x["formation_error"][0] for x in metrics] == pytest.approx(list(series.error))
+    last = scenes[-1]
+    ids = {e["id"] for e in last["entities"]}
+    assert {"robot/1", "robot/2", "robot/3", "links", "obstacles", "targets", "trails", "slots"} <= ids
+    r3 = next(e for e in last["entities"] if e["id"] == "robot/3")
+    assert {"key": "alive", "value": "False"} in r3["metadata"]  # drawn grey: it was lost
+    obstacle = next(e for e in last["entities"] if e["id"] == "obstacles")["cubes"][0]
+    assert obstacle["pose"]["position"]["x"] == 11.0 and obstacle["size"]["x"] == 2.0
+
+
+def test_truncated_file_reads_to_its_last_complete_chunk(tmp_path):
+    whole = synthetic(tmp_path / "whole.mcap", chunk_size=8 * 1024)
+    data = whole.read_bytes()
+    all_keys = [(s.key, s.log_time) for s in samples(whole)]
+    for frac in (0.2, 0.5, 0.9, 0.999):
+        cut = tmp_path / f"cut{frac}.mcap"
+        cut.write_bytes(data[: int(len(data) * frac)])
+        end = ReadEnd()
+        got = [(s.key, s.log_time) for s in samples(cut, end=end)]
+        assert got == all_keys[: len(got)] and len(got) > 0  # a prefix, in order
+        assert not end.complete and end.error
+        assert not is_complete(cut)
+        out = recover(cut, tmp_path / f"rec{frac}.mcap")
+        assert out.messages == len(got) and not out.complete
+        assert is_complete(tmp_path / f"rec{frac}.mcap")
+        assert [(s.key, s.log_time) for s in samples(tmp_path / f"rec{frac}.mcap")] == got
+    assert recover(whole, tmp_path / "again.mcap").complete
+
+
+# --- report --------------------------------------------------------------------------------
+
+
+def first_good(t0: float) -> float:
+    """The first tick at or after t0 with error_at(t) < 10 % of 1.5 m, by hand."""
+    k = math.ceil(t0 / DT - 1e-9)
+    while error_at(k * DT) >= 0.15:
+        k += 1
+    return k * DT
+
+
+def test_report_numbers_are_the_constructed_ones(synth, capsys):
+    assert cli(["report", str(synth), "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    (team,) = r["teams"]
+    s1, s2 = team["segments"]
+    assert (s1["version"], s1["robots"], s2["version"], s2["robots"]) == (1, [1, 2, 3], 2, [1, 2])
+    assert s1["spacing"] == pytest.approx(1.5) and s1["threshold"] == pytest.approx(0.15)
+    good = first_good(0.0)  # 8.5 s (1 - 0.1 * 8.5 rounds to just under 0.15)
+    assert s1["formed_at"] == pytest.approx(good) and s1["time_to_formation"] == pytest.approx(good)
+    assert s1["max_error"] == pytest.approx(error_at(good))
+    after = [error_at(k * DT) for k in range(TICKS) if good - 1e-9 <= k * DT < KILL_AT + DT / 2]
+    assert s1["mean_error"] == pytest.approx(sum(after) / len(after), rel=1e-3)
+    # robot 2 is thrown off for 1 s after the kill: good again when it is back
+    # (S v2 was recorded after the truth of the kill tick: it governs from the next tick on)
+    assert s2["t_start"] == pytest.approx(KILL_AT + DT) and s2["formed_at"] == pytest.approx(KILL_AT + 1)
+    # clearances, surface to surface with 0.3 m bodies: robots 1.5 m apart at best; robot 2
+    # passes 3 - 1.5 sin(pi/4) below the obstacle's lower edge (y = 3)
+    assert r["clearance"]["robot_robot"]["min"] == pytest.approx(1.5 - 0.3, abs=1e-6)
+    assert r["clearance"]["robot_obstacle"]["min"] == pytest.approx(3 - 1.5 * math.sin(math.pi / 4) - 0.15,
+                                                                    abs=1e-6)
+    assert r["clearance"]["robot_obstacle"]["robot"] == 2
+    assert r["collisions"] == {"events": [], "overlaps": []}
+    (f,) = r["failures"]  # the shutdown's robot_lost events are not failures
+    assert (f["robot"], f["source"], f["team"]) == (3, "kill event", 1)
+    assert f["failed_at"] == pytest.approx(KILL_AT) and f["detection_s"] == pytest.approx(0.0)
+    assert f["detection_wall_ms"] == pytest.approx(40.0, abs=0.1)
+    assert f["recovered_at"] == pytest.approx(KILL_AT + 1) and f["recovery_s"] == pytest.approx(1.0)
+    keys = r["messages"]["keys"]
+    assert keys["swarm/robot/1/cmd"]["missing"] == 3 and keys["swarm/robot/1/cmd"]["gaps"] == [[100, 102]]
+    assert keys["swarm/robot/3/cmd"] == {"count": 750, "first": 0, "last": 749, "missing": 0,
+                                         "duplicates": 0, "gaps": []}
+    assert keys["swarm/world/truth"]["missing"] == 0
+    assert "/viz/scene" not in keys
+
+
+def test_report_table(synth, capsys):
+    assert cli(["report", str(synth)]) == 0
+    out = capsys.readouterr().out
+    print(out)
+    assert f"{first_good(0.0):.2f} s" in out and "robot 3 (team 1) failed at 15.00 s (kill event)" in out
+    assert "swarm/robot/1/cmd" in out and "100-102" in out
+
+
+# --- plot ----------------------------------------------------------------------------------
+
+
+def test_plot_writes_the_three_figures(synth, tmp_path, capsys):
+    assert cli(["plot", str(synth), "--out", str(tmp_path / "figs"), "--every", "4"]) == 0
+    printed = capsys.readouterr().out.split()
+    names = sorted(Path(p).name for p in printed)
+    assert names == ["attractors_R2.png", "errors.png", "trajectories.png"]  # R2: the last with states
+    for p in printed:
+        assert Path(p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and Path(p).stat().st_size > 10_000
+
+
+def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
+    """A real six-robot hexagon: the figures, and a report whose time to formation is where
+    the plotted formation error goes under the line and stays."""
+    path = tmp_path / "hex.mcap"
+    child = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "6", "--formation", "hexagon",
+                   "--clock", "lockstep", "--duration", "24", "--seed", "1", "--quiet",
+                   "--listen", f"tcp/127.0.0.1:{free_port}", "--record", str(path)])
+    assert child.wait(timeout=100) == 0, child.err[-10:]
+    figs = run_cli("plot", str(path), "--out", str(tmp_path / "figs"))
+    assert figs.returncode == 0, figs.stderr
+    assert sorted(Path(p).name for p in figs.stdout.split()) == ["attractors_R6.png", "errors.png",
+                                                                  "trajectories.png"]
+    rep = run_cli("report", str(path), "--json")
+    assert rep.returncode == 0, rep.stderr
+    segs = json.loads(rep.stdout)["teams"][0]["segments"]
+    print(run_cli("report", str(path)).stdout)
+    assert segs[0]["formed_at"] is not None, "the hexagon did not form in 24 s"
+    s = team_series(load(path))
+    for i, seg in enumerate(segs):  # one piece per S in force (a re-plan would add one)
+        if seg["formed_at"] is None:
+            continue
+        stop = segs[i + 1]["t_start"] if i + 1 < len(segs) else math.inf
+        window = (s.t >= seg["formed_at"] - 1e-9) & (s.t <= seg["formed_at"] + 1.0 + 1e-9)
+        assert (s.relative[window] < 0.1).all()  # under the plotted 10 % line for 1 s
+        once = s.error[(s.t >= seg["formed_at"] - 1e-9) & (s.t < stop - 1e-9)]
+        assert seg["mean_error"] == pytest.approx(once.mean())
+        assert seg["max_error"] == pytest.approx(once.max())
+        before = s.relative[(s.t >= seg["t_start"] - 1e-9) & (s.t < seg["formed_at"] - 1e-9)]
+        assert not len(before) or before[-1] >= 0.1  # it was not good the tick before
+
+
+# --- replay --------------------------------------------------------------------------------
+
+
+class Collector:
+    def __init__(self, endpoint: str, key: str = "**"):
+        self.got: list[tuple[str, bytes, bytes | None, float]] = []
+        self.lock = threading.Lock()
+        self.bus = Bus(endpoint)
+        self.bus.subscribe(key, self.on)
+
+    def on(self, key, payload, attachment):
+        with self.lock:
+            self.got.append((key, bytes(payload), attachment and bytes(attachment), time.monotonic()))
+
+    def wait_for(self, n: int, timeout: float = 10.0) -> None:
+        deadline = time.monotonic() + timeout
+        while len(self.got) < n and time.monotonic() < deadline:
+            time.sleep(0.02)
+
+
+def test_replay_at_rate_10_delivers_exactly_the_recorded_samples(synth, router, spawn):
+    keys = ["swarm/robot/*/cmd", "swarm/event", "swarm/formation"]
+    want = [(s.key, s.data) for s in samples(synth, keys=keys)]
+    span = (max(s.log_time for s in samples(synth, keys=keys)) - min(
+        s.log_time for s in samples(synth, keys=keys))) / 1e9
+    sub = Collector(router)
+    try:
+        time.sleep(0.5)  # let the subscription reach the router
+        args = [sys.executable, "-m", "swarm.cli", "replay", str(synth), "--rate", "10", "--connect", router]
+        for k in keys:
+            args += ["--topics", k]
+        child = spawn(args)
+        assert child.wait(timeout=60) == 0, child.err[-5:]
+        sub.wait_for(len(want))
+        got = list(sub.got)
+    finally:
+        sub.bus.close()
+    print(f"recorded span {span:.2f} s; replayed at rate 10 in {got[-1][3] - got[0][3]:.2f} s "
+          f"({len(got)} samples); replay said: {child.out[-1]}")
+    assert [(k, p) for k, p, _a, _t in got] == want  # exactly those samples, in order
+    assert {a for _k, _p, a, _t in got} == {b"replay"}
+    assert f"sent {len(want)} samples" in child.out[-1]
+
+
+def test_replay_window_and_exclude(synth, router, spawn):
+    keep = [s for s in samples(synth, exclude=["swarm/robot/**"])
+            if 5.0 <= (s.log_time - T0) / 1e9 <= 7.0 and not s.key.startswith("/viz/")]
+    sub = Collector(router)
+    try:
+        time.sleep(0.5)
+        child = spawn([sys.executable, "-m", "swarm.cli", "replay", str(synth), "--rate", "4",
+                       "--start-offset", "5", "--duration", "2", "--exclude", "swarm/robot/**",
+                       "--connect", router])
+        assert child.wait(timeout=60) == 0, child.err[-5:]
+        sub.wait_for(len(keep))
+        got = [(k, p) for k, p, _a, _t in sub.got]
+    finally:
+        sub.bus.close()
+    assert got == [(s.key, s.data) for s in keep] and len(got) == 101
+
+
+def test_replay_stops_cleanly_on_ctrl_c(synth, router, spawn):
+    sub = Collector(router, "swarm/world/truth")
+    try:
+        time.sleep(0.5)
+        child = spawn([sys.executable, "-m", "swarm.cli", "replay", str(synth), "--rate", "0.5",
+                       "--loop", "--connect", router])
+        sub.wait_for(5, timeout=20)
+        assert sub.got, child.err[-5:]
+        os.kill(child.pid, signal.SIGINT)
+        assert child.wait(timeout=20) == 130
+    finally:
+        sub.bus.close()
+    assert "(interrupted)" in child.out[-1]
+
+
+# --- crash safety ----------------------------------------------------------------------------
+
+
+def supervisor_of(pid: int) -> int | None:
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        for child in (task / "children").read_text().split():
+            cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+            if b"supervisor" in cmd:
+                return int(child)
+    return None
+
+
+def truth_on_disk(path: Path) -> int:
+    try:
+        return sum(1 for _ in samples(path, keys=["swarm/world/truth"]))
+    except InputError:  # not created yet, or its magic not written yet
+        return 0
+
+
+def test_supervisor_sigkilled_mid_run(spawn, free_port, tmp_path):
+    path = tmp_path / "killed.mcap"
+    up = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "3", "--formation", "triangle",
+                "--clock", "realtime", "--duration", "60", "--quiet",
+                "--listen", f"tcp/127.0.0.1:{free_port}", "--record", str(path)])
+    deadline = time.monotonic() + 40
+    while time.monotonic() < deadline and truth_on_disk(path) < 200:
+        time.sleep(0.5)  # four seconds of truth on disk, the recorder flushing as it goes
+    sup = supervisor_of(up.pid)
+    assert sup is not None, up.err[-5:]
+    time.sleep(0.7)  # kill somewhere between two flushes
+    os.kill(sup, signal.SIGKILL)
+    killed_at = time.time_ns()
+    up.wait(timeout=30)  # the launcher stops the rest: the supervisor is vital
+    assert not is_complete(path)
+    last = max(s.log_time for s in samples(path))
+    missing = (killed_at - last) / 1e9
+    print(f"recording ends {missing:.3f} s before the SIGKILL")
+    assert missing < 1.5  # the recorder closes a chunk at least every second
+    rep = run_cli("report", str(path))
+    assert rep.returncode == 0 and "cut off" in rep.stdout, rep.stderr
+    rec = run_cli("recover", str(path), "-o", str(tmp_path / "recovered.mcap"))
+    assert rec.returncode == 0, rec.stderr
+    kept = sum(1 for _ in samples(path))
+    assert f"kept {kept} messages" in rec.stdout
+    from tests.test_mcap_node import node_check  # here: that module imports this one
+
+    (verdict,) = node_check(tmp_path / "recovered.mcap")
+    assert verdict["ok"], verdict.get("error")
+    assert verdict["messages"] == verdict["summary_messages"] == kept

@@ -55,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="join an existing router instead of starting one")
     up.add_argument("--prefix", default="swarm", help="key prefix of the swarm")
     up.add_argument("--quiet", action="store_true", help="no progress line")
+    up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
+    up.add_argument("--view-port", type=int, default=8080, metavar="PORT",
+                    help="port of the live view (default 8080)")
     _run_args(up)
 
     w = sub.add_parser("world", help="run the world process alone (for several hosts)")
@@ -117,9 +120,28 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--every", type=float, default=5.0,
                     help="seconds between robot bodies drawn on the trajectories (default 5)")
 
+    vw = sub.add_parser("view", help="watch the swarm (or a recording) in a web browser",
+                        description="Serve a page showing the swarm live (or a recording "
+                                    "played with play, pause, seek and speed), with buttons "
+                                    "for the supervisor commands.")
+    vw.add_argument("file", metavar="FILE.mcap", nargs="?",
+                    help="play this recording instead of watching a running swarm")
+    vw.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080; 0: any free)")
+    vw.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
+    vw.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    _connect(vw)
+
     rep = sub.add_parser("report", help="metrics of a recording")
     rep.add_argument("file", metavar="FILE.mcap")
     rep.add_argument("--json", action="store_true")
+
+    rpr = sub.add_parser("reproduce", help="run the paper's experiments and write REPORT.md",
+                         description="Run every experiment of the paper's Sect. 5 (scenarios/) "
+                                     "in lockstep and write DIR/REPORT.md with figures and "
+                                     "metrics beside the paper's claims.")
+    rpr.add_argument("--out", metavar="DIR", default="reproduction", help="output folder")
+    rpr.add_argument("--only", nargs="+", metavar="NAME", help="only these experiments")
+    rpr.add_argument("--quick", action="store_true", help="6 s of each, one seed (a smoke test)")
 
     rec = sub.add_parser("recover", help="rewrite a truncated recording as a valid indexed file")
     rec.add_argument("file", metavar="IN.mcap")
@@ -139,9 +161,11 @@ COMMANDS = {
     "resume": "swarm.control:main",
     "status": "swarm.control:main",
     "replay": "tools.replay:main",
+    "view": "swarm.view:main",
     "plot": "tools.plot:main",
     "report": "tools.report:main",
     "recover": "tools.recover:main",
+    "reproduce": "tools.reproduce:main",
 }
 
 

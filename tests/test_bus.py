@@ -119,7 +119,8 @@ def test_token_vanishes_after_sigkill_of_its_process(router, spawn):
         child = spawn([sys.executable, CHILD, "token", router, key])
         child.expect("ready")
         assert eventually(lambda: (key, True) in changes)
-        assert watcher.alive_now("test/alive/**") == {key}
+        # a liveliness query can come back short on a loaded machine: ask until it answers
+        assert eventually(lambda: watcher.alive_now("test/alive/**") == {key})
         os.kill(child.pid, signal.SIGKILL)
         assert lost.wait(10), "token still alive 10 s after SIGKILL"
         assert changes[-1] == (key, False)

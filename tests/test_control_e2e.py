@@ -61,8 +61,25 @@ def test_kill_lead_realtime_replans_and_reforms(spawn, free_port, tmp_path):
     t, e = map(np.array, error_series(run))
     t_kill = next(ev.t for ev in run.events if ev.kind == "robot_lost" and ev.robot == 1)
     late = e[(t > t_kill) & (t <= t_kill + 30)]
+    # realtime convergence depends on how loaded the machine is, so it is printed here and
+    # asserted on the deterministic lockstep run below
     print(f"survivors' error: {late.max():.3f} m at worst, {late[-1]:.3f} m 30 s after the kill")
-    assert np.nanmin(e[(t > t_kill + 5) & (t <= t_kill + 30)]) < 0.15
+
+
+def test_lead_failure_lockstep_reforms_within_30s(spawn, free_port, tmp_path):
+    """Sect. 5.1.4 with automatic re-planning: hex1, lead robot killed at t = 40 s."""
+    rec = tmp_path / "lf.mcap"
+    child = up(spawn, free_port, "--scenario", "scenarios/leader-failure-reassign.toml",
+               "--duration", "70", "--record", str(rec))
+    assert child.wait(timeout=120) == 0, child.err[-5:]
+    run = load(rec)
+    t, e = map(np.array, error_series(run))
+    new = [f for _, f in run.formations if f.teams[0]["lead"] != 1]
+    assert new and 1 not in new[0].teams[0]["rows"]
+    assert e[(t > 35) & (t < 40)].mean() < 0.15  # formed before the failure
+    back = e[(t > 40) & (t <= 70)]
+    print(f"after the kill: worst {back.max():.3f} m, at 70 s {back[-1]:.3f} m")
+    assert back[-1] < 0.15
 
 
 def test_mid_chain_kill_reparents_followers(spawn, free_port, tmp_path):

@@ -1,0 +1,210 @@
+"""`swarm reproduce`: run every experiment of the paper's Sect. 5 in lockstep and write
+DIR/REPORT.md: for each one the figures (`swarm plot`) and the measured metrics
+(`swarm report`) beside the paper's claim, with a verdict for each acceptance criterion."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from swarm import scenario as sc
+from swarm.errors import InputError
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str  # scenario file stem
+    figures: str  # the paper's figures
+    claim: str  # what the paper shows
+    seeds: tuple[int, ...] = (1,)
+    checks: tuple[str, ...] = field(default=())  # names of checks in CHECKS
+
+
+EXPERIMENTS = [
+    Experiment("hex1-line", "Figs. 27-28", "S_hex1 from a line start: \"about 15 s to 20 s to "
+               "establish a good formation\"", (1, 2, 3), ("formed_by_20", "no_collision")),
+    Experiment("hexagon-random", "Figs. 12-15", "S_hexagon from random starts: the formation "
+               "error falls to a small value", (1, 2, 3), ("formed", "no_collision")),
+    Experiment("hex1-random", "Figs. 16, 18, 20", "S_hex1 from random starts: converges faster "
+               "than S_hex2", (1, 2, 3), ("formed", "no_collision")),
+    Experiment("hex2-random", "Figs. 17, 19", "S_hex2 (all follow the lead robot): the same "
+               "hexagon, slower for the far robots", (1, 2, 3), ("formed", "no_collision")),
+    Experiment("two-teams", "Figs. 21-23", "two teams of three on a collision course avoid each "
+               "other and re-form", (1,), ("formed_end", "no_collision")),
+    Experiment("cluttered", "Figs. 24-25", "six robots through four barriers: error spikes at "
+               "each barrier, then recovers", (1,), ("formed_end", "no_collision")),
+    Experiment("moving-obstacle", "Sects. 1, 5.1.1", "a moving obstacle crosses the team, which "
+               "avoids it and re-forms", (1,), ("formed_end", "no_collision")),
+    Experiment("leader-failure-hex3", "Figs. 26-28", "lead robot fails at 40 s, S_hex3 (same "
+               "shape, new lead): the error stays low through the switch", (1,),
+               ("formed_end", "no_collision")),
+    Experiment("leader-failure-reassign", "Figs. 26-28 (automatic)", "as above, S re-planned "
+               "by the supervisor", (1,), ("formed_end", "no_collision")),
+    Experiment("leader-failure-penta", "Figs. 29-31", "lead robot stops at 40 s, S_penta (new "
+               "shape): a higher error at the switch, then re-formed", (1,),
+               ("reformed_20", "no_collision")),
+    Experiment("leader-failure-reshape", "Figs. 29-31 (automatic)", "as above, a regular "
+               "pentagon planned by the supervisor", (1,), ("reformed_20", "no_collision")),
+    Experiment("khepera-column-triangle", "Figs. 33-35", "three Kheperas switch from column to "
+               "triangle; in formation at t = 19 s", (1,), ("formed_by_19", "no_collision")),
+    Experiment("khepera-line-obstacle", "Figs. 36-38", "three Kheperas in line; R3 goes around "
+               "a box and rejoins", (1,), ("formed_end", "no_collision")),
+    Experiment("vision-column", "Figs. 41-43", "vision only, column at 1 m behind a wandering "
+               "lead robot; error of tens of cm, spikes at the walls", (1,),
+               ("vision_only", "no_collision")),
+    Experiment("vision-oblique", "Figs. 44-46", "vision only, oblique at 45 deg and 1 m",
+               (1,), ("vision_only", "no_collision")),
+]
+
+
+def _segments(rep: dict) -> list[dict]:
+    return [s for t in rep["teams"] for s in t["segments"] if s.get("spacing")]
+
+
+def _check(name: str, rep: dict) -> tuple[bool, str]:
+    segs = _segments(rep)
+    if name == "no_collision":
+        c = rep["collisions"]
+        n = len(c["events"]) + len(c["overlaps"])
+        rr = (rep["clearance"].get("robot_robot") or {}).get("min")
+        ro = (rep["clearance"].get("robot_obstacle") or {}).get("min")
+        txt = f"{n} collisions; min clearance robot-robot {_m(rr)}, robot-obstacle {_m(ro)}"
+        return n == 0, txt
+    if name in ("formed_by_20", "formed_by_19", "formed"):
+        limit = {"formed_by_20": 20.0, "formed_by_19": 19.0, "formed": None}[name]
+        first = [s for s in segs if s["version"] == min(x["version"] for x in segs)] if segs else []
+        first = [s for s in segs if s.get("time_to_formation") is not None] if name == "formed_by_19" else first
+        ok = bool(first) and all(s.get("time_to_formation") is not None and
+                                 (limit is None or s["time_to_formation"] <= limit) for s in first)
+        times = ", ".join(_s(s.get("time_to_formation")) for s in first)
+        return ok, f"good formation after {times}" + (f" (paper: <= {limit:.0f} s)" if limit else "")
+    if name == "formed_end":
+        fin = [s.get("final_error") for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
+        lim = [s["threshold"] for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
+        ok = bool(fin) and all(f is not None and f < t for f, t in zip(fin, lim, strict=True))
+        return ok, "error at the end " + ", ".join(_m(f) for f in fin)
+    if name == "reformed_20":
+        last = max(segs, key=lambda s: s["version"])
+        tt = last.get("time_to_formation")
+        return tt is not None and tt <= 20.0, f"re-formed {_s(tt)} after the switch (paper: 20 s)"
+    if name == "vision_only":
+        poses = sum(n for k, n in _counts(rep).items() if k.endswith("/pose"))
+        s = segs[-1] if segs else {}
+        return poses == 0, (f"{poses} pose broadcasts (no radio, no dead reckoning); error "
+                            f"mean {_m(s.get('mean_error'))}, max {_m(s.get('max_error'))} once formed")
+    raise KeyError(name)
+
+
+def _counts(rep: dict) -> dict[str, int]:
+    m = rep.get("messages", {})
+    keys = m.get("keys", m) if isinstance(m, dict) else {}
+    out = {}
+    for k, v in keys.items():
+        out[k] = v["count"] if isinstance(v, dict) else v
+    return out
+
+
+def _m(x) -> str:
+    return "-" if x is None else f"{x:.3f} m"
+
+
+def _s(x) -> str:
+    return "never" if x is None else f"{x:.1f} s"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _bar(done: float, total: float, label: str, t0: float) -> None:
+    frac = min(1.0, done / total) if total else 1.0
+    n = int(frac * 30)
+    el = time.monotonic() - t0
+    eta = el / frac - el if frac > 0 else 0
+    print(f"\r[{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%  {label:<34} "
+          f"{el:5.0f} s elapsed, ~{eta:4.0f} s left", end="", file=sys.stderr, flush=True)
+
+
+def _swarm(*args: str, timeout: float) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "swarm.cli", *args], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def run(out: Path, only: list[str] | None = None, quick: bool = False) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    exps = [e for e in EXPERIMENTS if not only or e.name in only]
+    if only and len(exps) != len(only):
+        known = ", ".join(e.name for e in EXPERIMENTS)
+        raise InputError(f"--only: unknown experiment (known: {known})")
+    jobs = []
+    for e in exps:
+        s = sc.load(SCENARIOS / f"{e.name}.toml")
+        dur = min(s.duration or 60.0, 6.0) if quick else (s.duration or 60.0)
+        for seed in (e.seeds[:1] if quick else e.seeds):
+            jobs.append((e, seed, dur))
+    total = sum(d for _, _, d in jobs)
+    done, t0 = 0.0, time.monotonic()
+    results: dict[str, list[tuple[int, dict]]] = {}
+    for e, seed, dur in jobs:
+        tag = f"{e.name}-seed{seed}"
+        _bar(done, total, tag, t0)
+        rec = out / f"{tag}.mcap"
+        r = _swarm("up", "--scenario", str(SCENARIOS / f"{e.name}.toml"), "--seed", str(seed),
+                   "--duration", str(dur), "--record", str(rec), "--quiet",
+                   "--listen", f"tcp/127.0.0.1:{_free_port()}", timeout=60 + 10 * dur)
+        if r.returncode != 0:
+            raise RuntimeError(f"{tag}: swarm up exited {r.returncode}: {r.stderr.strip()[-300:]}")
+        rep = json.loads(_swarm("report", str(rec), "--json", timeout=300).stdout)
+        (out / f"{tag}.json").write_text(json.dumps(rep, indent=1))
+        if seed == e.seeds[0]:
+            _swarm("plot", str(rec), "--out", str(out / "figures" / e.name), timeout=300)
+        results.setdefault(e.name, []).append((seed, rep))
+        done += dur
+    _bar(total, total, "done", t0)
+    print(file=sys.stderr)
+    path = out / "REPORT.md"
+    path.write_text(render(exps, results, time.monotonic() - t0, quick, out))
+    return path
+
+
+def render(exps, results, wall: float, quick: bool, out: Path) -> str:
+    lines = ["# Reproducing Monteiro & Bicho (2010), Sect. 5", "",
+             f"Every experiment in lockstep ({'quick: 6 s each' if quick else 'full length'}), "
+             f"all in {wall:.0f} s of wall time. Figures from `swarm plot`, numbers from "
+             "`swarm report` (good formation: mean error under 10 % of the desired distance, "
+             "held 1 s).", "",
+             "| experiment | paper | claim | criterion | seed | measured | verdict |",
+             "|---|---|---|---|---|---|---|"]
+    for e in exps:
+        for seed, rep in results.get(e.name, []):
+            for c in e.checks:
+                ok, txt = _check(c, rep)
+                lines.append(f"| {e.name} | {e.figures} | {e.claim} | {c} | {seed} | {txt} | "
+                             f"{'match' if ok else '**differs**'} |")
+    for e in exps:
+        lines += ["", f"## {e.name} ({e.figures})", "", e.claim, ""]
+        for seed, rep in results.get(e.name, []):
+            for s in _segments(rep):
+                lines.append(f"- seed {seed}, S v{s['version']} ({s['formation']}, lead {s['lead']}): "
+                             f"formed after {_s(s.get('time_to_formation'))}, mean "
+                             f"{_m(s.get('mean_error'))}, max {_m(s.get('max_error'))} once "
+                             f"formed, final {_m(s.get('final_error'))}")
+        lines.append("")
+        for png in sorted((out / "figures" / e.name).glob("*.png")):
+            lines.append(f"![{png.stem}](figures/{e.name}/{png.name})")
+    return "\n".join(lines) + "\n"
+
+
+def main(args) -> int:
+    path = run(Path(args.out), args.only, args.quick)
+    print(f"wrote {path}")
+    return 0

@@ -3,22 +3,27 @@
 Foxglove cannot decode msgpack, so the recorder derives, from the samples it records, a
 `foxglove.SceneUpdate` (robots to scale with their heading, leader links, desired slots,
 obstacles where they are now, targets, trails) at most every SCENE_PERIOD of sim time, and a
-metrics message (formation error per team, tick, sim time) at every truth tick.
+metrics message (formation error per team, tick, sim time) at every truth tick. Entities keep
+fixed ids and replace themselves; the trails are sent only when they grow (every TRAIL_PERIOD).
 `Viz.feed` is pure bookkeeping: no I/O, and a bad payload is skipped, never raised.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections import deque
+from dataclasses import dataclass
 
 from swarm import formation as fm
 from swarm import messages as m
 from swarm.viz_schema import METRICS, SCENE, SCHEMAS  # noqa: F401 - SCHEMAS re-exported
 
 SCENE_PERIOD = 0.1  # s of sim time between scenes: 10 Hz is smooth enough to watch
-TRAIL_PERIOD, TRAIL_LENGTH = 0.5, 30.0  # s: a trail point every half second, the last 30 s
+# s: a trail point every half second, the last 20 s; trails are most of a scene's bytes and
+# of its cost to encode, and the recorder runs this in the supervisor's sample callback
+TRAIL_PERIOD, TRAIL_LENGTH = 0.5, 20.0
 FRAME = "world"
 GOOD = 0.10  # "good formation": mean error under 10 % of the desired distance (Sect. 5)
 
@@ -31,7 +36,8 @@ def robot_color(rid: int) -> str:
     return PALETTE[(rid - 1) % len(PALETTE)]
 
 
-def _rgba(hex_colour: str, a: float = 1.0) -> dict:
+@functools.lru_cache(maxsize=256)
+def _rgba(hex_colour: str, a: float = 1.0) -> dict:  # shared, never mutated
     r, g, b = (int(hex_colour[i:i + 2], 16) / 255 for i in (1, 3, 5))
     return {"r": round(r, 3), "g": round(g, 3), "b": round(b, 3), "a": a}
 
@@ -74,6 +80,36 @@ def _entity(eid: str, ns: int, metadata: dict | None = None, **prims) -> dict:
 GREY, WHITE, RED = _rgba("#9a9a9a", 0.8), _rgba("#ffffff", 0.7), _rgba("#e41a1c")
 
 
+@dataclass(frozen=True)
+class _Team:
+    """One team's S with what every tick needs precomputed (slots, spacing: a median)."""
+
+    f: fm.Formation
+    slots: dict[int, tuple[float, float]]  # lead frame
+    spacing: float
+
+    @classmethod
+    def of(cls, team: dict) -> _Team | None:
+        try:
+            f = fm.Formation({i: fm.Row(*r) for i, r in team["rows"].items()}, team.get("name") or "custom")
+        except fm.FormationError:
+            return None
+        return cls(f, f.slots(), f.spacing())
+
+    def world_slots(self, lead_pose) -> dict[int, tuple[float, float]]:
+        x, y, phi = lead_pose[0], lead_pose[1], lead_pose[2]
+        c, s = math.cos(phi), math.sin(phi)
+        return {i: (x + c * sx - s * sy, y + s * sx + c * sy) for i, (sx, sy) in self.slots.items()}
+
+    def errors(self, poses: dict) -> dict[int, float]:
+        """Eq. (34) for the followers present (as swarm.formation.position_errors)."""
+        lead = self.f.lead
+        if lead not in poses:
+            return {}
+        return {i: math.hypot(poses[i][0] - sx, poses[i][1] - sy)
+                for i, (sx, sy) in self.world_slots(poses[lead]).items() if i != lead and i in poses}
+
+
 class Viz:
     """Feed it every recorded sample; it answers with the /viz messages due, as JSON bytes."""
 
@@ -81,9 +117,11 @@ class Viz:
         self.period = scene_period
         self.info: m.WorldInfo | None = None
         self.formation: m.FormationMsg | None = None
-        self.teams: list[fm.Formation] = []
+        self.teams: list[_Team | None] = []
         self.lost: set[int] = set()
         self.trails: dict[int, deque] = {}
+        self.trails_changed = False
+        self.shown: set[int] = set()  # robots drawn in the last scene
         self.next_scene = self.next_trail = -math.inf
 
     def feed(self, key: str, payload: bytes, log_ns: int) -> list[tuple[str, bytes]]:
@@ -96,7 +134,7 @@ class Viz:
                 f = m.FormationMsg.from_wire(payload)
                 if self.formation is None or f.version > self.formation.version:
                     self.formation = f
-                    self.teams = [_formation(t) for t in f.teams]
+                    self.teams = [_Team.of(t) for t in f.teams]
             elif key.endswith("/event"):
                 ev = m.Event.from_wire(payload)
                 if ev.kind == "robot_lost" and ev.robot is not None:
@@ -110,9 +148,10 @@ class Viz:
     def _truth(self, tr: m.Truth, ns: int) -> list[tuple[str, bytes]]:
         if tr.t >= self.next_trail - 1e-9:
             self.next_trail = tr.t + TRAIL_PERIOD
+            self.trails_changed = True
             for rid, p in tr.robots.items():
                 trail = self.trails.setdefault(rid, deque(maxlen=int(TRAIL_LENGTH / TRAIL_PERIOD)))
-                trail.append((p[0], p[1]))
+                trail.append({"x": round(p[0], 2), "y": round(p[1], 2), "z": 0.02})  # cm will do
         out = [(METRICS, _dumps(self.metrics(tr)))]
         if tr.t >= self.next_scene - 1e-9:
             self.next_scene = tr.t + self.period
@@ -121,11 +160,11 @@ class Viz:
 
     def metrics(self, tr: m.Truth) -> dict:
         errs, rel, pos = [], [], {}
-        for f in self.teams:
-            pe = fm.position_errors(f, tr.robots) if f is not None else {}
+        for team in self.teams:
+            pe = team.errors(tr.robots) if team is not None else {}
             e = sum(pe.values()) / len(pe) if pe else None
             errs.append(e)
-            rel.append(e / f.spacing() if e is not None and f.spacing() > 0 else None)
+            rel.append(e / team.spacing if e is not None and team.spacing > 0 else None)
             pos.update({str(r): v for r, v in pe.items()})
         return {"tick": tr.tick, "t": tr.t, "version": self.formation.version if self.formation else 0,
                 "formation_error": errs, "relative_error": rel,
@@ -136,14 +175,15 @@ class Viz:
         d = self.info.diameter if self.info else 0.3
         ents = [self._robot(rid, p, d, ns) for rid, p in sorted(tr.robots.items())]
         links, slots, targets = [], [], []
-        for k, f in enumerate(self.teams):
-            if f is None:
+        for k, team in enumerate(self.teams):
+            if team is None:
                 continue
+            f = team.f
             for rid, row in f.rows.items():
                 if row.leader and rid in tr.robots and row.leader in tr.robots:
                     links += [_pt(*tr.robots[rid][:2], 0.05), _pt(*tr.robots[row.leader][:2], 0.05)]
             if f.lead in tr.robots:
-                for rid, (sx, sy) in fm.world_slots(f, tr.robots[f.lead]).items():
+                for rid, (sx, sy) in team.world_slots(tr.robots[f.lead]).items():
                     if rid != f.lead:
                         slots.append({"pose": _pose_of(sx, sy, 0.01), "size": {"x": d, "y": d, "z": 0.02},
                                       "color": _rgba(robot_color(rid), 0.35)})
@@ -157,11 +197,15 @@ class Viz:
         ents.append(_entity("slots", ns, spheres=slots))
         ents.append(_entity("targets", ns, lines=targets))
         ents.append(self._obstacles(tr, ns))
-        ents.append(_entity("trails", ns, lines=[
-            _line([_pt(x, y) for x, y in trail] + [_pt(*tr.robots[rid][:2])],
-                  _rgba(robot_color(rid), 0.6), thickness=0.02)
-            for rid, trail in sorted(self.trails.items()) if rid in tr.robots]))
-        return {"deletions": [{"timestamp": _stamp(ns), "type": 1, "id": ""}], "entities": ents}
+        if self.trails_changed:  # only as often as they grow: they are half a scene's bytes
+            self.trails_changed = False
+            ents.append(_entity("trails", ns, lines=[
+                _line([*trail, _pt(*tr.robots[rid][:2])], _rgba(robot_color(rid), 0.6), thickness=0.02)
+                for rid, trail in sorted(self.trails.items()) if rid in tr.robots]))
+        # Entities replace those of the same id; only a robot gone from the truth is deleted.
+        gone, self.shown = self.shown - set(tr.robots), set(tr.robots)
+        deletions = [{"timestamp": _stamp(ns), "type": 0, "id": f"robot/{rid}"} for rid in sorted(gone)]
+        return {"deletions": deletions, "entities": ents}
 
     def _robot(self, rid: int, p, d: float, ns: int) -> dict:
         x, y, phi, v = p
@@ -193,13 +237,6 @@ class Viz:
                 lines.append(_line([_pt(px + vx * tr.t, py + vy * tr.t, 0.05) for px, py in ob["points"]],
                                    _rgba("#4a6fa5"), kind=1, thickness=0.05))
         return _entity("obstacles", ns, cubes=cubes, cylinders=cyls, lines=lines)
-
-
-def _formation(team: dict) -> fm.Formation | None:
-    try:
-        return fm.Formation({i: fm.Row(*r) for i, r in team["rows"].items()}, team.get("name") or "custom")
-    except fm.FormationError:
-        return None
 
 
 def _dumps(obj: dict) -> bytes:

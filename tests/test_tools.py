@@ -148,7 +148,10 @@ def test_recorder_round_trip_with_foxglove_channels(synth):
     assert [x["formation_error"][0] for x in metrics] == pytest.approx(list(series.error))
     last = scenes[-1]
     ids = {e["id"] for e in last["entities"]}
-    assert {"robot/1", "robot/2", "robot/3", "links", "obstacles", "targets", "trails", "slots"} <= ids
+    assert {"robot/1", "robot/2", "robot/3", "links", "obstacles", "targets", "slots"} <= ids
+    with_trails = [sc for sc in scenes if any(e["id"] == "trails" for e in sc["entities"])]
+    assert len(with_trails) == pytest.approx(len(scenes) / 5, abs=1)  # sent as they grow, at 2 Hz
+    assert all(not sc["deletions"] for sc in scenes)  # no robot left the world
     r3 = next(e for e in last["entities"] if e["id"] == "robot/3")
     assert {"key": "alive", "value": "False"} in r3["metadata"]  # drawn grey: it was lost
     obstacle = next(e for e in last["entities"] if e["id"] == "obstacles")["cubes"][0]

@@ -130,14 +130,26 @@ def trajectories(run: Run, every: float, path: Path) -> None:
     if obstacles:
         ax.add_patch(patches.Rectangle((0, 0), 0, 0, fc=OBSTACLE, label="obstacle"))
     ax.plot([], [], "o", mfc="white", mec="black", ms=8, label="lead robot (black edge)")
-    ax.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), xlabel="x (m)", ylabel="y (m)",
+    ax.set(xlabel="x (m)", ylabel="y (m)",
            title=f"X-Y trajectories: {_names(run)}; robots to scale ({d:.2f} m) every {every:g} s")
-    ax.set_aspect("equal", adjustable="box")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
     fig.tight_layout()
+    _fit_equal(fig, ax, lo, hi)
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
+
+
+def _fit_equal(fig, ax, lo, hi) -> None:
+    """Equal scales on both axes, the data centred, the axes box filled (no blank bands)."""
+    box = ax.get_position()
+    w_in, h_in = box.width * fig.get_figwidth(), box.height * fig.get_figheight()
+    span = np.maximum(hi - lo, 1e-9)
+    scale = max(span[0] / w_in, span[1] / h_in)  # metres per inch, the larger of the two
+    mid = (lo + hi) / 2
+    ax.set_xlim(mid[0] - scale * w_in / 2, mid[0] + scale * w_in / 2)
+    ax.set_ylim(mid[1] - scale * h_in / 2, mid[1] + scale * h_in / 2)
+    ax.set_aspect("equal", adjustable="box")
 
 
 def _names(run: Run) -> str:

@@ -39,9 +39,10 @@ def row_kind(leader: int, dpsi: float) -> str:
     """Which behaviour a row asks for: lead, column, line or oblique (Sect. 4.1)."""
     if leader == 0:
         return "lead"
-    if abs(dpsi) < 1e-9:
+    # within 1e-4 rad: files say 1.5708 for pi/2, and a row computed from slots is never exact
+    if abs(dpsi) < 1e-4:
         return "column"
-    if abs(abs(dpsi) - PI / 2) < 1e-9:
+    if abs(abs(dpsi) - PI / 2) < 1e-4:
         return "line"
     return "oblique"
 

@@ -90,6 +90,7 @@ class Sent:
     passes: int = 0
     first_at: float = 0.0  # monotonic s of the first and the last put
     last_at: float = 0.0
+    late: float = 0.0  # s, the most a sample went out after its time (a slow bus or reader)
 
 
 def replay(args, bus: Bus, keep, p: Plan, progress: Progress, done: Sent) -> None:
@@ -107,6 +108,7 @@ def replay(args, bus: Bus, keep, p: Plan, progress: Progress, done: Sent) -> Non
             wait = t0 + (rel - base) / args.rate - time.monotonic()
             if wait > 0.0005:
                 time.sleep(wait)
+            done.late = max(done.late, -wait)
             pub = pubs.get(s.key)
             if pub is None:
                 pub = pubs[s.key] = bus.publisher(s.key, block=True)
@@ -147,6 +149,7 @@ def main(args) -> int:
     print(f"swarm replay: sent {done.samples} samples ({p.count} recorded in the window, {p.keys} keys"
           f"{f', {done.passes} passes' if args.loop else ''}) in {wall:.2f} s wall; they span "
           f"{p.span:.2f} s recorded, {p.span / args.rate:.2f} s at rate {args.rate:g}"
-          f"{' (interrupted)' if interrupted else ''}")
+          + (f"; up to {done.late:.2f} s behind schedule (subscribers too slow?)" if done.late > 0.1 else "")
+          + (" (interrupted)" if interrupted else ""))
     return 130 if interrupted else 0
 

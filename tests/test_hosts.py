@@ -1,0 +1,138 @@
+"""Several hosts: the world and supervisor in one Linux network namespace, each robot in its
+own, all joined by veth links through a bridge to the router. The swarm forms; a robot whose
+link is cut is declared lost and planned around; it is taken back when the link returns.
+Skipped (with the reason) where network namespaces cannot be made."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+import uuid
+
+import pytest
+
+from swarm import messages as m
+from swarm.bus import Bus
+from swarm.topics import Topics
+
+pytestmark = pytest.mark.e2e
+
+
+def sh(*args: str, check: bool = True) -> subprocess.CompletedProcess:
+    return subprocess.run(args, capture_output=True, text=True, check=check, timeout=30)
+
+
+@pytest.fixture
+def hosts():
+    """(bridge address, {host: namespace}, link(host, up)) for 'ws', 'r1', 'r2', 'r3'."""
+    if os.geteuid() != 0:
+        pytest.skip("network namespaces need root")
+    tag = uuid.uuid4().hex[:5]
+    subnet = 200 + int(tag[:2], 16) % 50
+    br, gw = f"swb{tag}", f"10.{subnet}.0.1"
+    made_ns, made_links = [], []
+    try:
+        try:
+            sh("ip", "link", "add", br, "type", "bridge")
+        except subprocess.CalledProcessError as e:
+            pytest.skip(f"cannot make a bridge here: {e.stderr.strip()}")
+        made_links.append(br)
+        sh("ip", "addr", "add", f"{gw}/24", "dev", br)
+        sh("ip", "link", "set", br, "up")
+        names = {}
+        for k, host in enumerate(["ws", "r1", "r2", "r3"]):
+            ns, outer, inner = f"sw{tag}{host}", f"swv{tag}{host}", f"swi{tag}{host}"
+            sh("ip", "netns", "add", ns)
+            made_ns.append(ns)
+            sh("ip", "link", "add", outer, "type", "veth", "peer", "name", inner)
+            made_links.append(outer)
+            sh("ip", "link", "set", inner, "netns", ns)
+            sh("ip", "link", "set", outer, "master", br)
+            sh("ip", "link", "set", outer, "up")
+            sh("ip", "netns", "exec", ns, "ip", "addr", "add", f"10.{subnet}.0.{10 + k}/24",
+               "dev", inner)
+            sh("ip", "netns", "exec", ns, "ip", "link", "set", inner, "up")
+            sh("ip", "netns", "exec", ns, "ip", "link", "set", "lo", "up")
+            names[host] = ns
+
+        def link(host: str, up: bool) -> None:
+            sh("ip", "link", "set", f"swv{tag}{host}", "up" if up else "down")
+
+        yield gw, names, link
+    finally:
+        for ns in made_ns:
+            sh("ip", "netns", "pids", ns, check=False)
+            pids = sh("ip", "netns", "pids", ns, check=False).stdout.split()
+            for p in pids:
+                sh("kill", "-9", p, check=False)
+            sh("ip", "netns", "del", ns, check=False)
+        for link_name in made_links:
+            sh("ip", "link", "del", link_name, check=False)
+
+
+def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
+    gw, ns, link = hosts
+    ep = f"tcp/{gw}:{free_port}"
+    router = spawn([sys.executable, "-m", "swarm.bus", "--listen", ep])
+    router.expect("router listening on", timeout=20)
+    common = ["--connect", ep, "--n", "3", "--formation", "triangle", "--clock", "realtime",
+              "--duration", "120"]
+
+    def in_ns(host, *args):
+        return spawn(["ip", "netns", "exec", ns[host], sys.executable, "-m", "swarm.cli", *args])
+
+    in_ns("ws", "supervisor", *common)
+    in_ns("ws", "world", *common)
+    for i in (1, 2, 3):
+        in_ns(f"r{i}", "robot", "--id", str(i), *common)
+
+    events: list[tuple[str, int | None, float]] = []
+    versions: list[m.FormationMsg] = []
+
+    def on_event(key, payload, att):
+        e = m.Event.from_wire(payload)
+        events.append((e.kind, e.robot, time.monotonic()))
+
+    def on_formation(key, payload, att):
+        versions.append(m.FormationMsg.from_wire(payload))
+
+    def status():
+        r = subprocess.run([sys.executable, "-m", "swarm.cli", "status", "--json", "--connect", ep],
+                           capture_output=True, text=True, timeout=30)
+        return json.loads(r.stdout) if r.returncode == 0 else None
+
+    def wait(pred, timeout, what):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            v = pred()
+            if v:
+                return v
+            time.sleep(0.2)
+        pytest.fail(f"timed out waiting for {what}; events {events}; status {status()}")
+
+    with Bus(ep) as bus:
+        bus.subscribe(Topics().event, on_event)
+        bus.subscribe(Topics().formation, on_formation)
+        wait(lambda: (s := status()) and all(r["alive"] for r in s["robots"].values()), 60,
+             "three robots alive")
+        err = wait(lambda: (s := status()) and s["t"] > 20 and s["formation_error"][0] < 0.2
+                   and s["formation_error"][0], 90, "the triangle to form")
+        print(f"\nformed across namespaces: error {err:.3f} m")
+        t_cut = time.monotonic()
+        link("r3", False)
+        wait(lambda: any(k == "robot_lost" and r == 3 and t >= t_cut for k, r, t in events), 10,
+             "robot 3 declared lost")
+        lost = next(t for k, r, t in events if k == "robot_lost" and r == 3 and t >= t_cut)
+        print(f"link cut -> robot 3 lost after {(lost - t_cut) * 1e3:.0f} ms (lease 1000 ms)")
+        assert lost - t_cut < 1.0 + 0.25 + 1.0  # lease, margin, and slack for a loaded machine
+        wait(lambda: versions and 3 not in versions[-1].teams[0]["rows"], 5, "a re-plan without 3")
+        t_up = time.monotonic()
+        link("r3", True)
+        wait(lambda: any(k == "robot_up" and r == 3 and t >= t_up for k, r, t in events), 30,
+             "robot 3 back")
+        back = next(t for k, r, t in events if k == "robot_up" and r == 3 and t >= t_up)
+        print(f"link restored -> robot 3 back after {(back - t_up) * 1e3:.0f} ms")
+        wait(lambda: 3 in versions[-1].teams[0]["rows"], 5, "robot 3 fitted back in")

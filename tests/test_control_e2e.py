@@ -171,6 +171,7 @@ def test_failure_detection_times(spawn, free_port):
         pytest.fail(f"no {kind} for robot 3 after {since}: {events}")
 
     delays = []
+    t_kill = 0.0
     with Bus(ep) as bus:
         bus.subscribe(Topics().event, on_event)
         alive = Topics().alive("robot", 3)

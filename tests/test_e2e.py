@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -75,7 +76,17 @@ def test_sigkill_follower_swarm_keeps_running(spawn, free_port, tmp_path):
         time.sleep(0.2)
     pids = swarm_pids(marker)
     assert pids, "robot 5 never started"
-    time.sleep(3.0)  # let it run for a while first
+    # kill it only once the supervisor has seen it: a process killed before it has
+    # announced itself was never up, and cannot be lost
+    ep = f"tcp/127.0.0.1:{free_port}"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        r = subprocess.run(swarm("status", "--json", "--connect", ep), capture_output=True,
+                           text=True, timeout=30)
+        if r.returncode == 0 and json.loads(r.stdout)["robots"]["5"]["alive"]:
+            break
+        time.sleep(0.3)
+    time.sleep(1.0)
     os.kill(pids[0], signal.SIGKILL)
     assert child.wait(timeout=60) == 0, child.err[-10:]
     run = load(rec)

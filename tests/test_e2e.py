@@ -69,7 +69,7 @@ def test_lockstep_repeats_exactly(spawn, tmp_path):
 def test_sigkill_follower_swarm_keeps_running(spawn, free_port, tmp_path):
     rec = tmp_path / "kill.mcap"
     child = up(spawn, free_port, "--n", "6", "--formation", "hex1", "--clock", "realtime",
-               "--duration", "8", "--seed", "1", "--record", str(rec))
+               "--duration", "20", "--seed", "1", "--record", str(rec))
     marker = f"robot --id 5 --connect tcp/127.0.0.1:{free_port}"
     deadline = time.monotonic() + 30
     while not swarm_pids(marker) and time.monotonic() < deadline:

@@ -120,6 +120,8 @@ class Launcher:
             line = _readline(router, 15.0)
             if "listening" not in line:
                 raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
+        if getattr(a, "view", False):
+            self.start_view()
         common = self.common()
         sup = ["swarm.cli", "supervisor", *common]
         if a.record:
@@ -130,6 +132,16 @@ class Launcher:
         for rid in self.sc.robots:
             self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common])
         self.spawn("world", ["swarm.cli", "world", *common], None)
+
+    def start_view(self) -> None:
+        """`swarm view` on this run: one more child, not vital (its failure stops nothing)."""
+        a = self.args
+        view = self.spawn("view", ["swarm.cli", "view", "--connect", self.endpoint, "--prefix",
+                                   a.prefix, "--port", str(a.view_port)], subprocess.PIPE)
+        line = _readline(view, 15.0).strip()
+        print(f"swarm up: {line}" if line.startswith("view at") else
+              f"swarm up: the view did not start ({line or 'no output'}); running without it",
+              file=sys.stderr, flush=True)
 
     # --- watching ----------------------------------------------------------------------------
     def on_truth(self, key, payload, attachment):
@@ -221,7 +233,7 @@ class Launcher:
         """World first (no more ticks), then robots, then the supervisor (it closes the
         recording), the router last; SIGKILL whatever does not go within its grace time."""
         order = ["world"] + [n for n in self.procs if n.startswith("robot")] + ["supervisor", "router"]
-        for group in (order[:1], order[1:-2], order[-2:-1], order[-1:]):
+        for group in (order[:1] + ["view"], order[1:-2], order[-2:-1], order[-1:]):
             live = [self.procs[n] for n in group if n in self.procs and self.procs[n].poll() is None]
             for p in live:
                 p.send_signal(signal.SIGTERM)

@@ -10,7 +10,6 @@ behaviour variables.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import signal
 import sys
@@ -18,45 +17,24 @@ import threading
 import time
 from collections import deque
 
-import numpy as np
-
-from agents.controller import Controller, Inputs
-from agents.params import for_platform
+from agents.cycle import POSE_WINDOW, RobotCycle, heard
 from swarm import messages as m
 from swarm import scenario as sc
-from swarm.bodies import body
 from swarm.bus import Bus, BusError
 from swarm.decoding import Decoder
 from swarm.topics import Topics
 
 log = logging.getLogger("swarm.robot")
+BUS_OPTIONS: dict = {}  # how a robot opens its session (tools/bench_floor measures the same)
 LEADER_WAIT = 0.5  # s, lockstep: longest wait for the leader's broadcast of the last tick
-FIXED_POINTS_EVERY = 5  # cycles between two fixed-point searches (10 Hz at 20 ms)
-
-
-class DeadReckoning:
-    """Pose from odometry alone, from the known start pose (Sect. 5.2)."""
-
-    def __init__(self, x: float, y: float, phi: float):
-        self.x, self.y, self.phi = x, y, phi
-
-    def update(self, ds: float, dphi: float) -> None:
-        mid = self.phi + dphi / 2
-        self.x += ds * math.cos(mid)
-        self.y += ds * math.sin(mid)
-        self.phi = math.pi - (math.pi - (self.phi + dphi)) % (2 * math.pi)
 
 
 class Robot:
     def __init__(self, rid: int, scenario: sc.Scenario, bus: Bus, topics: Topics):
         self.id, self.sc, self.bus, self.t = rid, scenario, bus, topics
-        self.body = body(scenario.robot)
         self.lockstep = scenario.clock == "lockstep"
         self.vision = scenario.sensing == "vision"
-        self.ctl = Controller(self._params(scenario.dt), self.body,
-                              np.random.default_rng([scenario.seed, rid]))
-        x, y, phi = scenario.initial_poses()[rid]
-        self.dr = DeadReckoning(x, y, phi)
+        self.rc = RobotCycle(rid, scenario)
         self.decoder = Decoder(f"robot {rid}")
         self.cond = threading.Condition()
         self.formations: dict[int, m.FormationMsg] = {}
@@ -64,13 +42,8 @@ class Robot:
         self.leader_alive: dict[int, bool] = {}
         self.sensors: deque = deque()
         self.stopping = threading.Event()
-        self.fp_count = 0
-        self.ctl_dt = scenario.dt
         self.heard: int | None = None  # realtime: the robot whose broadcast we subscribe to
         self.heard_sub = None
-
-    def _params(self, dt: float):
-        return for_platform(self.sc.robot, round(dt, 6), **self.sc.params)
 
     # --- zenoh callbacks (zenoh's threads) -------------------------------------------------
     def on_sensors(self, key, payload, attachment):
@@ -87,7 +60,7 @@ class Robot:
             with self.cond:
                 q = self.leader_poses.get(rid)
                 if q is None:
-                    q = self.leader_poses[rid] = deque(maxlen=8)
+                    q = self.leader_poses[rid] = deque(maxlen=POSE_WINDOW)
                 q.append(bytes(payload))
                 self.cond.notify_all()
 
@@ -127,10 +100,7 @@ class Robot:
     def _heard(self, leader: int, raw: bytes) -> m.Pose | None:
         """Decode a broadcast, applying the radio model: a lost one was never heard."""
         p = self.decoder.decode(m.Pose, self.t.pose(leader), raw)
-        if p is None or (self.sc.radio.loss > 0 and
-                         _u01(self.sc.seed, leader, self.id, p.tick) < self.sc.radio.loss):
-            return None
-        return p
+        return p if p is not None and heard(self.sc, leader, self.id, p.tick) else None
 
     def _latest(self, leader: int, newest_tick: int | None) -> m.Pose | None:
         for raw in reversed(self.leader_poses.get(leader, ())):
@@ -163,52 +133,18 @@ class Robot:
                 if not self.cond.wait(2.0):
                     break
                 form = self.formation_for(s.fver)
-        if abs(s.dt - self.ctl_dt) > 1e-9:  # a jittering cycle: rates follow dt (App. B)
-            self.ctl.params, self.ctl_dt = self._params(s.dt), s.dt
-        # encoders are always integrated, but in vision mode only a lead robot heading for a
-        # target uses the result: followers there have no dead reckoning (Sect. 5.3)
-        self.dr.update(*s.odom)
-        row = target = leader = v_ref = None
-        team = None
-        if form is not None:
-            found = form.row_of(self.id)
-            if found:
-                team, row = found
+        team, row = self.rc.begin(s, form)
         self._listen_to(row[0] if row else None)
-        phi = 0.0 if self.vision else self.dr.phi
-        if row is not None and not s.halt:
-            if row[0] == 0:
-                if team["target"] is not None:
-                    tx, ty = team["target"]
-                    target = (math.hypot(tx - self.dr.x, ty - self.dr.y),
-                              math.atan2(ty - self.dr.y, tx - self.dr.x))
-                    phi = self.dr.phi
-            elif self.vision:
-                if s.vision is not None:
-                    leader = (s.vision[0], s.vision[1])  # own frame: phi = 0, psi = bearing
-            else:
-                with self.cond:
-                    p = self.leader_estimate(row[0], s.tick)
-                age = s.t - p.t if p is not None else math.inf
-                if age <= self.ctl.params.leader_timeout + 1e-9:
-                    # extrapolate the leader's broadcast to now along its heading
-                    px = p.x + p.speed * age * math.cos(p.phi)
-                    py = p.y + p.speed * age * math.sin(p.phi)
-                    leader = (math.hypot(px - self.dr.x, py - self.dr.y),
-                              math.atan2(py - self.dr.y, px - self.dr.x))
-                    v_ref = p.speed
-        self.fp_count += 1
-        out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target),
-                            fixed_points=self.fp_count % FIXED_POINTS_EVERY == 1)
-        if not self.vision:
-            self.pub_pose.put(m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
-                                     out.speed).to_wire())
-        self.pub_state.put(m.State(
-            s.tick, s.t, phi, out.speed, out.omega, "stopped" if s.halt else out.mode,
-            row[0] if row else -1, out.obstacle, out.u_obs, out.v_des, out.attractors,
-            out.repellers, out.psi, out.l).to_wire())
+        p = None
+        if self.rc.needs_leader(row, s):
+            with self.cond:
+                p = self.leader_estimate(row[0], s.tick)
+        pose, state, cmd = self.rc.finish(s, team, row, p)
+        if pose is not None:
+            self.pub_pose.put(pose.to_wire())
+        self.pub_state.put(state.to_wire())
         # last: the world steps once it has every command, and by then the pose is out
-        self.pub_cmd.put(m.Cmd(s.tick, out.speed, out.omega).to_wire())
+        self.pub_cmd.put(cmd.to_wire())
 
     def run(self) -> int:
         t, bus = self.t, self.bus
@@ -276,18 +212,6 @@ def _tick_of(raw: bytes) -> int | None:
         return None
 
 
-def _u01(*keys: int) -> float:
-    """A uniform number in [0, 1) fixed by the keys (splitmix64): the radio's loss of one
-    broadcast on one link depends on nothing else, so a lossy lockstep run repeats."""
-    x = 0x9E3779B97F4A7C15
-    for k in keys:
-        x = (x ^ (k & 0xFFFFFFFFFFFFFFFF)) * 0xBF58476D1CE4E5B9 & 0xFFFFFFFFFFFFFFFF
-        x ^= x >> 31
-        x = (x * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
-        x ^= x >> 29
-    return (x >> 11) / float(1 << 53)
-
-
 def main(args) -> int:
     from swarm.launch import scenario_from_args
 
@@ -297,7 +221,7 @@ def main(args) -> int:
                                f"{', '.join(map(str, scenario.robots))})")
     topics = Topics(args.prefix)
     try:
-        with Bus(args.connect) as bus:
+        with Bus(args.connect, **BUS_OPTIONS) as bus:
             robot = Robot(args.id, scenario, bus, topics)
 
             def stop(*_):

@@ -143,6 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
     rpr.add_argument("--only", nargs="+", metavar="NAME", help="only these experiments")
     rpr.add_argument("--quick", action="store_true", help="6 s of each, one seed (a smoke test)")
 
+    from tools.bench import add_arguments as bench_arguments
+
+    bench_arguments(sub.add_parser("bench", help="benchmarks: lockstep throughput, realtime "
+                                   "latency, floors, micro, recorder (docs/performance.md)",
+                                   description="Measure the swarm on this machine; print a "
+                                               "table and write JSON."))
+
     rec = sub.add_parser("recover", help="rewrite a truncated recording as a valid indexed file")
     rec.add_argument("file", metavar="IN.mcap")
     rec.add_argument("-o", "--output", metavar="OUT.mcap", required=True)
@@ -166,6 +173,7 @@ COMMANDS = {
     "report": "tools.report:main",
     "recover": "tools.recover:main",
     "reproduce": "tools.reproduce:main",
+    "bench": "tools.bench:main",
 }
 
 

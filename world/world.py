@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -50,9 +51,13 @@ class World:
         self.formations: dict[int, m.FormationMsg] = {}
         self.supervisor_up = threading.Event()
         self.stopping = threading.Event()
-        self.latencies: list[float] = []
-        self.sent_at = 0.0
-        self.late = 0
+        # sensor -> command latency of every command (the newest, bounded), and when each
+        # recent tick's sensors went out
+        self.latencies: deque[float] = deque(maxlen=200_000)
+        self.sent_at: dict[int, float] = {}
+        self.late = 0  # ticks stepped without some live robot's command for them, or overrun
+        self.overruns = 0  # realtime: ticks the world itself could not start on time
+        self.answered: set[int] = set()  # robots that have sent at least one command
         self.next_event = 0
 
     # --- callbacks ---------------------------------------------------------------------------
@@ -68,8 +73,10 @@ class World:
                 self.cmd[k] = (msg.speed, msg.omega)
                 self.cmd_tick[k] = msg.tick
                 self.cmd_time[k] = now
-                if msg.tick == self.sim.tick:
-                    self.latencies.append(now - self.sent_at)
+                sent = self.sent_at.get(msg.tick)
+                if sent is not None:
+                    self.latencies.append(now - sent)
+                self.answered.add(rid)
                 if rid in self.silent:  # it answers again: wait for it from now on
                     self.silent.discard(rid)
                 self.cond.notify_all()
@@ -179,13 +186,22 @@ class World:
         self.bus.put(self.t.truth, m.Truth(sim.tick, sim.t, sim.truth_robots(),
                                            sim.obstacle_centres()).to_wire(), block=self.lockstep)
         fver = form.version if (form is not None and self.lockstep) else None
-        self.sent_at = time.monotonic()
+        self.sent_at[sim.tick] = time.monotonic()
+        self.sent_at.pop(sim.tick - 64, None)
         for rid, k in sim.index.items():
             if rid in self.dead:
                 continue
             pubs[rid].put(m.Sensors(sim.tick, sim.t, sim.dt, tuple(ir[k].tolist()),
                                     (float(sim.odom[k, 0]), float(sim.odom[k, 1])),
                                     vision.get(rid), fver, rid in self.halted).to_wire())
+
+    def missed(self) -> bool:
+        """Realtime: whether a live robot that has been answering has no command for this
+        tick yet, at the moment the world steps."""
+        with self.cond:
+            tick = self.sim.tick
+            return any(self.cmd_tick[self.sim.index[r]] < tick
+                       for r in self.waiting_for() & self.answered)
 
     def commands(self) -> tuple[np.ndarray, np.ndarray]:
         cmd = self.cmd.copy()
@@ -228,12 +244,15 @@ class World:
             else:
                 next_wall += self.sim.dt
                 delay = next_wall - time.monotonic()
-                if delay > 0:
+                overrun = delay <= 0
+                if not overrun:
                     self.stopping.wait(delay)
                 else:
-                    self.late += 1
+                    self.overruns += 1
                     if delay < -1.0:  # far behind: do not try to catch up in a burst
                         next_wall = time.monotonic()
+                if overrun or self.missed():
+                    self.late += 1
             self.step()
             if self.sim.tick % 250 == 0:
                 self.publish_info()
@@ -265,7 +284,8 @@ class World:
         lat = np.array(self.latencies) * 1e3 if self.latencies else np.array([math.nan])
         stats = {"ticks": ticks, "wall_s": round(wall, 3), "sim_s": round(self.sim.t, 3),
                  "tick_rate": round(ticks / wall, 1) if wall > 0 else 0.0,
-                 "late_ticks": self.late, "latency_p50_ms": round(float(np.percentile(lat, 50)), 3),
+                 "late_ticks": self.late, "overruns": self.overruns,
+                 "latency_p50_ms": round(float(np.percentile(lat, 50)), 3),
                  "latency_p99_ms": round(float(np.percentile(lat, 99)), 3),
                  "bad_samples": self.decoder.total_bad}
         try:

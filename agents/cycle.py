@@ -1,0 +1,120 @@
+"""One robot's cycle with no transport: dead reckoning, its row of S, its leader's
+broadcast, the controller, and the three messages it sends.
+
+The robot process (agents/robot.py) feeds it what it hears over Zenoh; the single-process
+benchmark (tools/bench_floor.py) feeds it straight from world.sim, so both compute the same.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from agents.controller import Controller, Inputs
+from agents.params import for_platform
+from swarm import messages as m
+from swarm import scenario as sc
+from swarm.bodies import body
+
+FIXED_POINTS_EVERY = 5  # cycles between two fixed-point searches (10 Hz at 20 ms)
+POSE_WINDOW = 8  # broadcasts of a leader kept: the newest heard one among them is used
+
+
+class DeadReckoning:
+    """Pose from odometry alone, from the known start pose (Sect. 5.2)."""
+
+    def __init__(self, x: float, y: float, phi: float):
+        self.x, self.y, self.phi = x, y, phi
+
+    def update(self, ds: float, dphi: float) -> None:
+        mid = self.phi + dphi / 2
+        self.x += ds * math.cos(mid)
+        self.y += ds * math.sin(mid)
+        self.phi = math.pi - (math.pi - (self.phi + dphi)) % (2 * math.pi)
+
+
+class RobotCycle:
+    def __init__(self, rid: int, scenario: sc.Scenario):
+        self.id, self.sc = rid, scenario
+        self.body = body(scenario.robot)
+        self.vision = scenario.sensing == "vision"
+        self.ctl = Controller(self._params(scenario.dt), self.body,
+                              np.random.default_rng([scenario.seed, rid]))
+        x, y, phi = scenario.initial_poses()[rid]
+        self.dr = DeadReckoning(x, y, phi)
+        self.fp_count = 0
+        self.ctl_dt = scenario.dt
+
+    def _params(self, dt: float):
+        return for_platform(self.sc.robot, round(dt, 6), **self.sc.params)
+
+    def begin(self, s: m.Sensors, form: m.FormationMsg | None):
+        """Start a cycle: integrate the encoders, find the row in force. (team, row), or
+        (None, None) without one. The caller then finds `needs_leader(row, s)`'s broadcast."""
+        if abs(s.dt - self.ctl_dt) > 1e-9:  # a jittering cycle: rates follow dt (App. B)
+            self.ctl.params, self.ctl_dt = self._params(s.dt), s.dt
+        # encoders are always integrated, but in vision mode only a lead robot heading for a
+        # target uses the result: followers there have no dead reckoning (Sect. 5.3)
+        self.dr.update(*s.odom)
+        if form is not None:
+            found = form.row_of(self.id)
+            if found:
+                return found
+        return None, None
+
+    def needs_leader(self, row, s: m.Sensors) -> bool:
+        """Whether this cycle uses its leader's radio broadcast."""
+        return row is not None and not s.halt and row[0] != 0 and not self.vision
+
+    def finish(self, s: m.Sensors, team, row, p: m.Pose | None):
+        """The rest of the cycle, with the leader's broadcast `p` if `needs_leader`:
+        (pose broadcast or None in vision mode, state, command)."""
+        target = leader = v_ref = None
+        phi = 0.0 if self.vision else self.dr.phi
+        if row is not None and not s.halt:
+            if row[0] == 0:
+                if team["target"] is not None:
+                    tx, ty = team["target"]
+                    target = (math.hypot(tx - self.dr.x, ty - self.dr.y),
+                              math.atan2(ty - self.dr.y, tx - self.dr.x))
+                    phi = self.dr.phi
+            elif self.vision:
+                if s.vision is not None:
+                    leader = (s.vision[0], s.vision[1])  # own frame: phi = 0, psi = bearing
+            else:
+                age = s.t - p.t if p is not None else math.inf
+                if age <= self.ctl.params.leader_timeout + 1e-9:
+                    # extrapolate the leader's broadcast to now along its heading
+                    px = p.x + p.speed * age * math.cos(p.phi)
+                    py = p.y + p.speed * age * math.sin(p.phi)
+                    leader = (math.hypot(px - self.dr.x, py - self.dr.y),
+                              math.atan2(py - self.dr.y, px - self.dr.x))
+                    v_ref = p.speed
+        self.fp_count += 1
+        out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target),
+                            fixed_points=self.fp_count % FIXED_POINTS_EVERY == 1)
+        pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
+                                               out.speed)
+        state = m.State(s.tick, s.t, phi, out.speed, out.omega,
+                        "stopped" if s.halt else out.mode, row[0] if row else -1, out.obstacle,
+                        out.u_obs, out.v_des, out.attractors, out.repellers, out.psi, out.l)
+        return pose, state, m.Cmd(s.tick, out.speed, out.omega)
+
+
+def heard(scenario: sc.Scenario, leader: int, follower: int, tick: int) -> bool:
+    """The radio model: whether `follower` hears `leader`'s broadcast of `tick`."""
+    loss = scenario.radio.loss
+    return not (loss > 0 and u01(scenario.seed, leader, follower, tick) < loss)
+
+
+def u01(*keys: int) -> float:
+    """A uniform number in [0, 1) fixed by the keys (splitmix64): the radio's loss of one
+    broadcast on one link depends on nothing else, so a lossy lockstep run repeats."""
+    x = 0x9E3779B97F4A7C15
+    for k in keys:
+        x = (x ^ (k & 0xFFFFFFFFFFFFFFFF)) * 0xBF58476D1CE4E5B9 & 0xFFFFFFFFFFFFFFFF
+        x ^= x >> 31
+        x = (x * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+        x ^= x >> 29
+    return (x >> 11) / float(1 << 53)

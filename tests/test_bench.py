@@ -1,0 +1,54 @@
+"""The benchmark suite runs in a tiny configuration and writes valid JSON (no timing
+assertions), and its single-process floor computes what a lockstep swarm computes."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import pytest
+
+from swarm import scenario as sc
+from tools.bench_floor import trajectory
+from tools.recording import samples
+
+pytestmark = pytest.mark.e2e
+
+
+def test_single_process_loop_equals_lockstep_swarm(spawn, free_port, tmp_path):
+    rec = tmp_path / "r.mcap"
+    child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen", f"tcp/127.0.0.1:{free_port}",
+                   "--quiet", "--n", "3", "--formation", "triangle", "--clock", "lockstep",
+                   "--duration", "2", "--seed", "5", "--record", str(rec)])
+    assert child.wait(timeout=60) == 0, child.err[-10:]
+    swarm_truth = [s.data for s in samples(rec, ["swarm/world/truth"])]
+    assert len(swarm_truth) == 100
+    scenario = dataclasses.replace(sc.default(3, "triangle", 2.0), clock="lockstep", seed=5)
+    assert trajectory(scenario, len(swarm_truth)) == swarm_truth
+
+
+def test_bench_tiny_run_writes_json(tmp_path):
+    out = tmp_path / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "tools.bench", "--quick", "--lockstep-n", "2", "--realtime-n", "2",
+         "--window", "1", "--warmup", "0.2", "--startup-timeout", "40", "--json", str(out)],
+        capture_output=True, text=True, timeout=110)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(out.read_text())
+    assert not res.get("errors"), res.get("errors")
+    assert res["machine"]["nproc"] >= 1 and res["machine"]["versions"]["eclipse-zenoh"]
+    assert res["floor"]["round_trip"]["p50_us"] > 0
+    assert res["floor"]["single_process"]["2"]["ticks_per_s"] > 0
+    for clock in ("lockstep", "realtime"):
+        run = res[clock]["2"]
+        assert "error" not in run, run
+        assert run["world"]["ticks"] > 0 and run["startup_s"] > 0
+        assert run["processes"]["robot"]["count"] == 2
+        assert run["processes"]["robot"]["rss_mb_mean"] > 0
+        assert "stray_processes_killed" not in run
+    assert res["lockstep"]["2"]["recording"]["complete"]
+    assert res["micro"]["world_step_20_obstacles"]["100"]["step_us"] > 0
+    assert res["recorder"]["over_zenoh"]["dropped"] == 0
+    assert "lockstep" in proc.stdout and "realtime" in proc.stdout

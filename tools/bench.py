@@ -1,0 +1,283 @@
+"""`swarm bench`: the benchmark suite of the swarm (docs/performance.md). Not a test.
+
+Sections (all by default, or those named with --sections):
+  floor     round trip of a tiny message between two processes over the swarm's Zenoh
+            setup, and the same world and robot cycles stepped in one process with no
+            transport (tools/bench_floor.py), for each lockstep N
+  lockstep  `swarm up --clock lockstep` throughput: ticks/s and real-time factor at
+            dt = 20 ms, as a ratio to both floors; CPU and memory per process; start-up
+            time to the first tick; whether the recording holds every sample
+  realtime  `swarm up --clock realtime` at 50 Hz: share of late ticks, sensor -> command
+            latency p50 and p99, CPU and resident memory per robot process
+  micro     one controller step; one world step with N robots and 20 obstacles
+  recorder  messages per second the recorder writes, alone and behind Zenoh, none dropped
+
+Every swarm run is bounded (start-up timeout + warm-up + window + a stop grace) and every
+process it started is stopped; the results go to a table on stdout and to --json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from importlib import metadata
+from pathlib import Path
+
+SECTIONS = ("floor", "lockstep", "realtime", "micro", "recorder")
+LOCKSTEP_N = [6, 12, 24, 48, 96]
+REALTIME_N = [6, 12, 24, 48, 96, 128]
+QUICK_LOCKSTEP_N = [6, 24]
+QUICK_REALTIME_N = [6, 24]
+DT = 0.02
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    versions = {}
+    for dist in ("eclipse-zenoh", "numpy", "msgpack", "mcap"):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = None
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, timeout=5, cwd=Path(__file__).parent).stdout.strip()
+    except (OSError, subprocess.TimeoutExpired):
+        commit = ""
+    return {"nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
+            "versions": versions, "kernel": platform.release(), "commit": commit,
+            "date": time.strftime("%Y-%m-%d %H:%M:%S"), "loadavg_start": os.getloadavg()[0]}
+
+
+def _ints(text: str) -> list[int]:
+    try:
+        out = [int(x) for x in text.replace(",", " ").split()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected robot counts like 6,12,24, got {text!r}") from None
+    if not out or min(out) < 1 or max(out) > 500:
+        raise argparse.ArgumentTypeError("robot counts between 1 and 500")
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options of `swarm bench` (swarm/cli.py) and `python -m tools.bench`."""
+    p.add_argument("--quick", action="store_true",
+                   help=f"a quick subset: lockstep N {QUICK_LOCKSTEP_N}, realtime N "
+                        f"{QUICK_REALTIME_N}, short windows")
+    p.add_argument("--sections", type=lambda s: s.replace(",", " ").split(),
+                   help=f"comma-separated subset of {','.join(SECTIONS)}")
+    p.add_argument("--lockstep-n", type=_ints, metavar="N,N,...",
+                   help=f"robot counts for lockstep runs (default {','.join(map(str, LOCKSTEP_N))})")
+    p.add_argument("--realtime-n", type=_ints, metavar="N,N,...",
+                   help=f"robot counts for realtime runs (default {','.join(map(str, REALTIME_N))})")
+    p.add_argument("--window", type=float, help="seconds measured per swarm run (default 10, quick 4)")
+    p.add_argument("--warmup", type=float, default=1.0, help="seconds after the first tick before "
+                                                              "measuring (default 1)")
+    p.add_argument("--startup-timeout", type=float, default=120.0,
+                   help="longest wait for a run's first tick (default 120 s)")
+    p.add_argument("--no-record", action="store_true", help="lockstep runs without --record")
+    p.add_argument("--json", metavar="FILE", default="bench.json",
+                   help="where to write the results (default bench.json)")
+    return p
+
+
+def build_parser() -> argparse.ArgumentParser:
+    return add_arguments(argparse.ArgumentParser(prog="python -m tools.bench",
+                                                 description=__doc__.splitlines()[0]))
+
+
+# --- sections ------------------------------------------------------------------------------
+
+def floor_section(ns: list[int], quick: bool) -> dict:
+    from tools.bench_floor import round_trip, single_process
+    from tools.bench_swarm import free_port, stop
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    router = subprocess.Popen([sys.executable, "-m", "swarm.bus", "--listen", ep],
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        router.stdout.readline()
+        rtt = round_trip(ep, count=500 if quick else 3000)
+    finally:
+        stop(router, 10.0)
+    single = {str(n): single_process(n, ticks=150 if quick else 500, budget_s=3 if quick else 10)
+              for n in ns}
+    return {"round_trip": rtt, "single_process": single}
+
+
+def swarm_section(clock: str, ns: list[int], args) -> dict:
+    from tools.bench_swarm import run
+
+    out = {}
+    for n in ns:
+        print(f"  {clock} N={n} ...", file=sys.stderr, flush=True)
+        out[str(n)] = run(n, clock, args.window, warmup=args.warmup,
+                          startup_timeout=args.startup_timeout,
+                          record=(clock == "lockstep" and not args.no_record))
+    return out
+
+
+def micro_section(quick: bool) -> dict:
+    import numpy as np
+
+    from swarm.bodies import body
+    from tools import bench_controller, bench_world
+
+    ctl = {}
+    for name, inputs in bench_controller.CASES.items():
+        ctl[name] = {"step_us": round(bench_controller.per_step_us(inputs, False,
+                                                                   n=500 if quick else 3000), 1),
+                     "fixed_points_us": round(bench_controller.per_step_us(
+                         inputs, True, n=200 if quick else 1000), 1)}
+    world = {}
+    b, rng, noise = body("paper-sim"), np.random.default_rng(1), np.random.default_rng(2)
+    for n in (6, 24, 100):
+        ir, uni, con, tick, geo = bench_world.bench(n, b, 20, 50 if quick else 300, rng, noise)
+        world[str(n)] = {"step_us": round(tick), "ir_us": round(ir), "unicycle_us": round(uni),
+                         "contacts_us": round(con), "geometry_us": round(geo)}
+    return {"controller": ctl, "world_step_20_obstacles": world}
+
+
+def recorder_section(quick: bool) -> dict:
+    from tools import bench_recorder
+
+    ticks = 300 if quick else 2000
+    return {"in_process": bench_recorder.in_process(6, ticks),
+            "over_zenoh": bench_recorder.over_zenoh(6, ticks)}
+
+
+# --- the table -----------------------------------------------------------------------------
+
+def _g(d: dict, *path, default=None):
+    for k in path:
+        if not isinstance(d, dict) or k not in d:
+            return default
+        d = d[k]
+    return d
+
+
+def _f(x, fmt: str = "{:.1f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def table(res: dict) -> str:
+    lines = []
+    mc = res["machine"]
+    lines.append(f"machine: {mc['nproc']} x {mc['cpu']}, Python {mc['python']}, zenoh "
+                 f"{mc['versions'].get('eclipse-zenoh')}, load {mc['loadavg_start']:.1f} at start")
+    fl = res.get("floor", {})
+    rtt = fl.get("round_trip")
+    if rtt:
+        lines.append(f"floor: round trip p50 {rtt['p50_us']} us (p99 {rtt['p99_us']} us) -> at most "
+                     f"{rtt['ticks_per_s_bound']:.0f} ticks/s")
+    if "lockstep" in res:
+        lines.append("")
+        lines.append("lockstep   N  ticks/s   RTF  1-proc ticks/s  ratio  vs RTT  start s  "
+                     "CPU ms/tick: robot world sup router all  robot RSS MB  recorded")
+        for n, r in res["lockstep"].items():
+            rate = r.get("window_tick_rate") or _g(r, "world", "tick_rate")
+            single = _g(fl, "single_process", n, "ticks_per_s")
+            pr = r.get("processes", {})
+            rec = r.get("recording", {})
+            lines.append(
+                f"        {n:>4} {_f(rate):>8} {_f(rate and rate * DT):>5} {_f(single):>15} "
+                f"{_f(rate and single and rate / single, '{:.2f}'):>6} "
+                f"{_f(rate and rtt and rate / rtt['ticks_per_s_bound'], '{:.2f}'):>7} "
+                f"{_f(r.get('startup_s')):>8}             "
+                + " ".join(_f(_g(pr, role, "cpu_ms_per_tick"), "{:.2f}").rjust(w)
+                           for role, w in (("robot", 5), ("world", 5), ("supervisor", 4),
+                                           ("router", 6), ("total", 5)))
+                + f" {_f(_g(pr, 'robot', 'rss_mb_mean')):>13}  "
+                f"{'-' if not rec else ('all' if rec['complete'] else 'MISSING')}"
+                + (f"  ERROR {r['error']}" if r.get("error") else ""))
+    if "realtime" in res:
+        lines.append("")
+        lines.append("realtime   N  ticks  late %  lat p50 ms  lat p99 ms  robot CPU%  robot RSS MB  "
+                     "robot PSS MB  world CPU%  sup CPU%")
+        for n, r in res["realtime"].items():
+            w = r.get("world", {})
+            pr = r.get("processes", {})
+            ticks, late = w.get("ticks"), w.get("late_ticks")
+            lines.append(
+                f"        {n:>4} {_f(ticks, '{}'):>6} "
+                f"{_f(ticks and late is not None and 100 * late / ticks, '{:.2f}'):>7} "
+                f"{_f(w.get('latency_p50_ms'), '{:.2f}'):>11} {_f(w.get('latency_p99_ms'), '{:.2f}'):>11} "
+                f"{_f(_g(pr, 'robot', 'cpu_pct_mean')):>11} {_f(_g(pr, 'robot', 'rss_mb_mean')):>13} "
+                f"{_f(_g(pr, 'robot', 'pss_mb_mean')):>13} {_f(_g(pr, 'world', 'cpu_pct_mean')):>11} "
+                f"{_f(_g(pr, 'supervisor', 'cpu_pct_mean')):>9}"
+                + (f"  ERROR {r['error']}" if r.get("error") else ""))
+    if "micro" in res:
+        lines.append("")
+        for name, c in res["micro"]["controller"].items():
+            lines.append(f"controller step, {name}: {c['step_us']} us; with fixed points "
+                         f"{c['fixed_points_us']} us")
+        for n, w in res["micro"]["world_step_20_obstacles"].items():
+            lines.append(f"world step, {n} robots, 20 obstacles: {w['step_us'] / 1000:.2f} ms "
+                         f"(IR {w['ir_us']} us, contacts {w['contacts_us']} us)")
+    if "recorder" in res:
+        ip, oz = res["recorder"]["in_process"], res["recorder"]["over_zenoh"]
+        lines.append("")
+        lines.append(f"recorder alone: {ip['messages_per_s']} messages/s ({ip['us_per_message']} us "
+                     f"each); behind Zenoh: {oz['messages_per_s']} messages/s, "
+                     f"{oz['recorded']}/{oz['sent']} recorded ({oz['dropped']} dropped)")
+    for section, why in res.get("errors", {}).items():
+        lines.append(f"{section}: FAILED {why}")
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    quick = args.quick
+    sections = args.sections or list(SECTIONS)
+    unknown = set(sections) - set(SECTIONS)
+    if unknown:
+        from swarm.errors import InputError
+
+        raise InputError(f"--sections: unknown section {sorted(unknown)[0]!r} "
+                         f"(choose from {', '.join(SECTIONS)})")
+    args.window = args.window or (4.0 if quick else 10.0)
+    lock_n = args.lockstep_n or (QUICK_LOCKSTEP_N if quick else LOCKSTEP_N)
+    real_n = args.realtime_n or (QUICK_REALTIME_N if quick else REALTIME_N)
+    res: dict = {"machine": machine(), "options": {
+        "quick": quick, "window_s": args.window, "warmup_s": args.warmup, "dt": DT,
+        "lockstep_n": lock_n, "realtime_n": real_n, "record": not args.no_record}}
+    t0 = time.monotonic()
+    for section in SECTIONS:
+        if section not in sections:
+            continue
+        print(f"bench: {section} ...", file=sys.stderr, flush=True)
+        try:
+            if section == "floor":
+                res["floor"] = floor_section(lock_n, quick)
+            elif section == "lockstep":
+                res["lockstep"] = swarm_section("lockstep", lock_n, args)
+            elif section == "realtime":
+                res["realtime"] = swarm_section("realtime", real_n, args)
+            elif section == "micro":
+                res["micro"] = micro_section(quick)
+            elif section == "recorder":
+                res["recorder"] = recorder_section(quick)
+        except Exception as e:  # noqa: BLE001 - one failed section must not lose the others
+            res.setdefault("errors", {})[section] = f"{type(e).__name__}: {e}"
+            print(f"bench: {section} failed: {type(e).__name__}: {e}", file=sys.stderr)
+    res["machine"]["loadavg_end"] = os.getloadavg()[0]
+    res["wall_s"] = round(time.monotonic() - t0, 1)
+    Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
+    print(table(res))
+    print(f"bench: {res['wall_s']} s; results in {args.json}", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(build_parser().parse_args()))

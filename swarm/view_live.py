@@ -52,6 +52,7 @@ class Live:
         self.log = vm.Log()
         self.trails, self.errors = vm.Trails(), vm.ErrorHistory()
         self.last: m.Truth | None = None
+        self.frame: dict | None = None  # the last one, so that a new browser shows something
         self.supervisor: dict | None = None
         self.misses = 0  # status queries unanswered in a row
         self.bad = 0
@@ -61,7 +62,8 @@ class Live:
         with self.lock:
             return {"mode": self.mode, "source": self.endpoint, "world": vm.world_msg(self.info),
                     "formation": vm.formation_msg(self.formation), "trails": self.trails.snapshot(),
-                    "errors": self.errors.snapshot(), "log": list(self.log.lines)}
+                    "errors": self.errors.snapshot(), "log": list(self.log.lines),
+                    "frame": self.frame}
 
     def start(self, hub) -> None:
         self.hub = hub
@@ -193,6 +195,7 @@ class Live:
             trail = self.trails.feed(tr)
             f = vm.frame(tr, self.teams, ir, trail)
             self.errors.feed(tr.t, f["e"])
+            self.frame = f
         self.hub.publish("frame", f, latest=True)
 
     def _poll(self) -> None:

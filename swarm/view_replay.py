@@ -39,6 +39,7 @@ class Replay:
         # calls hello() (self.lock) under its own lock, so publishing under self.lock could
         # deadlock with a browser connecting.
         self.outbox: list[tuple[str, dict, bool]] = []
+        self.frame: dict | None = None  # the last one, for a browser that connects when paused
 
     # --- the hub's side ------------------------------------------------------------------------
     def hello(self) -> dict:
@@ -47,7 +48,7 @@ class Replay:
             fi = rec.formation_at(max(self.shown, 0))
             return {"mode": self.mode, "source": rec.path.name, "world": vm.world_msg(rec.info),
                     "formation": vm.formation_msg(rec.forms[fi][1]) if fi >= 0 else None,
-                    **self._snapshot(), "replay": self._clock()}
+                    **self._snapshot(), "replay": self._clock(), "frame": self.frame}
 
     def start(self, hub) -> None:
         self.hub = hub
@@ -133,6 +134,7 @@ class Replay:
         self.logged_to = max(self.logged_to, tr.t)
         f = vm.frame(tr, rec.teams[fi] if fi >= 0 else [], rec.ir_at(tr.tick), self.trails.feed(tr))
         self.errors.feed(tr.t, f["e"])
+        self.frame = f
         self._emit("frame", f, latest=True)
 
     def _status(self) -> None:

@@ -6,10 +6,10 @@
   const TAU = Math.PI * 2;
   const S = {
     mode: null, consts: null, world: null, formation: null,
-    leaderOf: new Map(), leads: new Set(), inTeam: new Map(),
+    leaderOf: new Map(), leads: new Set(),
     prev: null, cur: null, trails: new Map(), err: { t: [], e: [] }, marks: [],
-    status: null, lastFrame: 0, everFrame: false, framesIn: 0,
-    selected: null, hover: null,
+    status: null, statusRecv: 0, lastFrame: 0, everFrame: false, framesIn: 0,
+    selected: null,
     view: { cx: 0, cy: 0, scale: 40, follow: true, ready: false, goal: null },
     sseOpen: false, sseDownSince: performance.now(), rows: new Map(), replay: null,
     show: { rays: true, slots: true, links: true, trails: true, labels: true },
@@ -32,6 +32,7 @@
     onFormation(h.formation);
     S.prev = S.cur = null;
     onSnapshot(h);
+    if (h.frame) onFrame(h.frame);
     pill();
   }
 
@@ -40,12 +41,11 @@
   function onFormation(f) {
     const old = S.formation;
     S.formation = f;
-    S.leaderOf.clear(); S.leads.clear(); S.inTeam.clear();
+    S.leaderOf.clear(); S.leads.clear();
     if (!f) return;
-    f.teams.forEach((team, k) => {
+    f.teams.forEach((team) => {
       S.leads.add(team.lead);
       for (const [id, row] of Object.entries(team.rows)) {
-        S.inTeam.set(+id, k);
         if (row[0]) S.leaderOf.set(+id, row[0]);
       }
     });
@@ -107,6 +107,7 @@
 
   function onStatus(st) {
     S.status = st;
+    S.statusRecv = performance.now();
     if (st.replay) updateTransport(st.replay);
     updatePanel();
     pill();
@@ -147,6 +148,14 @@
     on("snapshot", onSnapshot);
   }
 
+  // seconds since the swarm last sent truth: the server's count (a browser that connects to
+  // a view of a stopped swarm must not take its last frame for news), else our own
+  function dataAge() {
+    const now = performance.now(), st = S.status;
+    if (st && st.age !== null && st.age !== undefined) return st.age + (now - S.statusRecv) / 1000;
+    return S.everFrame ? (now - S.lastFrame) / 1000 : Infinity;
+  }
+
   function pill() {
     const p = $("conn");
     if (!S.sseOpen) { p.textContent = "view server lost"; p.className = "pill down"; return; }
@@ -155,7 +164,7 @@
       p.textContent = r && !r.loaded ? "replay · loading" : "replay";
       p.className = "pill replay";
     } else if (S.mode === "live") {
-      const stale = !S.everFrame || performance.now() - S.lastFrame > 2000;
+      const stale = !S.everFrame || dataAge() > 2;
       p.textContent = stale ? "live · no data" : "live";
       p.className = stale ? "pill down" : "pill live";
     }
@@ -171,7 +180,7 @@
       const note = st && st.note;
       if (!S.everFrame) { text = note || "waiting for data from the swarm..."; cls += " info"; }
       else {
-        const age = (now - S.lastFrame) / 1000;
+        const age = dataAge();
         if (age > 2) text = `no data from the swarm for ${Math.floor(age)} s` + (note ? ` (${note})` : "");
         else if (note) { text = note; cls += " info"; }
       }
@@ -445,9 +454,9 @@
       if (S.formation) for (const t of S.formation.teams) if (t.target) add(t.target[0], t.target[1], 0.5);
     }
     if (x0 === Infinity) { x0 = -3; x1 = 3; y0 = -3; y1 = 3; }
-    const m = Math.max(1.0, 3 * diameter(), 0.05 * Math.max(x1 - x0, y1 - y0));
+    const m = Math.max(3 * diameter(), 0.05 * Math.max(x1 - x0, y1 - y0));
     x0 -= m; x1 += m; y0 -= m; y1 += m;
-    const minSpan = Math.max(6, 20 * diameter());
+    const minSpan = 20 * diameter();  // 6 m for a 30 cm robot, 1.1 m for a Khepera
     const A = avail();
     const scale = Math.min(A.w / Math.max(x1 - x0, minSpan), A.h / Math.max(y1 - y0, minSpan));
     return { cx: (x0 + x1) / 2, cy: (y0 + y1) / 2, scale };
@@ -495,8 +504,15 @@
     return step;
   }
 
+  // Level of detail: rasterising strokes is most of the page's cost (software canvas), so a
+  // big swarm gets fewer trail vertices, and details too small to see are not drawn.
+  const MAX_TRAIL_VERTICES = 1500;
+
   function drawTrails() {
     const pal = S.consts.palette, c = S.cur;
+    let total = 0;
+    for (const pts of S.trails.values()) total += pts.length / 2;
+    const step = 2 * Math.max(1, Math.ceil(total / MAX_TRAIL_VERTICES));
     ctx.lineWidth = px(1.6);
     ctx.lineJoin = "round";
     for (let ci = 0; ci < pal.length; ci++) {
@@ -504,8 +520,9 @@
       let any = false;
       for (const [id, pts] of S.trails) {
         if ((id - 1) % pal.length !== ci || pts.length < 2) continue;
-        ctx.moveTo(pts[0], pts[1]);
-        for (let k = 2; k < pts.length; k += 2) ctx.lineTo(pts[k], pts[k + 1]);
+        const n = pts.length;
+        ctx.moveTo(pts[(n - 2) % step], pts[(n - 2) % step + 1]);  // keep the newest point
+        for (let k = (n - 2) % step + step; k < n; k += step) ctx.lineTo(pts[k], pts[k + 1]);
         const j = c.index.get(id);
         if (j !== undefined) ctx.lineTo(X[j], Y[j]);
         any = true;
@@ -566,8 +583,9 @@
 
   function drawSlots(a) {
     const c = S.cur, p = S.prev, pal = S.consts.palette, r = Math.max(diameter() / 2, px(3));
+    const big = diameter() / 2 * S.view.scale >= 5;  // dashed rings; else faint discs
     ctx.lineWidth = px(1.3);
-    ctx.setLineDash([px(4), px(3)]);
+    if (big) ctx.setLineDash([px(4), px(3)]);
     for (let ci = 0; ci < pal.length; ci++) {
       ctx.beginPath();
       let any = false;
@@ -579,11 +597,19 @@
         any = true;
       }
       if (!any) continue;
-      ctx.strokeStyle = pal[ci];
-      ctx.globalAlpha = 0.75;
-      ctx.stroke();
+      if (big) {
+        ctx.strokeStyle = pal[ci];
+        ctx.globalAlpha = 0.75;
+        ctx.stroke();
+      } else {
+        ctx.fillStyle = pal[ci];
+        ctx.globalAlpha = 0.35;
+        ctx.fill();
+      }
     }
     ctx.setLineDash([]);
+    ctx.globalAlpha = 1;
+    if (!big) return;
     // each follower's error: a faint line from it to its ghost
     ctx.beginPath();
     for (const [id, s] of c.slots) {
@@ -619,7 +645,7 @@
 
   function drawRays() {
     const c = S.cur, w = S.world, st = aliveOf();
-    if (!w || !w.sensors.length) return;
+    if (!w || !w.sensors.length || w.range * S.view.scale < 4) return;  // rays of 4 px: noise
     const r = diameter() / 2, range = w.range, th = w.sensors;
     const free = new Path2D(), hit = new Path2D(), dots = new Path2D();
     const dot = px(2.2);
@@ -784,7 +810,7 @@
     if (S.show.rays) prof("rays", drawRays);
     prof("bodies", drawBodies);
     prof("labels", () => drawScreenLayer(step));
-    if (S.mode === "live" && now - S.lastFrame > 2000) {  // stale: dim, so nobody takes it for live
+    if (S.mode === "live" && dataAge() > 2) {  // stale: dim, so nobody takes it for live
       ctx.fillStyle = "rgba(14,21,32,0.45)";
       ctx.fillRect(0, 0, W, H);
     }
@@ -858,6 +884,7 @@
     drawSum += performance.now() - t0;
     lastDraw = now;
     fpsCount++;
+    window.__nDraw = (window.__nDraw || 0) + 1;
     if (now - fpsT0 >= 1000) {
       window.__fps = (fpsCount * 1000) / (now - fpsT0);
       window.__drawMs = drawSum / fpsCount;

@@ -17,6 +17,7 @@ import json
 import logging
 import os
 import signal
+import socket
 import sys
 import threading
 import webbrowser
@@ -141,7 +142,10 @@ def make_handler(source, hub: Hub, stopping: threading.Event, static):
         def do_POST(self):
             if not self._ours():
                 return
-            n = int(self.headers.get("Content-Length") or 0)
+            try:
+                n = int(self.headers.get("Content-Length") or 0)
+            except ValueError:
+                n = 0
             if not 0 < n <= MAX_BODY or not self.headers.get("Content-Type", "").startswith(
                     "application/json"):
                 return self._json(400, {"ok": False, "error": "a small JSON body is expected"})
@@ -203,8 +207,12 @@ def main(args) -> int:
         raise InputError(f"--port: between 0 and 65535, got {args.port}")
     hub, stopping = Hub(), threading.Event()
     handler = make_handler(source, hub, stopping, load_static())
+    server_class = ThreadingHTTPServer
+    if ":" in args.host:  # an IPv6 address
+        server_class = type("ThreadingHTTPServer6", (ThreadingHTTPServer,),
+                            {"address_family": socket.AF_INET6})
     try:
-        server = ThreadingHTTPServer((args.host, args.port), handler)
+        server = server_class((args.host, args.port), handler)
     except OSError as e:
         if e.errno == errno.EADDRINUSE:
             raise InputError(f"--port: {args.port} on {args.host} is in use "

@@ -498,7 +498,7 @@
       const st = major ? step * every : step;
       for (let x = Math.ceil(wx0 / st) * st; x <= wx1; x += st) { ctx.moveTo(x, wy0); ctx.lineTo(x, wy1); }
       for (let y = Math.ceil(wy0 / st) * st; y <= wy1; y += st) { ctx.moveTo(wx0, y); ctx.lineTo(wx1, y); }
-      ctx.strokeStyle = major ? "rgba(140,170,210,0.13)" : "rgba(140,170,210,0.055)";
+      ctx.strokeStyle = major ? "rgba(140,170,210,0.11)" : "rgba(140,170,210,0.045)";
       ctx.stroke();
     }
     return step;
@@ -844,7 +844,11 @@
     g.beginPath();
     for (let y = 0; y <= ymax + 1e-9; y += ys) { g.moveTo(L, Y2(y)); g.lineTo(cw - R, Y2(y)); g.fillText(y.toFixed(ys < 0.1 ? 2 : 1), L - 4, Y2(y) + 3); }
     g.textAlign = "center";
-    for (let t = Math.ceil(t0 / 10) * 10; t <= t1; t += 10) { g.moveTo(X2(t), T); g.lineTo(X2(t), chh - B); g.fillText(`${t} s`, X2(t), chh - 3); }
+    for (let t = Math.ceil(t0 / 10) * 10; t <= t1; t += 10) {
+      g.moveTo(X2(t), T); g.lineTo(X2(t), chh - B);
+      const x = X2(t);
+      if (x > L + 12) { g.textAlign = x > cw - R - 14 ? "right" : "center"; g.fillText(`${t} s`, Math.min(x, cw - R), chh - 3); }
+    }
     g.stroke();
     // S changes
     g.strokeStyle = "rgba(88,166,255,0.6)"; g.setLineDash([3, 3]); g.beginPath();

@@ -49,8 +49,9 @@ async function fpsOver(page, secs) {
     await sleep(1000);
     xs.push(await page.evaluate(() => [window.__fps, window.__drawMs, window.__framesIn]));
   }
-  const fps = xs.map((x) => x[0]);
-  return { min: Math.min(...fps), mean: fps.reduce((a, b) => a + b, 0) / fps.length,
+  const fps = xs.map((x) => x[0]), sorted = [...fps].sort((a, b) => a - b);
+  return { min: sorted[0], median: sorted[Math.floor(sorted.length / 2)],
+           mean: fps.reduce((a, b) => a + b, 0) / fps.length, each: fps.map((x) => Math.round(x)),
            drawMs: Math.max(...xs.map((x) => x[1])), framesIn: xs.map((x) => x[2]).reduce((a, b) => a + b, 0) / xs.length };
 }
 
@@ -99,6 +100,11 @@ async function fps(page) {
   await until(page, (n) => window.__view.cur && window.__view.cur.ids.length >= n, robots, 120000, `${robots} robots on the page`);
   // measure the page while it plays, not while the server still reads the file
   await until(page, () => window.__view.replay && window.__view.replay.loaded, null, 120000, "the recording loaded");
+  await page.evaluate(async () => {  // from the start, so that it plays all through the measurement
+    for (const req of [{ op: "seek", t: 0 }, { op: "play" }]) {
+      await fetch("api/play", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(req) });
+    }
+  });
   await sleep(3000);  // warm up: JIT, fonts, trails filling
   const s = await snapshot(page);
   const f = await fpsOver(page, seconds);

@@ -76,7 +76,8 @@ class Controller:
         omega = f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0) + noise
         if mode == "stopped":
             omega, v_d = 0.0, 0.0
-        self.v = max(-p.v_max, min(p.v_max, dyn.relax(self.v, v_d, alpha, u.dt)))
+        v_d = max(v_d, -p.v_reverse_max)
+        self.v = max(-min(p.v_max, p.v_reverse_max), min(p.v_max, dyn.relax(self.v, v_d, alpha, u.dt)))
         if mode == "stopped":
             self.v = 0.0
         speed, omega = _saturate(self.v, omega, b)

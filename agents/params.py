@@ -37,6 +37,10 @@ class Params:
     q_wander: float  # rad^2/s, heading noise of a lead robot with no target
     line_rule: str = "invariant"  # "paper": eqs. (12)-(16) as written; "invariant": PAPER-NOTES 7
     leader_timeout: float = 1.0  # s a follower holds a silent leader's last estimate
+    # m/s; a robot backs up blind (its sensors face forward), so backing up is limited to
+    # this speed. The paper's eq. (4) has no limit (inf), and at random starts its followers
+    # reversed at up to 1 m/s into robots behind them.
+    v_reverse_max: float = math.inf
 
 
 def paper_sim(dt: float = 0.02) -> Params:
@@ -54,6 +58,9 @@ def paper_sim(dt: float = 0.02) -> Params:
         alpha_obs=min(50.0, 1.0 / dt), alpha_col=10.0, alpha_lin=10.0, alpha_obl=10.0,
         gamma=math.pi / 4, mu=0.15, k_v=6.0, t2c_obs=4.0, v_cruise=0.4, v_max=1.0,
         lambda_tar=1.5, q_stoch=1e-3, q_wander=0.05,
+        # its nine sensors cover the front 240 deg only: backing up blind at the leader's
+        # speed or more (eq. (4)) ran followers into robots behind them at random starts
+        v_reverse_max=0.1,
     )
 
 

@@ -134,18 +134,22 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float) -> dict[int, tup
         return {i: (ax - si * o, ay + c * o, h) for i, o in zip(ids, off, strict=True)}
     if s.layout == "column":
         return {i: (ax - c * k * s.spacing, ay - si * k * s.spacing, h) for k, i in enumerate(ids)}
-    # random: uniform in the box, bodies at least two diameters apart, headings within
-    # 45 deg of the given one
+    # random: uniform in the box, centres at least `spacing` apart (and never closer than two
+    # diameters), headings within 45 deg of the given one
     pts: list[tuple[float, float]] = []
     for _ in range(100000):
         if len(pts) == n:
             break
         x = ax + rng.uniform(-s.size[0] / 2, s.size[0] / 2)
         y = ay + rng.uniform(-s.size[1] / 2, s.size[1] / 2)
-        if all(math.hypot(x - px, y - py) >= 2 * diameter for px, py in pts):
+        gap = max(2 * diameter, s.spacing)
+        if all(math.hypot(x - px, y - py) >= gap for px, py in pts):
             pts.append((x, y))
     if len(pts) < n:
         raise ScenarioError(f"start.size: {n} robots do not fit in a {s.size} box")
+    if s.order != "robots":
+        # left to right across the heading, as the ids are ordered (by slot, or as listed)
+        pts.sort(key=lambda p: -(-si * (p[0] - ax) + c * (p[1] - ay)))
     return {i: (x, y, h + rng.uniform(-math.pi / 4, math.pi / 4))
             for i, (x, y) in zip(ids, pts, strict=True)}
 

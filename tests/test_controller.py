@@ -120,3 +120,20 @@ def test_closed_loop_triangle_from_column_within_30s():
     assert e[-1] < 0.15
     print(f"triangle from a column: error {e[0]:.2f} m -> {e[-1]:.3f} m; under 0.15 m from "
           f"t = {np.argmax(e < 0.15) * 0.02:.1f} s")
+
+
+def test_backing_up_is_limited_on_paper_sim():
+    """Too close to its leader a follower backs up (eq. (4)), but no faster than the limit
+    of a robot that cannot see behind it."""
+    c = Controller(P, B, np.random.default_rng(0), v=0.0, with_fixed_points=False)
+    for _ in range(200):
+        o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5), leader=(0.5, 0.0), v_ref=0.4))
+    assert o.v_des == pytest.approx(-P.v_reverse_max)
+    assert o.speed == pytest.approx(-P.v_reverse_max, abs=1e-6)
+    from dataclasses import replace
+    c = Controller(replace(P, v_reverse_max=math.inf), B, np.random.default_rng(0),
+                   with_fixed_points=False)
+    for _ in range(200):
+        o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5), leader=(0.5, 0.0), v_ref=0.4))
+    assert o.v_des == pytest.approx(-0.4 - 1.0 / P.t_delta)  # the paper's rule
+    assert o.speed < -0.9  # up to the 1 m/s limit

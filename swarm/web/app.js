@@ -181,7 +181,7 @@
       if (!S.everFrame) { text = note || "waiting for data from the swarm..."; cls += " info"; }
       else {
         const age = dataAge();
-        if (age > 2) text = `no data from the swarm for ${Math.floor(age)} s` + (note ? ` (${note})` : "");
+        if (age > 2) text = `no data from the swarm for ${Math.floor(age)} s` + (note ? ` \u00b7 ${note}` : "");
         else if (note) { text = note; cls += " info"; }
       }
     } else if (S.mode === "replay" && st && st.note) { text = st.note; cls += " info"; }

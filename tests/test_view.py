@@ -14,6 +14,7 @@ import os
 import shutil
 import signal
 import subprocess
+import tempfile
 import time
 import urllib.error
 import urllib.request
@@ -31,7 +32,10 @@ from tests.test_e2e import swarm, up
 
 ROOT = Path(__file__).resolve().parent.parent
 BROWSER_DIR = ROOT / "tests" / "browser"
-FIGURES = ROOT / "docs" / "figures"
+# screenshots go to docs/figures only when asked (SWARM_UPDATE_FIGURES=1), so that a test run
+# leaves the tree clean
+FIGURES = (Path(__file__).resolve().parent.parent / "docs" / "figures"
+           if os.environ.get("SWARM_UPDATE_FIGURES") else Path(tempfile.gettempdir()))
 CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
 
 

@@ -141,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      "metrics beside the paper's claims.")
     rpr.add_argument("--out", metavar="DIR", default="reproduction", help="output folder")
     rpr.add_argument("--only", nargs="+", metavar="NAME", help="only these experiments")
-    rpr.add_argument("--quick", action="store_true", help="6 s of each, one seed (a smoke test)")
+    rpr.add_argument("--quick", action="store_true", help="3 s of each, one seed (a smoke test)")
 
     from tools.bench import add_arguments as bench_arguments
 

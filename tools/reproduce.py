@@ -80,7 +80,8 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
     if name in ("formed_by_20", "formed_by_19", "formed"):
         limit = {"formed_by_20": 20.0, "formed_by_19": 19.0, "formed": None}[name]
         first = [s for s in segs if s["version"] == min(x["version"] for x in segs)] if segs else []
-        first = [s for s in segs if s.get("time_to_formation") is not None] if name == "formed_by_19" else first
+        if name == "formed_by_19":  # the Kheperas: the S switched to at the start
+            first = [s for s in segs if s.get("time_to_formation") is not None]
         ok = bool(first) and all(s.get("time_to_formation") is not None and
                                  (limit is None or s["time_to_formation"] <= limit) for s in first)
         times = ", ".join(_s(s.get("time_to_formation")) for s in first)
@@ -148,7 +149,7 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False) -> Path:
     jobs = []
     for e in exps:
         s = sc.load(SCENARIOS / f"{e.name}.toml")
-        dur = min(s.duration or 60.0, 6.0) if quick else (s.duration or 60.0)
+        dur = min(s.duration or 60.0, 3.0) if quick else (s.duration or 60.0)
         for seed in (e.seeds[:1] if quick else e.seeds):
             jobs.append((e, seed, dur))
     total = sum(d for _, _, d in jobs)
@@ -178,7 +179,7 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False) -> Path:
 
 def render(exps, results, wall: float, quick: bool, out: Path) -> str:
     lines = ["# Reproducing Monteiro & Bicho (2010), Sect. 5", "",
-             f"Every experiment in lockstep ({'quick: 6 s each' if quick else 'full length'}), "
+             f"Every experiment in lockstep ({'quick: 3 s each' if quick else 'full length'}), "
              f"all in {wall:.0f} s of wall time. Figures from `swarm plot`, numbers from "
              "`swarm report` (good formation: mean error under 10 % of the desired distance, "
              "held 1 s).", "",

@@ -54,15 +54,20 @@ class Robot:
                 self.cond.notify_all()
 
     def on_pose(self, key, payload, attachment):
-        """Keep the raw broadcast; it is decoded only if it is used (most never are)."""
+        """A broadcast, decoded (strictly) as it comes: a bad sample is dropped and counted,
+        and never pushes a good one out of the window."""
         rid = self.t.robot_id_of(key)
-        if rid is not None and rid != self.id:
-            with self.cond:
-                q = self.leader_poses.get(rid)
-                if q is None:
-                    q = self.leader_poses[rid] = deque(maxlen=POSE_WINDOW)
-                q.append(bytes(payload))
-                self.cond.notify_all()
+        if rid is None or rid == self.id:
+            return
+        p = self.decoder.decode(m.Pose, key, payload)
+        if p is None:
+            return
+        with self.cond:
+            q = self.leader_poses.get(rid)
+            if q is None:
+                q = self.leader_poses[rid] = deque(maxlen=POSE_WINDOW)
+            q.append(p)
+            self.cond.notify_all()
 
     def on_formation(self, key, payload, attachment):
         msg = self.decoder.decode(m.FormationMsg, key, payload)
@@ -97,15 +102,10 @@ class Robot:
         ok = [v for v in self.formations if v <= fver]
         return self.formations[max(ok)] if ok else None
 
-    def _heard(self, leader: int, raw: bytes) -> m.Pose | None:
-        """Decode a broadcast, applying the radio model: a lost one was never heard."""
-        p = self.decoder.decode(m.Pose, self.t.pose(leader), raw)
-        return p if p is not None and heard(self.sc, leader, self.id, p.tick) else None
-
     def _latest(self, leader: int, newest_tick: int | None) -> m.Pose | None:
-        for raw in reversed(self.leader_poses.get(leader, ())):
-            p = self._heard(leader, raw)
-            if p is not None and (newest_tick is None or p.tick <= newest_tick):
+        for p in reversed(self.leader_poses.get(leader, ())):
+            if (newest_tick is None or p.tick <= newest_tick) and heard(self.sc, leader, self.id,
+                                                                         p.tick):
                 return p
         return None
 
@@ -118,7 +118,7 @@ class Robot:
         deadline = time.monotonic() + LEADER_WAIT
         while tick > 0 and self.leader_alive.get(leader, True) and not self.stopping.is_set():
             q = self.leader_poses.get(leader, ())
-            if any(_tick_of(raw) == tick - 1 for raw in q):
+            if any(p.tick == tick - 1 for p in q):
                 break
             left = deadline - time.monotonic()
             if left <= 0:
@@ -202,14 +202,6 @@ class Robot:
                 self.on_formation(self.t.formation, reply, None)
         except BusError:
             pass  # no supervisor yet: the first S arrives by subscription
-
-
-def _tick_of(raw: bytes) -> int | None:
-    try:
-        d = m.unpack(raw)
-        return d.get("tick") if isinstance(d, dict) else None
-    except m.DecodeError:
-        return None
 
 
 def main(args) -> int:

@@ -9,6 +9,7 @@ re-plans on failure as `--on-failure` says, and records every sample on `swarm/*
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import signal
@@ -51,6 +52,10 @@ class Supervisor:
         self.stopping = threading.Event()
         self.msg: m.FormationMsg | None = None
         self.run_over = False
+        # every sample, with the time it came, for the writer thread (see on_sample)
+        self.inbox: collections.deque = collections.deque()
+        self.inbox_ready = threading.Event()
+        self.writer: threading.Thread | None = None
 
     # --- S -----------------------------------------------------------------------------------
     def publish(self, why: str) -> m.FormationMsg:
@@ -134,17 +139,47 @@ class Supervisor:
 
     # --- truth, events, recording ------------------------------------------------------------
     def on_sample(self, key: str, payload: bytes, attachment) -> None:
-        if self.rec is not None:
-            self.rec.write(key, payload)
-        if key == self.t.event and b"world_stats" in bytes(payload):
+        """zenoh's callback only queues the sample, with the time it came: the writer thread
+        records it. Recording on this thread made zenoh wait whenever the recorder fell
+        behind, and with BLOCK traffic that back-pressure reached the router, whose link
+        tasks then waited on us, sometimes past a lease (a link dropped: a robot went
+        silent, or we heard nothing more). Nothing is dropped: the queue is drained whole."""
+        self.inbox.append((time.time_ns(), key, payload))
+        self.inbox_ready.set()
+        if key == self.t.event and b"world_stats" in payload:
             self.run_over = True  # robots are being shut down, not failing: no re-plans
-        elif key == self.t.truth:
+
+    def _handle(self, now_ns: int, key: str, payload: bytes) -> None:
+        if self.rec is not None:
+            self.rec.write(key, payload, log_time_ns=now_ns)
+        if key == self.t.truth:
             msg = self.decoder.decode(m.Truth, key, payload)
             if msg is not None:
                 with self.lock:
                     self.poses, self.sim_t = msg.robots, msg.t
                 if self.sc.clock == "realtime":
                     self.run_due_events()
+
+    def drain(self) -> None:
+        """Handle every queued sample, in the order they came."""
+        while self.inbox:
+            self._handle(*self.inbox.popleft())
+
+    def _write_loop(self) -> None:
+        while not self.stopping.is_set():
+            self.inbox_ready.wait(0.2)
+            self.inbox_ready.clear()
+            try:
+                self.drain()
+            except Exception as e:  # noqa: BLE001 - keep recording whatever one sample does
+                log.error("supervisor: handling a sample failed: %s: %s", type(e).__name__, e)
+
+    def finish(self) -> None:
+        """After the bus is closed (no more samples): the writer's backlog, all of it."""
+        self.stopping.set()
+        if self.writer is not None:
+            self.writer.join(10.0)
+        self.drain()
 
     def run_due_events(self) -> None:
         evs = self.sc.events
@@ -270,6 +305,8 @@ class Supervisor:
 
     def run(self) -> int:
         t, bus = self.t, self.bus
+        self.writer = threading.Thread(target=self._write_loop, name="writer", daemon=True)
+        self.writer.start()
         bus.subscribe(t.everything, self.on_sample)
         bus.queryable(t.query_formation, self.on_query_formation)
         bus.queryable(t.query_control, self.on_control)
@@ -286,7 +323,7 @@ def main(args) -> int:
 
     scenario = scenario_from_args(args)
     on_failure = args.on_failure or scenario.on_failure
-    rec = None
+    rec = sup = None
     try:
         if args.record:
             rec = Recorder(args.record, {"scenario": scenario.name, "seed": scenario.seed,
@@ -296,7 +333,9 @@ def main(args) -> int:
             sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec)
             signal.signal(signal.SIGTERM, lambda *_: sup.stopping.set())
             signal.signal(signal.SIGINT, lambda *_: sup.stopping.set())
-            return sup.run()
+            code = sup.run()
+        sup.finish()  # the bus is closed: record what is still queued
+        return code
     except BusError as e:
         print(f"swarm supervisor: {e}", file=sys.stderr)
         return 1

@@ -3,8 +3,15 @@
 It hears its sensors from the world, its leader's pose broadcast (radio mode) or its
 leader's distance and bearing (vision mode, from the world's simulated camera), and the
 formation matrix from the supervisor. It never reads truth. Each sensor message is one
-cycle: dead reckoning, the controller, then the command, its own pose broadcast and its
-behaviour variables.
+cycle (agents/cycle.py): dead reckoning, the controller, then its own pose broadcast, its
+behaviour variables and the command.
+
+The cycle runs on one thread that reads the sensors straight from zenoh (a channel: no
+Python hand-off between zenoh's receive thread and the cycle) and then drains the ring of
+its leader's broadcasts (no thread woken per broadcast); the main thread only waits for a
+signal. The robot hears only the robot it follows: in lockstep its pose publisher keeps its
+last broadcasts, so that a follower that a new S points at it gets, on subscribing, the
+broadcast of the last tick it needs.
 """
 
 from __future__ import annotations
@@ -15,7 +22,6 @@ import signal
 import sys
 import threading
 import time
-from collections import deque
 
 from agents.cycle import POSE_WINDOW, RobotCycle, heard
 from swarm import messages as m
@@ -25,8 +31,18 @@ from swarm.decoding import Decoder
 from swarm.topics import Topics
 
 log = logging.getLogger("swarm.robot")
-BUS_OPTIONS: dict = {}  # how a robot opens its session (tools/bench_floor measures the same)
-LEADER_WAIT = 0.5  # s, lockstep: longest wait for the leader's broadcast of the last tick
+# s, lockstep: longest wait for the leader's broadcast of the last tick. It exists once the
+# leader has answered that tick, so only a dead or frozen leader (whose token goes within
+# the lease) ends the wait early; below the world's own wait for us (LOCKSTEP_WAIT, 2 s).
+LEADER_WAIT = 1.5
+KEEP_POSES = 2 * POSE_WINDOW  # broadcasts of the leader kept, by tick
+START_WAIT = 20.0  # s, lockstep: longest wait for a first S before declaring our token
+
+
+def bus_options(scenario: sc.Scenario) -> dict:
+    """How a robot opens its session (tools/bench_floor measures the same). A lockstep
+    robot's broadcasts are cached for late subscribers, which needs timestamps."""
+    return {"timestamping": scenario.clock == "lockstep"}
 
 
 class Robot:
@@ -38,37 +54,14 @@ class Robot:
         self.decoder = Decoder(f"robot {rid}")
         self.cond = threading.Condition()
         self.formations: dict[int, m.FormationMsg] = {}
-        self.leader_poses: dict[int, deque] = {}
+        self.poses: dict[int, dict[int, m.Pose]] = {}  # robot -> tick -> its broadcast (cycle thread)
         self.leader_alive: dict[int, bool] = {}
-        self.sensors: deque = deque()
         self.stopping = threading.Event()
-        self.heard: int | None = None  # realtime: the robot whose broadcast we subscribe to
-        self.heard_sub = None
+        self.leader: int | None = None  # the robot whose broadcast we subscribe to
+        self.leader_rx = None  # the ring the leader's broadcasts come in
+        self.failure: BaseException | None = None
 
     # --- zenoh callbacks (zenoh's threads) -------------------------------------------------
-    def on_sensors(self, key, payload, attachment):
-        msg = self.decoder.decode(m.Sensors, key, payload)
-        if msg is not None:
-            with self.cond:
-                self.sensors.append(msg)
-                self.cond.notify_all()
-
-    def on_pose(self, key, payload, attachment):
-        """A broadcast, decoded (strictly) as it comes: a bad sample is dropped and counted,
-        and never pushes a good one out of the window."""
-        rid = self.t.robot_id_of(key)
-        if rid is None or rid == self.id:
-            return
-        p = self.decoder.decode(m.Pose, key, payload)
-        if p is None:
-            return
-        with self.cond:
-            q = self.leader_poses.get(rid)
-            if q is None:
-                q = self.leader_poses[rid] = deque(maxlen=POSE_WINDOW)
-            q.append(p)
-            self.cond.notify_all()
-
     def on_formation(self, key, payload, attachment):
         msg = self.decoder.decode(m.FormationMsg, key, payload)
         if msg is not None:
@@ -103,27 +96,56 @@ class Robot:
         return self.formations[max(ok)] if ok else None
 
     def _latest(self, leader: int, newest_tick: int | None) -> m.Pose | None:
-        for p in reversed(self.leader_poses.get(leader, ())):
-            if (newest_tick is None or p.tick <= newest_tick) and heard(self.sc, leader, self.id,
-                                                                         p.tick):
-                return p
+        """The newest broadcast of the leader that the radio let through: in lockstep among
+        ticks newest_tick - POSE_WINDOW + 1 .. newest_tick (whatever else has arrived), so
+        that what is used depends on ticks alone, never on arrival times."""
+        q = self.poses.get(leader, {})
+        ticks = sorted(q, reverse=True)
+        if newest_tick is None:  # realtime: the last POSE_WINDOW that came
+            ticks = ticks[:POSE_WINDOW]
+        else:
+            ticks = [k for k in ticks if newest_tick - POSE_WINDOW < k <= newest_tick]
+        for k in ticks:
+            if heard(self.sc, leader, self.id, k):
+                return q[k]
         return None
 
+    def _take_poses(self) -> None:
+        """Drain the leader's ring: each broadcast decoded (strictly) and kept by tick, so
+        that a bad sample never reaches the cycle and cannot push a good one out."""
+        rx = self.leader_rx
+        while rx is not None and (msg := rx.try_recv()) is not None:
+            rid = self.t.robot_id_of(msg.key)
+            p = self.decoder.decode(m.Pose, msg.key, msg.payload) if rid != self.id else None
+            if p is None or rid is None:
+                continue
+            q = self.poses.setdefault(rid, {})
+            q[p.tick] = p
+            if len(q) > KEEP_POSES:
+                newest = max(q)
+                for tick in [k for k in q if k <= newest - KEEP_POSES]:
+                    del q[tick]
+
     def leader_estimate(self, leader: int, tick: int) -> m.Pose | None:
-        """The leader's broadcast to use at this tick (called with the lock held)."""
+        """The leader's broadcast to use at this tick."""
+        self._take_poses()
         if not self.lockstep:
             return self._latest(leader, None)
         # a follower at tick k uses its leader's broadcast of tick k-1 (DESIGN.md); wait for
-        # it, unless the leader is gone, so that a run repeats exactly
+        # it, unless the leader is gone, so that a run repeats exactly. It is nearly always
+        # here already (the router passes it on before the world's sensors of tick k, on the
+        # same link); else poll the ring, which wakes no thread per sample
         deadline = time.monotonic() + LEADER_WAIT
-        while tick > 0 and self.leader_alive.get(leader, True) and not self.stopping.is_set():
-            q = self.leader_poses.get(leader, ())
-            if any(p.tick == tick - 1 for p in q):
+        pause = 1e-4
+        while (tick > 0 and tick - 1 not in self.poses.get(leader, ())
+               and self.leader_alive.get(leader, True) and not self.stopping.is_set()):
+            if time.monotonic() > deadline:
+                log.warning("robot %d: no broadcast of robot %d for tick %d after %.1f s; "
+                            "using an older one", self.id, leader, tick - 1, LEADER_WAIT)
                 break
-            left = deadline - time.monotonic()
-            if left <= 0:
-                break
-            self.cond.wait(left)
+            time.sleep(pause)
+            pause = min(2 * pause, 2e-3)
+            self._take_poses()
         return self._latest(leader, tick - 1)
 
     def cycle(self, s: m.Sensors) -> None:
@@ -134,66 +156,96 @@ class Robot:
                     break
                 form = self.formation_for(s.fver)
         team, row = self.rc.begin(s, form)
-        self._listen_to(row[0] if row else None)
-        p = None
-        if self.rc.needs_leader(row, s):
-            with self.cond:
-                p = self.leader_estimate(row[0], s.tick)
+        self._follow(row[0] if row else None, history=self.lockstep)
+        p = self.leader_estimate(row[0], s.tick) if self.rc.needs_leader(row, s) else None
         pose, state, cmd = self.rc.finish(s, team, row, p)
+        # pose and state go out batched with the command, which is express and sent last:
+        # the world steps once it has every command, and by then the pose is out
         if pose is not None:
             self.pub_pose.put(pose.to_wire())
         self.pub_state.put(state.to_wire())
-        # last: the world steps once it has every command, and by then the pose is out
         self.pub_cmd.put(cmd.to_wire())
+
+    def _follow(self, leader: int | None, history: bool) -> None:
+        """Radio mode: subscribe to the broadcast of the robot we follow now, and to no other
+        (a new S moves the subscription). With `history` (lockstep, once the run may have
+        begun) the new subscription also asks for the leader's cached broadcasts, among them
+        the one of the last tick, sent before we subscribed. Only then: zenoh holds back
+        live samples until that query is answered, which a busy router can make slow."""
+        if self.vision or leader == self.leader:
+            return
+        if self.leader_rx is not None:
+            self.leader_rx.undeclare()
+            self.leader_rx = None
+        if leader:
+            # a ring, drained by the cycle: large, so that a flood of bad samples on the
+            # leader's key cannot push out a good broadcast within one tick
+            self.leader_rx = self.bus.channel(self.t.pose(leader), keep="newest", size=1024,
+                                              history=POSE_WINDOW if history else 0)
+        self.leader = leader
+
+    def _cycles(self, rx) -> None:
+        """The cycle thread: every sensor message in lockstep; in realtime the newest only."""
+        try:
+            while not self.stopping.is_set():
+                msg = rx.recv()
+                if msg is None:
+                    return  # the bus closed
+                s = self.decoder.decode(m.Sensors, msg.key, msg.payload)
+                if not self.lockstep:  # act on the newest reading only
+                    while (newer := rx.try_recv()) is not None:
+                        s = self.decoder.decode(m.Sensors, newer.key, newer.payload) or s
+                if s is not None:
+                    self.cycle(s)
+        except BusError:
+            if not self.stopping.is_set():
+                raise
+        except BaseException as e:  # noqa: BLE001 - reported by run(), in the main thread
+            self.failure = e
+        finally:
+            self.stopping.set()
 
     def run(self) -> int:
         t, bus = self.t, self.bus
         block = self.lockstep
         self.pub_cmd = bus.publisher(t.cmd(self.id), block=block, express=True)
-        self.pub_pose = bus.publisher(t.pose(self.id), block=block, express=True)
+        if not self.vision:
+            self.pub_pose = bus.publisher(t.pose(self.id), block=block,
+                                          cache=POSE_WINDOW if self.lockstep else 0)
         self.pub_state = bus.publisher(t.state(self.id), block=block)
         bus.subscribe(t.formation, self.on_formation)
         bus.subscribe(t.control(self.id), self.on_control)
-        self._follow_leaders()
-        bus.subscribe(t.sensors(self.id), self.on_sensors)
+        if not self.vision:
+            bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
+        # a ring, never a FIFO: anyone can flood our sensors key, and a full FIFO stalls
+        # zenoh's receive task, keep-alives included, until our lease runs out (measured
+        # under the fuzz test while a BLOCK put waited). A lockstep tick's one sample is
+        # never among the oldest 4096.
+        rx = bus.channel(t.sensors(self.id), keep="newest", size=4096 if self.lockstep else 8)
         self._fetch_formation()
-        bus.token(t.alive("robot", self.id))
-        while not self.stopping.is_set():
+        if self.lockstep:  # the world waits for our token: first know whom we follow
             with self.cond:
-                if not self.sensors:
-                    self.cond.wait(0.5)
-                if not self.sensors:
-                    continue
-                s = self.sensors.popleft()
-                if not self.lockstep:  # realtime: act on the newest reading only
-                    while self.sensors:
-                        s = self.sensors.popleft()
-            self.cycle(s)
+                deadline = time.monotonic() + START_WAIT
+                while (not self.formations and not self.stopping.is_set()
+                       and time.monotonic() < deadline):
+                    self.cond.wait(0.1)
+        with self.cond:
+            form = self.formation_for(None)
+        found = form.row_of(self.id) if form is not None else None
+        # subscribe now, before the world starts ticking: nothing to fetch from a cache
+        self._follow(found[1][0] if found else None, history=False)
+        bus.token(t.alive("robot", self.id))
+        worker = threading.Thread(target=self._cycles, args=(rx,), name="cycle", daemon=True)
+        worker.start()
+        while not self.stopping.wait(0.5):  # a timed wait lets signal handlers run
+            pass
+        with self.cond:
+            self.cond.notify_all()
+        bus.close()  # ends the cycle thread's wait for sensors
+        worker.join(5.0)
+        if self.failure is not None:
+            raise self.failure
         return 0
-
-    def _follow_leaders(self) -> None:
-        """Radio mode: hear only the broadcast of the robot we follow. In lockstep we listen
-        to our whole team (keeping only our leader's samples) because a new leader named by
-        a new S broadcast its pose of the last tick before we could subscribe to it; in
-        realtime we subscribe to the leader alone and move when S names another."""
-        if self.vision:
-            return
-        self.bus.watch_liveliness(self.t.alive_role("robot"), self.on_liveliness)
-        if self.lockstep:
-            team = set(self.sc.teams[self.sc.team_of(self.id)].robots) - {self.id}
-            for rid in sorted(team):
-                self.bus.subscribe(self.t.pose(rid), self.on_pose)
-
-    def _listen_to(self, leader: int | None) -> None:
-        """Realtime: move the pose subscription to the current leader (main thread)."""
-        if self.vision or self.lockstep or leader == self.heard:
-            return
-        if self.heard_sub is not None:
-            self.heard_sub.undeclare()
-            self.heard_sub = None
-        if leader:
-            self.heard_sub = self.bus.subscribe(self.t.pose(leader), self.on_pose)
-        self.heard = leader
 
     def _fetch_formation(self) -> None:
         """Late starters ask the supervisor for the S in force instead of waiting for the next."""
@@ -213,7 +265,7 @@ def main(args) -> int:
                                f"{', '.join(map(str, scenario.robots))})")
     topics = Topics(args.prefix)
     try:
-        with Bus(args.connect, **BUS_OPTIONS) as bus:
+        with Bus(args.connect, **bus_options(scenario)) as bus:
             robot = Robot(args.id, scenario, bus, topics)
 
             def stop(*_):

@@ -6,7 +6,13 @@ Everything above this module speaks bytes and plain callables; zenoh types never
 Callbacks (`subscribe`, `watch_liveliness`, `queryable`) run on a Python thread that
 zenoh-python starts for each declared callback, one thread per declaration, so one
 subscriber's callbacks run one at a time and in arrival order. Keep them short; hand work
-to your own thread through `subscribe_queue` if it is slow.
+to your own thread through `subscribe_queue` if it is slow, or read a `channel` from the
+thread that does the work (no Python hand-off at all: zenoh's receive thread wakes it).
+
+What costs CPU here is not Python but a wake-up and a system call per message and hop: an
+express sample costs about 30 us of CPU in the sender, the router and the receiver each;
+samples sent back to back without `express` go out batched, about 6 us each
+(docs/performance.md). Publish a burst without express and let zenoh batch it.
 """
 
 from __future__ import annotations
@@ -25,7 +31,14 @@ import weakref
 from collections.abc import Callable, Iterable
 from typing import Any, NamedTuple
 
+# zenoh's runtime threads are left as zenoh sets them (ZENOH_RUNTIME unset). Fewer threads
+# (rx, acc and net handed over to one app worker) cost a round trip 15-20 % less CPU here,
+# and tx too about half in the router, but under load they stop delivery: a busy recorder
+# got 1 truth sample of 300, and at 96 robots the supervisor stalled for good (zenoh-python
+# feeds a slow Python callback from inside the receive task, which then blocks the only
+# worker). docs/performance.md has the figures.
 import zenoh
+import zenoh.ext as zext
 
 from swarm.topics import DEFAULT_ENDPOINT
 
@@ -223,6 +236,47 @@ class Receiver(Handle):
         return self._q.qsize()
 
 
+class Channel(Handle):
+    """Samples for one reading thread, kept by zenoh itself: `recv()` blocks in zenoh (the
+    GIL released) and its receive thread hands each sample straight to the reader.
+
+    `keep="all"` is a FIFO of `size` samples: when it is full zenoh's receive task waits
+    for the reader, which stalls the whole session (keep-alives too, so its lease can run
+    out): only for keys no one else can flood. `keep="newest"` is a ring of `size` that
+    drops the oldest sample instead and never stalls zenoh.
+    recv() cannot time out: to stop a reader, close the bus (recv() then returns None)."""
+
+    def recv(self) -> Msg | None:
+        """The next sample, waiting for it; None once the bus (or this channel) is closed."""
+        sub = self._entity
+        while sub is not None:
+            try:
+                sample = sub.handler.recv()
+            except (zenoh.ZError, AttributeError):
+                return None
+            if sample.kind == _PUT:
+                att = sample.attachment
+                return Msg(str(sample.key_expr), sample.payload.to_bytes(),
+                           None if att is None else att.to_bytes())
+        return None
+
+    def try_recv(self) -> Msg | None:
+        """The next sample if one is there now, else None."""
+        sub = self._entity
+        while sub is not None:
+            try:
+                sample = sub.handler.try_recv()
+            except (zenoh.ZError, AttributeError):
+                return None
+            if sample is None:
+                return None
+            if sample.kind == _PUT:
+                att = sample.attachment
+                return Msg(str(sample.key_expr), sample.payload.to_bytes(),
+                           None if att is None else att.to_bytes())
+        return None
+
+
 _open_buses: weakref.WeakSet[Bus] = weakref.WeakSet()
 
 
@@ -243,8 +297,12 @@ class Bus:
 
     def __init__(self, connect: str | Iterable[str] = (DEFAULT_ENDPOINT,), mode: str = "client",
                  lease_ms: int = 1000, user: str | None = None, password: str | None = None,
-                 connect_timeout: float = 2.0, extra: dict[str, Any] | None = None):
+                 connect_timeout: float = 2.0, extra: dict[str, Any] | None = None,
+                 timestamping: bool = False):
+        """`timestamping` stamps every sample sent (needed by publishers with `cache`)."""
         self.endpoints = _endpoints(connect)
+        if timestamping:
+            extra = {"timestamping/enabled": True, **(extra or {})}
         config = make_config(mode, connect=self.endpoints, lease_ms=lease_ms, user=user,
                              password=password, extra=extra,
                              connect_timeout_ms=int(connect_timeout * 1000))
@@ -321,17 +379,25 @@ class Bus:
     # -- publish / subscribe ----------------------------------------------------------------
 
     def publisher(self, key: str, block: bool = False, express: bool = False,
-                  priority: str | None = None) -> Publisher:
+                  priority: str | None = None, cache: int = 0) -> Publisher:
         """A declared publisher. `block=True` waits for room instead of dropping under load:
-        use it for traffic that a lockstep tick waits for. `priority` is one of _PRIORITIES."""
+        use it for traffic that a lockstep tick waits for. `express` sends each sample at
+        once rather than batched with what follows (see the module's note on cost).
+        `priority` is one of _PRIORITIES. With `cache` > 0 the last `cache` samples are kept
+        for subscribers that declare later with `history` (zenoh's advanced publisher; the
+        session needs `timestamping=True`)."""
         opts: dict[str, Any] = {"express": express,
                                 "congestion_control": _BLOCK if block else _DROP}
         if priority is not None:
             if priority not in _PRIORITIES:
                 raise BusError(f"priority must be one of {', '.join(_PRIORITIES)}")
             opts["priority"] = zenoh.Priority[priority.upper()]
-        pub = self._declare("a publisher", key,
-                            lambda: self._session.declare_publisher(key, **opts))
+        if cache > 0:
+            pub = self._declare("a caching publisher", key, lambda: zext.declare_advanced_publisher(
+                self._session, key, cache=zext.CacheConfig(max_samples=cache), **opts))
+        else:
+            pub = self._declare("a publisher", key,
+                                lambda: self._session.declare_publisher(key, **opts))
         return self._keep(Publisher(self, pub, key))
 
     def put(self, key: str, payload: bytes, block: bool = False,
@@ -345,11 +411,18 @@ class Bus:
             raise BusError(f"cannot publish on {key!r}: {_why(e)}") from None
 
     def subscribe(self, key_expr: str,
-                  callback: Callable[[str, bytes, bytes | None], Any]) -> Handle:
+                  callback: Callable[[str, bytes, bytes | None], Any],
+                  history: int = 0) -> Handle:
         """Call `callback(key, payload, attachment)` on zenoh's thread for each sample.
 
         Exceptions are counted in `callback_errors` and logged, never propagated; later
-        samples still arrive. DELETE samples are ignored (the swarm never deletes)."""
+        samples still arrive. DELETE samples are ignored (the swarm never deletes). With
+        `history` > 0 the last `history` samples cached by publishers declared with `cache`
+        arrive first (shortly after: they are fetched by a query), possibly also live.
+
+        (zenoh's `Callback(indirect=False)`, which would run the callback on zenoh's own
+        receive thread, is not cheaper: that thread has no Python thread state, so every
+        call creates and destroys one, with an mmap and munmap each time.)"""
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind != _PUT:
                 return
@@ -360,9 +433,33 @@ class Bus:
             except Exception as e:
                 self._callback_failed(key, e)
 
-        sub = self._declare("a subscriber", key_expr,
-                            lambda: self._session.declare_subscriber(key_expr, on_sample))
+        if history > 0:
+            sub = self._declare("a subscriber", key_expr, lambda: zext.declare_advanced_subscriber(
+                self._session, key_expr, on_sample,
+                history=zext.HistoryConfig(max_samples=history)))
+        else:
+            sub = self._declare("a subscriber", key_expr,
+                                lambda: self._session.declare_subscriber(key_expr, on_sample))
         return self._keep(Handle(self, sub, key_expr))
+
+    def channel(self, key_expr: str, keep: str = "all", size: int = 4096,
+                history: int = 0) -> Channel:
+        """Samples on `key_expr` for one reading thread: `recv()` (blocking) and
+        `try_recv()`; see Channel. `keep` is "all" (FIFO) or "newest" (ring). Unlike a
+        callback subscriber this wakes no thread per sample: a reader that drains it when it
+        needs to pays nothing until then. `history` as for `subscribe`."""
+        if keep not in ("all", "newest"):
+            raise BusError(f"keep must be all or newest, not {keep!r}")
+        handler = zenoh.handlers.FifoChannel(size) if keep == "all" else \
+            zenoh.handlers.RingChannel(size)
+        if history > 0:
+            sub = self._declare("a subscriber", key_expr, lambda: zext.declare_advanced_subscriber(
+                self._session, key_expr, handler,
+                history=zext.HistoryConfig(max_samples=history)))
+        else:
+            sub = self._declare("a subscriber", key_expr,
+                                lambda: self._session.declare_subscriber(key_expr, handler))
+        return self._keep(Channel(self, sub, key_expr))
 
     def subscribe_queue(self, key_expr: str, maxsize: int = 4096) -> Receiver:
         """Samples for a pulling reader: `recv(timeout) -> Msg | None`, `drain()`.

@@ -58,6 +58,8 @@ class World:
         self.late = 0  # ticks stepped without some live robot's command for them, or overrun
         self.overruns = 0  # realtime: ticks the world itself could not start on time
         self.answered: set[int] = set()  # robots that have sent at least one command
+        self.got = 0  # lockstep: robots whose command for this tick has come
+        self.expect = 0  # ... and how many the tick waits for (wake the loop only then)
         self.next_event = 0
 
     # --- callbacks ---------------------------------------------------------------------------
@@ -70,6 +72,8 @@ class World:
         now = time.monotonic()
         with self.cond:
             if msg.tick >= self.cmd_tick[k]:
+                if msg.tick == self.sim.tick and self.cmd_tick[k] < msg.tick:
+                    self.got += 1
                 self.cmd[k] = (msg.speed, msg.omega)
                 self.cmd_tick[k] = msg.tick
                 self.cmd_time[k] = now
@@ -79,7 +83,9 @@ class World:
                 self.answered.add(rid)
                 if rid in self.silent:  # it answers again: wait for it from now on
                     self.silent.discard(rid)
-                self.cond.notify_all()
+                    self.cond.notify_all()
+                elif self.got >= self.expect:
+                    self.cond.notify_all()
 
     def on_formation(self, key, payload, attachment):
         msg = self.decoder.decode(m.FormationMsg, key, payload)
@@ -132,15 +138,30 @@ class World:
         """Lockstep: start only when the supervisor (and its recorder), S and every robot are
         there, so that the run is whole and repeats; realtime waits for S alone."""
         deadline = time.monotonic() + START_WAIT
-        with self.cond:
-            while not self.stopping.is_set() and time.monotonic() < deadline:
+        asked = -1.0
+        while not self.stopping.is_set() and time.monotonic() < deadline:
+            with self.cond:
                 ready = self.formations and self.supervisor_up.is_set()
                 if ready and (not self.lockstep or self.alive >= set(self.sim.index)):
                     return
-                self.cond.wait(0.1)
+                have_s = bool(self.formations)
+                if have_s or not self.supervisor_up.is_set() or time.monotonic() - asked < 0.5:
+                    self.cond.wait(0.1)
+                    continue
+            # the supervisor is up but its S went out before we subscribed: ask for it
+            asked = time.monotonic()
+            self.fetch_formation()
         if not self.stopping.is_set():
             missing = sorted(set(self.sim.index) - self.alive)
             log.warning("world: starting without robots %s after %.0f s", missing, START_WAIT)
+
+    def fetch_formation(self) -> None:
+        try:
+            for reply in self.bus.query(self.t.query_formation, timeout=1.0):
+                if reply:
+                    self.on_formation(self.t.formation, reply, None)
+        except BusError:
+            pass  # not answering yet: the next ask, or the subscription, brings it
 
     def apply_events(self) -> None:
         """Scenario events due at this tick (lockstep only; in realtime the supervisor runs
@@ -186,6 +207,9 @@ class World:
         self.bus.put(self.t.truth, m.Truth(sim.tick, sim.t, sim.truth_robots(),
                                            sim.obstacle_centres()).to_wire(), block=self.lockstep)
         fver = form.version if (form is not None and self.lockstep) else None
+        with self.cond:
+            self.got = int(np.count_nonzero(self.cmd_tick >= sim.tick))
+            self.expect = len(self.waiting_for())
         self.sent_at[sim.tick] = time.monotonic()
         self.sent_at.pop(sim.tick - 64, None)
         for rid, k in sim.index.items():
@@ -228,7 +252,8 @@ class World:
         bus.subscribe(f"{t.prefix}/robot/*/control", self.on_control)
         bus.watch_liveliness(t.alive_role("robot"), self.on_robot_liveliness)
         bus.watch_liveliness(t.alive_role("supervisor"), self.on_supervisor)
-        pubs = {rid: bus.publisher(t.sensors(rid), block=self.lockstep, express=True)
+        # not express: a tick's sensor messages leave batched (docs/performance.md)
+        pubs = {rid: bus.publisher(t.sensors(rid), block=self.lockstep)
                 for rid in self.sim.ids}
         bus.token(t.alive("world", 0))
         self.wait_start()

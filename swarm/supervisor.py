@@ -19,7 +19,6 @@ import time
 
 from swarm import formation as fm
 from swarm import messages as m
-from swarm import replan
 from swarm.bus import Bus, BusError
 from swarm.decoding import Decoder
 from swarm.formation_cli import load_spec
@@ -90,6 +89,8 @@ class Supervisor:
                 active = self.alive & members
                 if active == set(cur.rows) & active and set(cur.rows) <= active:
                     continue  # nobody of this team came or went
+                from swarm import replan  # here: it imports scipy, half a second at start
+
                 if self.on_failure == "reassign":
                     new = replan.reassign(cur, design.slots(), active)
                 else:

@@ -89,7 +89,7 @@ class Supervisor:
                 active = self.alive & members
                 if active == set(cur.rows) & active and set(cur.rows) <= active:
                     continue  # nobody of this team came or went
-                from swarm import replan  # here: it imports scipy, half a second at start
+                from swarm import replan  # imported in the background after start (run())
 
                 if self.on_failure == "reassign":
                     new = replan.reassign(cur, design.slots(), active)
@@ -314,9 +314,17 @@ class Supervisor:
         bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
         self.publish("start")
         bus.token(t.alive("supervisor", 0))
+        # swarm.replan imports scipy (half a second): not on the way to the first tick, but
+        # ready before a robot fails (a re-plan must follow a loss within 100 ms)
+        threading.Thread(target=_import_replan, name="import-replan", daemon=True).start()
         while not self.stopping.wait(RECHECK):
             self.recheck()
         return 0
+
+
+def _import_replan() -> None:
+    time.sleep(1.0)
+    import swarm.replan  # noqa: F401
 
 
 def main(args) -> int:

@@ -5,7 +5,8 @@
   encoding: what the swarm computes, minus the cost of distribution. `trajectory` returns
   its truth payloads, which equal a lockstep swarm's byte for byte.
 - `round_trip(endpoint)`: a tiny message to another process and back, over the same Zenoh
-  setup as world <-> robot (`python -m tools.bench_floor --echo ENDPOINT` is the other end).
+  setup as world <-> robot in lockstep (`python -m tools.bench_floor --echo ENDPOINT` is
+  the other end): a robot's session options, express BLOCK publishers, callbacks.
 
     python -m tools.bench_floor [--n 6 24] [--ticks 500]
 """
@@ -117,10 +118,10 @@ def trajectory(scenario: sc.Scenario, ticks: int) -> list[bytes]:
 
 def echo(endpoint: str) -> int:
     """The other end of `round_trip`: send every ping straight back, until stdin closes."""
-    from agents.robot import BUS_OPTIONS
+    from agents.robot import bus_options
     from swarm.bus import Bus
 
-    with Bus(endpoint, **BUS_OPTIONS) as bus:
+    with Bus(endpoint, **bus_options(scenario_for(2))) as bus:
         pub = bus.publisher(PONG, block=True, express=True)
         bus.subscribe(PING, lambda k, p, a: pub.put(p))
         print("ready", flush=True)
@@ -130,7 +131,7 @@ def echo(endpoint: str) -> int:
 
 def round_trip(endpoint: str, count: int = 2000, timeout_s: float = 20.0) -> dict:
     """Round-trip times of a 16-byte message to an echo process and back, in µs."""
-    from agents.robot import BUS_OPTIONS
+    from agents.robot import bus_options
     from swarm.bus import Bus
 
     child = subprocess.Popen([sys.executable, "-m", "tools.bench_floor", "--echo", endpoint],
@@ -141,7 +142,7 @@ def round_trip(endpoint: str, count: int = 2000, timeout_s: float = 20.0) -> dic
         if ready.strip() != "ready":
             raise RuntimeError(f"echo process did not start: {ready!r}")
         got = threading.Event()
-        with Bus(endpoint, **BUS_OPTIONS) as bus:
+        with Bus(endpoint, **bus_options(scenario_for(2))) as bus:
             bus.subscribe(PONG, lambda k, p, a: got.set())
             pub = bus.publisher(PING, block=True, express=True)
             # the subscription needs a moment to reach the echo side through the router

@@ -122,6 +122,31 @@ def pack(obj: dict) -> bytes:
     return msgpack.packb(obj, use_bin_type=True)
 
 
+def _item(x: Any) -> Any:
+    """msgpack's fallback for what it cannot pack itself: numpy scalars become Python ones
+    (what `_plain` does), anything else is an error as before."""
+    if hasattr(x, "item") and callable(x.item):
+        return x.item()
+    raise TypeError(f"cannot serialize {type(x).__name__}")
+
+
+def _finite(x: Any) -> bool:
+    """A float that is finite, as the fast decoders accept it (inf - inf and nan are nan)."""
+    return type(x) is float and x - x == 0.0
+
+
+def _finite_list(x: Any, n: int | None = None) -> bool:
+    """A list of exact floats (of length n), all finite: the sum of finite floats is finite
+    unless it overflows, and then the strict path decides."""
+    if type(x) is not list or len(x) > MAX_ARRAY or (n is not None and len(x) != n):
+        return False
+    for e in x:
+        if type(e) is not float:
+            return False
+    s = sum(x)
+    return s - s == 0.0
+
+
 def unpack(payload: bytes) -> Any:
     if len(payload) > MAX_PAYLOAD:
         raise DecodeError("payload too large")
@@ -145,6 +170,11 @@ class Message:
 
     SPEC: ClassVar[dict[str, Any]]
     OPTIONAL: ClassVar[frozenset[str]] = frozenset()
+    # fields that hold maps (whose keys go on the wire as strings): to_wire takes them
+    # through _plain, or, for KEYED ones (a flat map of scalars or tuples), turns only
+    # their keys; every other field is packed as it is, with the same bytes
+    MAPS: ClassVar[frozenset[str]] = frozenset()
+    KEYED: ClassVar[frozenset[str]] = frozenset()
 
     def to_dict(self) -> dict:
         d = {"v": SCHEMA_VERSION}
@@ -153,7 +183,23 @@ class Message:
         return d
 
     def to_wire(self) -> bytes:
-        return pack(self.to_dict())
+        """The same bytes as pack(to_dict()), for less: tuples and numpy scalars go to
+        msgpack as they are (a tuple packs as a list does; `_item` turns the scalars)."""
+        cls = type(self)
+        names = cls.__dict__.get("_names")
+        if names is None:
+            names = tuple(f.name for f in fields(cls))  # type: ignore[arg-type]
+            cls._names = names
+        d = {"v": SCHEMA_VERSION}
+        maps, keyed = cls.MAPS, cls.KEYED
+        for name in names:
+            x = getattr(self, name)
+            if name in keyed:
+                x = {str(k): v for k, v in x.items()}
+            elif name in maps:
+                x = _plain(x)
+            d[name] = x
+        return msgpack.packb(d, use_bin_type=True, default=_item)
 
     @classmethod
     def from_dict(cls, d: Any):
@@ -178,7 +224,19 @@ class Message:
 
     @classmethod
     def from_wire(cls, payload: bytes):
-        return cls.from_dict(unpack(bytes(payload)))
+        d = unpack(bytes(payload))
+        if type(d) is dict and d.get("v") == SCHEMA_VERSION:
+            msg = cls._fast(d)
+            if msg is not None:
+                return msg
+        return cls.from_dict(d)
+
+    @classmethod
+    def _fast(cls, d: dict):
+        """The message if `d` is plainly well formed (exact types, finite floats, known
+        fields), else None: then the strict `from_dict` decides, and explains. Whatever the
+        fast path accepts, from_dict accepts too, with the same result."""
+        return None
 
 
 def _plain(x: Any) -> Any:
@@ -213,6 +271,18 @@ class Sensors(Message):
     }
     OPTIONAL: ClassVar = frozenset({"vision", "fver", "halt"})
 
+    @classmethod
+    def _fast(cls, d: dict):
+        tick, t, dt, ir, odom = d.get("tick"), d.get("t"), d.get("dt"), d.get("ir"), d.get("odom")
+        vision, fver, halt = d.get("vision"), d.get("fver"), d.get("halt", False)
+        if not (type(tick) is int and _finite(t) and _finite(dt) and _finite_list(ir)
+                and _finite_list(odom, 2) and type(halt) is bool
+                and (vision is None or _finite_list(vision, 2))
+                and (fver is None or type(fver) is int) and _SENSORS_KEYS.issuperset(d)):
+            return None
+        return cls(tick, t, dt, tuple(ir), tuple(odom), None if vision is None else tuple(vision),
+                   fver, halt)
+
 
 @dataclass(frozen=True)
 class Cmd(Message):
@@ -223,6 +293,13 @@ class Cmd(Message):
     omega: float  # rad/s
 
     SPEC: ClassVar = {"tick": _int, "speed": _float, "omega": _float}
+
+    @classmethod
+    def _fast(cls, d: dict):
+        tick, speed, omega = d.get("tick"), d.get("speed"), d.get("omega")
+        if type(tick) is int and _finite(speed) and _finite(omega) and len(d) == 4:
+            return cls(tick, speed, omega)
+        return None
 
 
 @dataclass(frozen=True)
@@ -238,6 +315,15 @@ class Pose(Message):
 
     SPEC: ClassVar = {"tick": _int, "t": _float, "x": _float, "y": _float, "phi": _float,
                       "speed": _float}
+
+    @classmethod
+    def _fast(cls, d: dict):
+        g = d.get
+        tick, t, x, y, phi, speed = g("tick"), g("t"), g("x"), g("y"), g("phi"), g("speed")
+        if (type(tick) is int and _finite(t) and _finite(x) and _finite(y) and _finite(phi)
+                and _finite(speed) and len(d) == 7):
+            return cls(tick, t, x, y, phi, speed)
+        return None
 
 
 @dataclass(frozen=True)
@@ -282,6 +368,24 @@ class Truth(Message):
         "obstacles": _list_of(_pair),
     }
     OPTIONAL: ClassVar = frozenset({"obstacles"})
+    KEYED: ClassVar = frozenset({"robots"})
+
+    @classmethod
+    def _fast(cls, d: dict):
+        tick, t, robots, obstacles = d.get("tick"), d.get("t"), d.get("robots"), d.get("obstacles", [])
+        if not (type(tick) is int and _finite(t) and type(robots) is dict and len(robots) <= MAX_ARRAY
+                and type(obstacles) is list and len(obstacles) <= MAX_ARRAY and len(d) <= 5
+                and _TRUTH_KEYS.issuperset(d)):
+            return None
+        out = {}
+        for k, v in robots.items():
+            if not (type(k) is str and k.isdigit() and len(k) <= 9 and _finite_list(v, 4)):
+                return None
+            out[int(k)] = tuple(v)
+        for o in obstacles:
+            if not _finite_list(o, 2):
+                return None
+        return cls(tick, t, out, tuple(tuple(o) for o in obstacles))
 
 
 def _obstacle(x: Any) -> dict:
@@ -318,6 +422,7 @@ class WorldInfo(Message):
         "t": _float, "robot": _str, "diameter": _float, "sensing": _str, "clock": _str,
         "dt": _float, "robots": _list_of(_int), "obstacles": _list_of(_obstacle),
     }
+    MAPS: ClassVar = frozenset({"obstacles"})
 
 
 def _row(x: Any) -> tuple[int, float, float]:
@@ -347,6 +452,7 @@ class FormationMsg(Message):
     teams: tuple[dict, ...]  # {"lead": id, "target": (x, y)|None, "rows": {id: (L, dpsi, l)}, "name"}
 
     SPEC: ClassVar = {"version": _int, "teams": _list_of(_team)}
+    MAPS: ClassVar = frozenset({"teams"})
 
     def row_of(self, rid: int) -> tuple[dict, tuple[int, float, float]] | None:
         for team in self.teams:
@@ -366,6 +472,9 @@ class Event(Message):
 
     SPEC: ClassVar = {"t": _float, "kind": _str, "robot": _optional(_int)}
     OPTIONAL: ClassVar = frozenset({"robot"})
+
+    def to_wire(self) -> bytes:
+        return pack(self.to_dict())
 
     def to_dict(self) -> dict:
         d = {"v": SCHEMA_VERSION, "t": self.t, "kind": self.kind, "robot": self.robot}
@@ -396,6 +505,10 @@ class Control(Message):
     order: str
 
     SPEC: ClassVar = {"order": _str}
+
+
+_SENSORS_KEYS = frozenset({"v", *Sensors.SPEC})
+_TRUTH_KEYS = frozenset({"v", *Truth.SPEC})
 
 
 # The schema of each key family, for the recorder (JSON Schema per channel) and the fuzzers.

@@ -84,6 +84,7 @@ class Launcher:
         self.stop_reason: str | None = None
         self.stopping = threading.Event()
         self.truth: m.Truth | None = None
+        self.truth_raw: bytes | None = None  # the newest truth sample, decoded when shown
         self.formation: m.FormationMsg | None = None
         self.stats: dict | None = None
         self.first_tick_wall: float | None = None
@@ -145,12 +146,23 @@ class Launcher:
 
     # --- watching ----------------------------------------------------------------------------
     def on_truth(self, key, payload, attachment):
-        try:
-            self.truth = m.Truth.from_wire(payload)
-        except m.DecodeError:
-            return
+        # every tick comes here: keep it raw, decode only what the progress line shows
         if self.first_tick_wall is None:
+            try:
+                m.Truth.from_wire(payload)
+            except m.DecodeError:
+                return
             self.first_tick_wall = time.monotonic()
+        self.truth_raw = payload
+
+    def latest_truth(self) -> m.Truth | None:
+        raw, self.truth_raw = self.truth_raw, None
+        if raw is not None:
+            try:
+                self.truth = m.Truth.from_wire(raw)
+            except m.DecodeError:
+                pass
+        return self.truth
 
     def on_formation(self, key, payload, attachment):
         try:
@@ -171,7 +183,7 @@ class Launcher:
             self.lost.append(e.robot)
 
     def error_now(self) -> float:
-        if self.truth is None or self.formation is None:
+        if self.latest_truth() is None or self.formation is None:
             return math.nan
         errs = []
         for team in self.formation.teams:
@@ -185,7 +197,7 @@ class Launcher:
         return sum(errs) / len(errs) if errs else math.nan
 
     def progress(self, t0: float, tty: bool) -> str:
-        tr = self.truth
+        tr = self.latest_truth()
         if tr is None:
             return "waiting for the first tick..."
         wall = time.monotonic() - (self.first_tick_wall or t0)

@@ -19,14 +19,11 @@ process it started is stopped; the results go to a table on stdout and to --json
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
-import subprocess
 import sys
 import time
-from importlib import metadata
-from pathlib import Path
+
+# only what argparse needs at the top: swarm/cli.py imports this module for every command
 
 SECTIONS = ("floor", "lockstep", "realtime", "micro", "recorder")
 LOCKSTEP_N = [6, 12, 24, 48, 96]
@@ -37,6 +34,11 @@ DT = 0.02
 
 
 def machine() -> dict:
+    import platform
+    import subprocess
+    from importlib import metadata
+    from pathlib import Path
+
     cpu = "unknown"
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -101,6 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
 # --- sections ------------------------------------------------------------------------------
 
 def floor_section(ns: list[int], quick: bool) -> dict:
+    import subprocess
+
     from tools.bench_floor import round_trip, single_process
     from tools.bench_swarm import free_port, stop
 
@@ -238,6 +242,9 @@ def table(res: dict) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
     quick = args.quick
     sections = args.sections or list(SECTIONS)
     unknown = set(sections) - set(SECTIONS)

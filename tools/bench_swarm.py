@@ -89,6 +89,9 @@ def memory_mb(pid: int) -> tuple[float | None, float | None]:
 
 def snapshot(launcher: int) -> dict[int, tuple[str, float]]:
     out = {}
+    c = cpu_seconds(launcher)
+    if c is not None:
+        out[launcher] = ("launcher", c)
     for pid in children(launcher):
         r, c = role(pid), cpu_seconds(pid)
         if r is not None and c is not None:
@@ -225,6 +228,8 @@ def run(n: int, clock: str, window: float, *, warmup: float = 1.0, startup_timeo
         result["error"] = "no world stats: " + " | ".join(err.lines[-3:])
     if record and rec.exists() and stats:
         result["recording"] = check_recording(rec, n)
+    if err.lines:
+        result["stderr_tail"] = err.lines[-5:]
     leftovers = stray(ep)
     if leftovers:
         result["stray_processes_killed"] = len(leftovers)
@@ -269,11 +274,18 @@ def check_recording(path: Path, n: int) -> dict:
 
     counts: dict[str, int] = {}
     total = 0
-    with open(path, "rb") as f:
-        reader = make_reader(f)
-        for _schema, channel, _msg in reader.iter_messages():
-            counts[channel.topic] = counts.get(channel.topic, 0) + 1
-            total += 1
+    try:
+        with open(path, "rb") as f:
+            for _schema, channel, _msg in make_reader(f).iter_messages():
+                counts[channel.topic] = counts.get(channel.topic, 0) + 1
+                total += 1
+    except Exception as e:  # noqa: BLE001 - a cut-off file: say so, count what is there
+        from tools.recording import load
+
+        run = load(path, with_states=False)
+        return {"indexed": False, "error": f"{type(e).__name__}: {e}"[:200],
+                "truth": len(run.truth), "messages": sum(run.counts.values()),
+                "complete": False}
     truth = counts.get("swarm/world/truth", 0)
     short = 0
     for rid in range(1, n + 1):

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import queue
 import re
 import signal
@@ -40,6 +41,7 @@ from typing import Any, NamedTuple
 import zenoh
 import zenoh.ext as zext
 
+from swarm.secure import CRED_ENV, acl_items, read_credentials
 from swarm.topics import DEFAULT_ENDPOINT
 
 log = logging.getLogger(__name__)
@@ -130,6 +132,14 @@ def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Itera
                 raise BusError(f"bad endpoint in {' '.join(value)}: {_why(e)}") from None
             raise BusError(f"bad zenoh config {path}={value!r}: {_why(e)}") from None
     return config
+
+
+def _credentials(path: str) -> tuple[str, str]:
+    try:
+        return read_credentials(path)
+    except (OSError, ValueError) as e:
+        raise BusError(f"${CRED_ENV}: cannot log in with {path}: "
+                       f"{getattr(e, 'strerror', None) or e}") from None
 
 
 def _tcp_listening(endpoint: str) -> bool:
@@ -299,8 +309,12 @@ class Bus:
                  lease_ms: int = 1000, user: str | None = None, password: str | None = None,
                  connect_timeout: float = 2.0, extra: dict[str, Any] | None = None,
                  timestamping: bool = False):
-        """`timestamping` stamps every sample sent (needed by publishers with `cache`)."""
+        """`timestamping` stamps every sample sent (needed by publishers with `cache`).
+        Without `user`, the credentials file named by $SWARM_CREDENTIALS (one line
+        user:password, as `swarm up --secure` writes them) logs the session in."""
         self.endpoints = _endpoints(connect)
+        if user is None and password is None and os.environ.get(CRED_ENV):
+            user, password = _credentials(os.environ[CRED_ENV])
         if timestamping:
             extra = {"timestamping/enabled": True, **(extra or {})}
         config = make_config(mode, connect=self.endpoints, lease_ms=lease_ms, user=user,
@@ -621,15 +635,27 @@ def main_router(argv: list[str] | None = None) -> int:
                         help="lease announced to clients (default 1000)")
     parser.add_argument("--auth-file", metavar="FILE",
                         help="usrpwd dictionary file (user:password per line)")
+    parser.add_argument("--acl", metavar="FILE",
+                        help='access-control list, JSON {"access_control": {...}} '
+                             "(as swarm/secure.py writes it)")
     args = parser.parse_args(argv)
-    extra = {"transport/auth/usrpwd/dictionary_file": args.auth_file} if args.auth_file else None
+    extra: dict[str, Any] = {}
+    if args.auth_file:
+        extra["transport/auth/usrpwd/dictionary_file"] = args.auth_file
+    if args.acl:
+        try:
+            extra.update(acl_items(args.acl))
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            print(f"swarm.bus: --acl {args.acl}: not an access-control file ({e})",
+                  file=sys.stderr)
+            return 2
     endpoints = args.listen or [DEFAULT_ENDPOINT]
 
     def ready(eps: list[str]) -> None:
         print(f"router listening on {' '.join(eps)}", flush=True)
 
     try:
-        run_router(endpoints, lease_ms=args.lease_ms, ready=ready, extra=extra)
+        run_router(endpoints, lease_ms=args.lease_ms, ready=ready, extra=extra or None)
     except BusError as e:
         print(f"swarm.bus: {e}", file=sys.stderr)
         return 2

@@ -54,6 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--connect", metavar="ENDPOINT",
                     help="join an existing router instead of starting one")
     up.add_argument("--prefix", default="swarm", help="key prefix of the swarm")
+    up.add_argument("--secure", action="store_true",
+                    help="lock the bus down: the router takes only this run's credentials "
+                         "(made fresh, owner-only files) and lets each process publish only "
+                         "its own keys (docs/reliability.md)")
     up.add_argument("--quiet", action="store_true", help="no progress line")
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",

@@ -12,10 +12,12 @@ import ctypes
 import dataclasses
 import math
 import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -89,6 +91,8 @@ class Launcher:
         self.stats: dict | None = None
         self.first_tick_wall: float | None = None
         self.lost: list[int] = []
+        self.secrets = None  # swarm.secure.RunSecrets under --secure
+        self.supervisor_lost = False
 
     def common(self) -> list[str]:
         a = self.args
@@ -102,9 +106,16 @@ class Launcher:
                 out += [f"--{flag}", str(getattr(a, flag))]
         return out
 
-    def spawn(self, name: str, argv: list[str], stdout=subprocess.DEVNULL) -> subprocess.Popen:
+    def spawn(self, name: str, argv: list[str], stdout=subprocess.DEVNULL,
+              user: str | None = None) -> subprocess.Popen:
+        """Start a child; under --secure it logs in as `user` (swarm/bus.py reads the file)."""
+        env = None
+        if self.secrets is not None and user is not None:
+            from swarm.secure import CRED_ENV
+
+            env = {**os.environ, CRED_ENV: str(self.secrets.credentials(user))}
         p = subprocess.Popen([PY, "-m", *argv], stdout=stdout, stdin=subprocess.DEVNULL,
-                             start_new_session=True, preexec_fn=_die_with_parent)
+                             start_new_session=True, preexec_fn=_die_with_parent, env=env)
         self.procs[name] = p
         return p
 
@@ -117,7 +128,10 @@ class Launcher:
             if not _port_free(a.listen):
                 raise InputError(f"--listen: {a.listen} is in use (another swarm running? "
                                  f"use --listen tcp/127.0.0.1:PORT or --connect)")
-            router = self.spawn("router", ["swarm.bus", "--listen", a.listen], subprocess.PIPE)
+            router_argv = ["swarm.bus", "--listen", a.listen]
+            if getattr(a, "secure", False):
+                router_argv += self.make_secrets()
+            router = self.spawn("router", router_argv, subprocess.PIPE)
             line = _readline(router, 15.0)
             if "listening" not in line:
                 raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
@@ -129,16 +143,45 @@ class Launcher:
             sup += ["--record", a.record]
         if a.on_failure:
             sup += ["--on-failure", a.on_failure]
-        self.spawn("supervisor", sup)
+        self.spawn("supervisor", sup, user="supervisor")
         for rid in self.sc.robots:
-            self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common])
-        self.spawn("world", ["swarm.cli", "world", *common], None)
+            self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common],
+                       user=f"robot-{rid}")
+        self.spawn("world", ["swarm.cli", "world", *common], None, user="world")
+
+    def make_secrets(self) -> list[str]:
+        """--secure: this run's credentials and ACL, in a private folder removed at the end."""
+        from swarm import secure
+
+        if self.args.connect:
+            raise InputError("--secure: starts its own locked-down router, so it cannot "
+                             "--connect; to join a secured router, start each process with "
+                             f"${secure.CRED_ENV} naming its own credentials file")
+        d = tempfile.mkdtemp(prefix="swarm-secure-")
+        self.secrets = secure.make_run_secrets(d, list(self.sc.robots), self.args.prefix)
+        print(f"swarm up: secure bus; to send commands: export {secure.CRED_ENV}="
+              f"{self.secrets.credentials('control')}", file=sys.stderr, flush=True)
+        return ["--auth-file", str(self.secrets.dictionary), "--acl", str(self.secrets.acl)]
+
+    def login(self, user: str) -> dict:
+        """Bus arguments for the launcher's own sessions."""
+        if self.secrets is None:
+            return {}
+        from swarm.secure import read_credentials
+
+        u, pw = read_credentials(self.secrets.credentials(user))
+        return {"user": u, "password": pw}
+
+    def forget_secrets(self) -> None:
+        if self.secrets is not None:
+            shutil.rmtree(self.secrets.dir, ignore_errors=True)
 
     def start_view(self) -> None:
         """`swarm view` on this run: one more child, not vital (its failure stops nothing)."""
         a = self.args
         view = self.spawn("view", ["swarm.cli", "view", "--connect", self.endpoint, "--prefix",
-                                   a.prefix, "--port", str(a.view_port)], subprocess.PIPE)
+                                   a.prefix, "--port", str(a.view_port)], subprocess.PIPE,
+                          user="control")
         line = _readline(view, 15.0).strip()
         print(f"swarm up: {line}" if line.startswith("view at") else
               f"swarm up: the view did not start ({line or 'no output'}); running without it",
@@ -214,7 +257,7 @@ class Launcher:
         tty = sys.stderr.isatty()
         t0 = time.monotonic()
         last = 0.0
-        with Bus(self.endpoint) as bus:
+        with Bus(self.endpoint, **self.login("monitor")) as bus:
             bus.subscribe(self.topics.truth, self.on_truth)
             bus.subscribe(self.topics.formation, self.on_formation)
             bus.subscribe(self.topics.event, self.on_event)
@@ -290,6 +333,7 @@ def main(args) -> int:
         code = 1
     finally:
         launcher.shutdown()
+        launcher.forget_secrets()
     wall = time.monotonic() - t0
     st = launcher.stats
     if st:

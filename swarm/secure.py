@@ -44,14 +44,23 @@ def users_for(robots: list[int]) -> list[str]:
 def acl(prefix: str, robots: list[int]) -> dict:
     """The router's access_control section (Zenoh 1.x format)."""
     p = prefix
+    # zenoh never lets a wildcard match a chunk starting with "@": the pose caches of
+    # zenoh-ext (robot/i/pose/@adv/...) must be named for themselves
+    cache = f"{p}/robot/*/pose/@adv/**"
+    everything = [f"{p}/**", cache]
     rules = [
         # anyone logged in may listen and be delivered to
         {"id": "receive", "permission": "allow", "flows": ["egress"], "messages": RECEIVE,
-         "key_exprs": [f"{p}/**"]},
+         "key_exprs": everything},
         {"id": "listen", "permission": "allow", "flows": ["ingress"], "messages": DECLARE,
-         "key_exprs": [f"{p}/**"]},
+         "key_exprs": everything},
+        # and be told who listens and answers: a zenoh client publisher sends only where
+        # the router has told it a subscriber is (without this nothing a robot publishes
+        # through a declared publisher ever leaves it)
+        {"id": "be-told", "permission": "allow", "flows": ["egress"],
+         "messages": [*DECLARE, "declare_queryable"], "key_exprs": everything},
         {"id": "ask-supervisor", "permission": "allow", "flows": ["ingress"],
-         "messages": ["query"], "key_exprs": [f"{p}/q/**"]},
+         "messages": ["query"], "key_exprs": [f"{p}/q/**", cache]},  # cache: a new follower
         {"id": "supervisor", "permission": "allow", "flows": ["ingress"],
          "messages": ["put", "declare_queryable", "reply", "liveliness_token"],
          "key_exprs": [f"{p}/formation", f"{p}/event", f"{p}/robot/*/control", f"{p}/q/**",
@@ -63,17 +72,22 @@ def acl(prefix: str, robots: list[int]) -> dict:
     ]
     subjects = [{"id": u, "usernames": [u]} for u in ("supervisor", "world", "control", "monitor")]
     policies = [
-        {"rules": ["receive", "listen", "ask-supervisor", "supervisor"], "subjects": ["supervisor"]},
-        {"rules": ["receive", "listen", "ask-supervisor", "world"], "subjects": ["world"]},
-        {"rules": ["receive", "listen", "ask-supervisor"], "subjects": ["control", "monitor"]},
+        {"rules": ["receive", "listen", "be-told", "ask-supervisor", "supervisor"], "subjects": ["supervisor"]},
+        {"rules": ["receive", "listen", "be-told", "ask-supervisor", "world"], "subjects": ["world"]},
+        {"rules": ["receive", "listen", "be-told", "ask-supervisor"], "subjects": ["control", "monitor"]},
     ]
     for i in robots:
         rules.append({"id": f"robot-{i}", "permission": "allow", "flows": ["ingress"],
                       "messages": ["put", "liveliness_token"],
                       "key_exprs": [f"{p}/robot/{i}/cmd", f"{p}/robot/{i}/pose",
                                     f"{p}/robot/{i}/state", f"{p}/alive/robot/{i}"]})
+        rules.append({"id": f"robot-{i}-cache", "permission": "allow", "flows": ["ingress"],
+                      "messages": ["declare_queryable", "reply", "liveliness_token"],
+                      # the cache's replies carry the pose key itself
+                      "key_exprs": [f"{p}/robot/{i}/pose", f"{p}/robot/{i}/pose/@adv/**"]})
         subjects.append({"id": f"robot-{i}", "usernames": [f"robot-{i}"]})
-        policies.append({"rules": ["receive", "listen", "ask-supervisor", f"robot-{i}"],
+        policies.append({"rules": ["receive", "listen", "be-told", "ask-supervisor", f"robot-{i}",
+                                   f"robot-{i}-cache"],
                          "subjects": [f"robot-{i}"]})
     return {"access_control": {"enabled": True, "default_permission": "deny", "rules": rules,
                                "subjects": subjects, "policies": policies}}
@@ -94,11 +108,16 @@ def make_run_secrets(run_dir: str | Path, robots: list[int], prefix: str = "swar
     return RunSecrets(d, dictionary, acl_path, users)
 
 
+def acl_items(path: str | Path) -> dict:
+    """A router's config items from an access-control file (JSON {"access_control": {...}});
+    OSError, ValueError, KeyError or TypeError if it is not one."""
+    return {f"access_control/{k}": v
+            for k, v in json.loads(Path(path).read_text())["access_control"].items()}
+
+
 def router_extra(s: RunSecrets) -> dict:
     """Config items for the router: the dictionary and the access-control list."""
-    return {"transport/auth/usrpwd/dictionary_file": str(s.dictionary),
-            **{f"access_control/{k}": v
-               for k, v in json.loads(s.acl.read_text())["access_control"].items()}}
+    return {"transport/auth/usrpwd/dictionary_file": str(s.dictionary), **acl_items(s.acl)}
 
 
 def read_credentials(path: str | Path) -> tuple[str, str]:

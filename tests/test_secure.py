@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import json
+import os
+import signal
 import stat
+import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -78,3 +83,72 @@ def test_only_the_right_identity_publishes(secured):
     assert not delivered(s, ep, "robot-2", "swarm/robot/1/sensors")
     assert not delivered(s, ep, "robot-2", "swarm/world/truth")
     assert not delivered(s, ep, "control", "swarm/formation")
+
+
+# --- `swarm up --secure`: the whole swarm on a locked-down router ----------------------------
+
+def _cred_file(child) -> str:
+    line = next(x for x in child.err if "SWARM_CREDENTIALS=" in x)
+    return line.split("SWARM_CREDENTIALS=", 1)[1].strip()
+
+
+@pytest.mark.e2e
+def test_secure_lockstep_run_equals_a_plain_one(spawn, tmp_path):
+    """The ACL lets through all the swarm needs, late leaders' cached broadcasts included:
+    a secured lockstep run with a formation change and a kill repeats the plain one exactly."""
+    from tests.conftest import find_free_port
+    from tests.test_lockstep_leaders import SCENARIO
+    from tools.recording import samples
+
+    sc = tmp_path / "s.toml"
+    sc.write_text(SCENARIO)
+    truths = []
+    for flags in ([], ["--secure"]):
+        rec = tmp_path / f"r{len(truths)}.mcap"
+        up = spawn([sys.executable, "-m", "swarm.cli", "up", *flags, "--quiet", "--scenario",
+                    str(sc), "--listen", f"tcp/127.0.0.1:{find_free_port()}", "--record", str(rec)])
+        assert up.wait(timeout=90) == 0, up.err[-10:]
+        truths.append([s.data for s in samples(rec, ["swarm/world/truth"])])
+    assert len(truths[1]) == 250
+    assert truths[0] == truths[1]
+    cred = Path(_cred_file(up))
+    assert not cred.parent.exists()  # the run's secrets go with the run
+
+
+@pytest.mark.e2e
+def test_secure_swarm_up_shuts_out_strangers_and_obeys_control(spawn, free_port):
+    from tests.conftest import ROOT
+
+    ep = f"tcp/127.0.0.1:{free_port}"
+    up = spawn([sys.executable, "-m", "swarm.cli", "up", "--secure", "--n", "3", "--formation",
+                "triangle", "--clock", "realtime", "--duration", "60", "--listen", ep])
+    deadline = time.monotonic() + 40
+    while time.monotonic() < deadline and not any("tick" in x and "robots 3/3" in x
+                                                  for x in up.err):
+        time.sleep(0.3)
+    cred = _cred_file(up)
+    assert stat.S_IMODE(Path(cred).stat().st_mode) & 0o077 == 0
+    with pytest.raises(BusError):  # no credentials: no session at all
+        Bus(ep, connect_timeout=2.0).close()
+
+    def cli(*args, creds=True):
+        env = {**os.environ, secure.CRED_ENV: cred} if creds else {
+            k: v for k, v in os.environ.items() if k != secure.CRED_ENV}
+        return subprocess.run([sys.executable, "-m", "swarm.cli", *args, "--connect", ep],
+                              capture_output=True, text=True, timeout=30, env=env, cwd=ROOT)
+
+    st = cli("status", "--json")
+    assert st.returncode == 0, st.stderr
+    robots = json.loads(st.stdout)["robots"]
+    assert sorted(int(i) for i, r in robots.items() if r["alive"]) == [1, 2, 3]
+    assert cli("status", creds=False).returncode != 0
+    kill = cli("kill", "3")
+    assert kill.returncode == 0, kill.stderr
+    deadline = time.monotonic() + 15  # the supervisor's order reached robot 3 through the ACL
+    while time.monotonic() < deadline and json.loads(cli("status", "--json").stdout)[
+            "robots"]["3"]["alive"]:
+        time.sleep(0.5)
+    assert not json.loads(cli("status", "--json").stdout)["robots"]["3"]["alive"]
+    up.proc.send_signal(signal.SIGTERM)
+    assert up.wait(timeout=30) == 0, up.err[-5:]
+    assert not Path(cred).parent.exists()

@@ -36,6 +36,9 @@ log = logging.getLogger("swarm.robot")
 # the lease) ends the wait early; below the world's own wait for us (LOCKSTEP_WAIT, 2 s).
 LEADER_WAIT = 1.5
 KEEP_POSES = 2 * POSE_WINDOW  # broadcasts of the leader kept, by tick
+# s, realtime: no sensor message for this long (the world is dead or cut off) and the robot
+# commands a stop, as a real robot must with no idea where it is going
+SENSOR_TIMEOUT = 0.4  # checked every 50 ms: stopped within 0.45 s
 START_WAIT = 20.0  # s, lockstep: longest wait for a first S before declaring our token
 
 
@@ -60,6 +63,8 @@ class Robot:
         self.leader: int | None = None  # the robot whose broadcast we subscribe to
         self.leader_rx = None  # the ring the leader's broadcasts come in
         self.failure: BaseException | None = None
+        self.last_sensors: tuple[float, int] | None = None  # (monotonic time, tick) of the newest
+        self.halted = False  # the watchdog has stopped us; the next sensor message resumes
 
     # --- zenoh callbacks (zenoh's threads) -------------------------------------------------
     def on_formation(self, key, payload, attachment):
@@ -149,6 +154,10 @@ class Robot:
         return self._latest(leader, tick - 1)
 
     def cycle(self, s: m.Sensors) -> None:
+        self.last_sensors = (time.monotonic(), s.tick)
+        if self.halted:
+            self.halted = False
+            log.warning("robot %d: sensors again at tick %d; moving on", self.id, s.tick)
         with self.cond:
             form = self.formation_for(s.fver)
             while form is None and s.fver is not None and not self.stopping.is_set():
@@ -165,6 +174,18 @@ class Robot:
             self.pub_pose.put(pose.to_wire())
         self.pub_state.put(state.to_wire())
         self.pub_cmd.put(cmd.to_wire())
+
+    def watchdog(self) -> None:
+        """Realtime: stop (zero command) once the sensors have been silent SENSOR_TIMEOUT s.
+        Lockstep has no such clock: there the world's pause is time standing still."""
+        last = self.last_sensors
+        if self.lockstep or last is None or self.halted:
+            return
+        silent = time.monotonic() - last[0]
+        if silent >= SENSOR_TIMEOUT:
+            self.halted = True
+            self.pub_cmd.put(m.Cmd(last[1], 0.0, 0.0).to_wire())
+            log.warning("robot %d: no sensors for %.2f s; stopped", self.id, silent)
 
     def _follow(self, leader: int | None, history: bool) -> None:
         """Radio mode: subscribe to the broadcast of the robot we follow now, and to no other
@@ -237,8 +258,8 @@ class Robot:
         bus.token(t.alive("robot", self.id))
         worker = threading.Thread(target=self._cycles, args=(rx,), name="cycle", daemon=True)
         worker.start()
-        while not self.stopping.wait(0.5):  # a timed wait lets signal handlers run
-            pass
+        while not self.stopping.wait(0.05):  # a timed wait lets signal handlers run
+            self.watchdog()
         with self.cond:
             self.cond.notify_all()
         bus.close()  # ends the cycle thread's wait for sensors

@@ -2,8 +2,8 @@
 
 Every process is a separate OS process talking only over Zenoh; the launcher watches them,
 shows a progress line and stops all of them cleanly on Ctrl-C, SIGTERM, the end of the run
-or the death of a vital process (router, world, supervisor). A robot dying is part of the
-experiment, not a reason to stop.
+or the death of a vital process (router, world). A robot dying is part of the experiment,
+not a reason to stop; nor is the supervisor's death: the robots keep their last S.
 """
 
 from __future__ import annotations
@@ -264,15 +264,26 @@ class Launcher:
             while not self.stopping.wait(0.2):
                 world = self.procs["world"]
                 if world.poll() is not None:
-                    self.stop_reason = "done" if world.returncode == 0 else "world died"
+                    if world.returncode == 0:
+                        self.stop_reason = "done"
+                    else:
+                        # robots stop by themselves once their sensors go silent, and the
+                        # supervisor records the world's loss: let both happen first
+                        self.stop_reason = f"world died (exit {world.returncode})"
+                        time.sleep(1.0)
                     break
-                for vital in ("router", "supervisor"):
-                    p = self.procs.get(vital)
-                    if p is not None and p.poll() is not None:
-                        self.stop_reason = f"{vital} died (exit {p.returncode})"
-                        break
-                if self.stop_reason:
+                router = self.procs.get("router")
+                if router is not None and router.poll() is not None:
+                    self.stop_reason = f"router died (exit {router.returncode})"
                     break
+                sup = self.procs.get("supervisor")
+                if sup is not None and sup.poll() is not None and not self.supervisor_lost:
+                    # not vital: robots keep the S they hold and the world keeps ticking;
+                    # only re-planning and recording end (the file is readable up to here)
+                    self.supervisor_lost = True
+                    print(f"{chr(13) if tty else ''}swarm up: the supervisor died (exit "
+                          f"{sup.returncode}); the robots keep their last S, without "
+                          "re-planning or recording", file=sys.stderr, flush=True)
                 now = time.monotonic()
                 if not quiet and (tty and now - last >= 0.5 or not tty and now - last >= 5.0):
                     line = self.progress(t0, tty)
@@ -282,6 +293,8 @@ class Launcher:
             time.sleep(0.3)  # let the world's last events arrive
             if not quiet:
                 print(("\r" if tty else "") + self.progress(t0, tty), file=sys.stderr, flush=True)
+        if self.supervisor_lost and self.stop_reason in (None, "done", "signal"):
+            self.stop_reason = "the supervisor died during the run"
         return 0 if self.stop_reason in (None, "done", "signal") else 1
 
     def shutdown(self) -> None:

@@ -43,6 +43,7 @@ class Supervisor:
         self.targets = [t.target for t in scenario.teams]
         self.version = 0
         self.alive: set[int] = set()
+        self.world_alive = False
         self.ever_alive: set[int] = set()
         self.lost_at: dict[int, float] = {}
         self.poses: dict[int, tuple] = {}
@@ -107,6 +108,13 @@ class Supervisor:
         if rid is None:
             return
         self.robot_seen(rid, alive, "liveliness")
+
+    def on_world_liveliness(self, key: str, alive: bool) -> None:
+        """The world's token: its loss means no more ticks (robots stop on their own)."""
+        with self.lock:
+            if alive != self.world_alive:
+                self.world_alive = alive
+                self.event("world_up" if alive else "world_lost", None, how="liveliness")
 
     def robot_seen(self, rid: int, alive: bool, how: str) -> None:
         with self.lock:
@@ -312,6 +320,7 @@ class Supervisor:
         bus.queryable(t.query_formation, self.on_query_formation)
         bus.queryable(t.query_control, self.on_control)
         bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
+        bus.watch_liveliness(t.alive_role("world"), self.on_world_liveliness)
         self.publish("start")
         bus.token(t.alive("supervisor", 0))
         # swarm.replan imports scipy (half a second): not on the way to the first tick, but

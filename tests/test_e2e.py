@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import msgpack
 import numpy as np
 import pytest
 
@@ -135,3 +136,38 @@ def test_port_in_use_exits_2(spawn, free_port):
         assert child.wait(timeout=30) == 2
     assert f"tcp/127.0.0.1:{free_port} is in use" in "\n".join(child.err)
     assert not swarm_pids(f"127.0.0.1:{free_port}")
+
+
+def test_world_sigkilled_robots_stop_and_the_launcher_fails(spawn, free_port, tmp_path):
+    """No sensor data means no motion: each robot commands a stop once its sensors go
+    silent, the supervisor records the world's loss, the launcher exits non-zero."""
+    rec = tmp_path / "world.mcap"
+    child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--clock", "realtime",
+               "--duration", "60", "--record", str(rec))
+    marker = f"world --connect tcp/127.0.0.1:{free_port}"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and not (
+            swarm_pids(marker) and rec.exists() and _truth_count(rec) > 100):
+        time.sleep(0.3)
+    (world,) = swarm_pids(marker)
+    os.kill(world, signal.SIGKILL)
+    assert child.wait(timeout=30) == 1
+    assert any("world died" in x for x in child.err), child.err[-5:]
+    stopped = [x for x in child.err if "no sensors for" in x and "stopped" in x]
+    assert sorted(x.split()[1] for x in stopped) == ["1:", "2:", "3:"], child.err[-10:]
+    run = load(rec)
+    assert any(e.kind == "world_lost" for e in run.events), [e.kind for e in run.events]
+    for rid in (1, 2, 3):
+        sensors = [s.log_time for s in samples(rec, [f"swarm/robot/{rid}/sensors"])]
+        cmds = list(samples(rec, [f"swarm/robot/{rid}/cmd"]))
+        last = msgpack.unpackb(cmds[-1].data)
+        assert (last["speed"], last["omega"]) == (0.0, 0.0), last
+        print(f"robot {rid}: stop command {(cmds[-1].log_time - sensors[-1]) / 1e6:.0f} ms "
+              f"after its last sensor message")
+
+
+def _truth_count(path) -> int:
+    try:
+        return sum(1 for _ in samples(path, ["swarm/world/truth"]))
+    except Exception:  # noqa: BLE001 - not written far enough yet
+        return 0

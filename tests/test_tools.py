@@ -382,7 +382,13 @@ def test_supervisor_sigkilled_mid_run(spawn, free_port, tmp_path):
     time.sleep(0.7)  # kill somewhere between two flushes
     os.kill(sup, signal.SIGKILL)
     killed_at = time.time_ns()
-    up.wait(timeout=30)  # the launcher stops the rest: the supervisor is vital
+    deadline = time.monotonic() + 20  # the run goes on without it: robots keep their S
+    while time.monotonic() < deadline and not any("supervisor died" in x for x in up.err):
+        time.sleep(0.2)
+    assert up.proc.poll() is None, up.err[-5:]
+    up.proc.send_signal(signal.SIGTERM)
+    assert up.wait(timeout=30) == 1  # a run that lost its supervisor did not go well
+    assert any("the robots keep their last S" in x for x in up.err), up.err[-5:]
     assert not is_complete(path)
     last = max(s.log_time for s in samples(path))
     missing = (killed_at - last) / 1e9

@@ -112,6 +112,12 @@ def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Itera
         if mode != "router":
             # Keep retrying a refused or silent router for this long, then fail the open:
             # covers a router still starting, and bounds the wait on a dead one.
+            # A client that loses its router once open retries for good with these same
+            # periods (timeout and exit_on_failure only bound the open), and its declared
+            # subscribers, queryables and liveliness tokens come back with it. From a
+            # restarted router listening to samples flowing again: 0.09-0.49 s measured
+            # (outages of 0.2-25 s), at worst one period_max_ms, as every client lost the
+            # router at the same instant and retries in step. tests/test_router_restart.py
             items["connect/timeout_ms"] = int(connect_timeout_ms)
             items["connect/exit_on_failure"] = True
             items["connect/retry"] = {"period_init_ms": 100, "period_max_ms": 500,

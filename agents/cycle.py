@@ -102,10 +102,45 @@ class RobotCycle:
         return pose, state, m.Cmd(s.tick, out.speed, out.omega)
 
 
+# --- the radio model: per link and broadcast, loss and latency fixed by (seed, link, tick) ---
+
 def heard(scenario: sc.Scenario, leader: int, follower: int, tick: int) -> bool:
-    """The radio model: whether `follower` hears `leader`'s broadcast of `tick`."""
+    """Whether `follower` hears `leader`'s broadcast of `tick` at all."""
     loss = scenario.radio.loss
     return not (loss > 0 and u01(scenario.seed, leader, follower, tick) < loss)
+
+
+def latency(scenario: sc.Scenario, leader: int, follower: int, tick: int) -> float:
+    """The radio's delay of that broadcast on that link, s: uniform in delay +- jitter
+    (never below 0), on top of what the transport itself takes."""
+    r = scenario.radio
+    if r.jitter == 0:
+        return r.delay
+    return max(0.0, r.delay + r.jitter * (2 * u01(scenario.seed, leader, follower, tick, 1) - 1))
+
+
+def pose_window(scenario: sc.Scenario) -> int:
+    """How many of a leader's latest broadcasts a follower keeps and searches: POSE_WINDOW
+    beyond the longest radio delay, in ticks."""
+    r = scenario.radio
+    return POSE_WINDOW + math.ceil((r.delay + r.jitter) / scenario.dt - 1e-9)
+
+
+def newest_usable(scenario: sc.Scenario, leader: int, follower: int, poses, newest_tick: int):
+    """Lockstep: of a leader's broadcasts `poses` (tick -> Pose), the newest that reached the
+    follower by the time it acts on `newest_tick`'s: heard, and its delay in ticks passed.
+    It depends on ticks alone, never on arrival times, so a lossy, slow radio repeats."""
+    window = pose_window(scenario)
+    radio = scenario.radio
+    for k in sorted((k for k in poses if newest_tick - window < k <= newest_tick), reverse=True):
+        if not heard(scenario, leader, follower, k):
+            continue
+        if radio.delay or radio.jitter:
+            late = math.ceil(latency(scenario, leader, follower, k) / scenario.dt - 1e-9)
+            if k + late > newest_tick:
+                continue
+        return poses[k]
+    return None
 
 
 def u01(*keys: int) -> float:

@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 
-from agents.cycle import POSE_WINDOW, RobotCycle, heard
+from agents.cycle import RobotCycle, heard, latency, newest_usable, pose_window
 from swarm import messages as m
 from swarm import scenario as sc
 from swarm.bus import Bus, BusError
@@ -35,7 +35,6 @@ log = logging.getLogger("swarm.robot")
 # leader has answered that tick, so only a dead or frozen leader (whose token goes within
 # the lease) ends the wait early; below the world's own wait for us (LOCKSTEP_WAIT, 2 s).
 LEADER_WAIT = 1.5
-KEEP_POSES = 2 * POSE_WINDOW  # broadcasts of the leader kept, by tick
 # s, realtime: no sensor message for this long (the world is dead or cut off) and the robot
 # commands a stop, as a real robot must with no idea where it is going
 SENSOR_TIMEOUT = 0.4  # checked every 50 ms: stopped within 0.45 s
@@ -57,7 +56,10 @@ class Robot:
         self.decoder = Decoder(f"robot {rid}")
         self.cond = threading.Condition()
         self.formations: dict[int, m.FormationMsg] = {}
-        self.poses: dict[int, dict[int, m.Pose]] = {}  # robot -> tick -> its broadcast (cycle thread)
+        # robot -> tick -> its broadcast (cycle thread); realtime also keeps arrival times
+        self.poses: dict[int, dict[int, m.Pose]] = {}
+        self.arrived: dict[tuple[int, int], float] = {}
+        self.window = pose_window(scenario)  # broadcasts searched; twice that kept
         self.leader_alive: dict[int, bool] = {}
         self.stopping = threading.Event()
         self.leader: int | None = None  # the robot whose broadcast we subscribe to
@@ -101,18 +103,21 @@ class Robot:
         return self.formations[max(ok)] if ok else None
 
     def _latest(self, leader: int, newest_tick: int | None) -> m.Pose | None:
-        """The newest broadcast of the leader that the radio let through: in lockstep among
-        ticks newest_tick - POSE_WINDOW + 1 .. newest_tick (whatever else has arrived), so
-        that what is used depends on ticks alone, never on arrival times."""
+        """The newest broadcast of the leader that the radio let through: in lockstep by
+        ticks alone (agents.cycle.newest_usable), so that a run repeats; in realtime among the
+        last that came, once it has been here as long as the radio's delay of it."""
         q = self.poses.get(leader, {})
-        ticks = sorted(q, reverse=True)
-        if newest_tick is None:  # realtime: the last POSE_WINDOW that came
-            ticks = ticks[:POSE_WINDOW]
-        else:
-            ticks = [k for k in ticks if newest_tick - POSE_WINDOW < k <= newest_tick]
-        for k in ticks:
-            if heard(self.sc, leader, self.id, k):
-                return q[k]
+        if newest_tick is not None:
+            return newest_usable(self.sc, leader, self.id, q, newest_tick)
+        now = time.monotonic()
+        delayed = self.sc.radio.delay or self.sc.radio.jitter
+        for k in sorted(q, reverse=True)[:self.window]:
+            if not heard(self.sc, leader, self.id, k):
+                continue
+            if delayed and now - self.arrived.get((leader, k), now) < latency(
+                    self.sc, leader, self.id, k):
+                continue
+            return q[k]
         return None
 
     def _take_poses(self) -> None:
@@ -126,10 +131,14 @@ class Robot:
                 continue
             q = self.poses.setdefault(rid, {})
             q[p.tick] = p
-            if len(q) > KEEP_POSES:
+            if not self.lockstep:
+                self.arrived[(rid, p.tick)] = time.monotonic()
+            keep = 2 * self.window
+            if len(q) > keep:
                 newest = max(q)
-                for tick in [k for k in q if k <= newest - KEEP_POSES]:
+                for tick in [k for k in q if k <= newest - keep]:
                     del q[tick]
+                    self.arrived.pop((rid, tick), None)
 
     def leader_estimate(self, leader: int, tick: int) -> m.Pose | None:
         """The leader's broadcast to use at this tick."""
@@ -202,7 +211,7 @@ class Robot:
             # a ring, drained by the cycle: large, so that a flood of bad samples on the
             # leader's key cannot push out a good broadcast within one tick
             self.leader_rx = self.bus.channel(self.t.pose(leader), keep="newest", size=1024,
-                                              history=POSE_WINDOW if history else 0)
+                                              history=self.window if history else 0)
         self.leader = leader
 
     def _cycles(self, rx) -> None:
@@ -232,7 +241,7 @@ class Robot:
         self.pub_cmd = bus.publisher(t.cmd(self.id), block=block, express=True)
         if not self.vision:
             self.pub_pose = bus.publisher(t.pose(self.id), block=block,
-                                          cache=POSE_WINDOW if self.lockstep else 0)
+                                          cache=self.window if self.lockstep else 0)
         self.pub_state = bus.publisher(t.state(self.id), block=block)
         bus.subscribe(t.formation, self.on_formation)
         bus.subscribe(t.control(self.id), self.on_control)

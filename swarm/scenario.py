@@ -61,11 +61,14 @@ class Event:
         return "none"
 
 
+MAX_RADIO_DELAY = 5.0  # s: a follower keeps that long of its leader's broadcasts
+
+
 @dataclass(frozen=True)
 class Radio:
     loss: float = 0.0  # probability that a pose broadcast is lost on a link
-    delay: float = 0.0  # s
-    jitter: float = 0.0  # s
+    delay: float = 0.0  # s, added to each broadcast on each link
+    jitter: float = 0.0  # s: the delay is uniform in delay +- jitter (agents/cycle.latency)
 
 
 @dataclass(frozen=True)
@@ -252,6 +255,10 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
     loss = radio.num("loss", 0.0, lo=0.0)
     if loss > 1:
         raise ScenarioError(f"radio.loss: a probability in [0, 1], got {loss}")
+    delay, jitter = radio.num("delay", 0.0, lo=0.0), radio.num("jitter", 0.0, lo=0.0)
+    if delay + jitter > MAX_RADIO_DELAY:
+        raise ScenarioError(f"radio.delay: delay + jitter at most {MAX_RADIO_DELAY:g} s, "
+                            f"got {delay + jitter:g}")
     params = data.get("params", {})
     _check_params(params)
     seed = r.integer("seed", 1)
@@ -261,7 +268,7 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
         sensing=r.choice("sensing", ["radio", "vision"], "radio"), seed=seed, robot=robot,
         obstacles=tuple(obstacles), events=events,
         on_failure=r.choice("on_failure", ["keep", "reassign", "reshape"], "reassign"),
-        radio=Radio(loss, radio.num("delay", 0.0, lo=0.0), radio.num("jitter", 0.0, lo=0.0)),
+        radio=Radio(loss, delay, jitter),
         params=dict(params), odometry_drift=r.vec("odometry_drift", 2, (0.0, 0.0)),
         name=str(data.get("name", name)),
     )

@@ -14,14 +14,13 @@
 from __future__ import annotations
 
 import argparse
-import collections
 import statistics
 import subprocess
 import sys
 import threading
 import time
 
-from agents.cycle import POSE_WINDOW, RobotCycle, heard
+from agents.cycle import RobotCycle, newest_usable, pose_window
 from swarm import messages as m
 from swarm import scenario as sc
 from world.sim import WorldSim
@@ -49,15 +48,12 @@ class SingleProcess:
         self.sim = WorldSim(scenario)
         self.form = formation_msg(scenario)
         self.robots = {rid: RobotCycle(rid, scenario) for rid in self.sim.ids}
-        self.poses: dict[int, collections.deque] = {
-            rid: collections.deque(maxlen=POSE_WINDOW) for rid in self.sim.ids}
+        self.poses: dict[int, dict[int, m.Pose]] = {rid: {} for rid in self.sim.ids}
+        self.window = pose_window(scenario)
 
     def leader_pose(self, follower: int, leader: int, tick: int) -> m.Pose | None:
-        """As agents.robot: the newest heard broadcast of the leader up to tick-1."""
-        for p in reversed(self.poses.get(leader, ())):
-            if p.tick <= tick - 1 and heard(self.sc, leader, follower, p.tick):
-                return p
-        return None
+        """As agents.robot: the newest usable broadcast of the leader up to tick-1."""
+        return newest_usable(self.sc, leader, follower, self.poses.get(leader, {}), tick - 1)
 
     def tick(self) -> bytes:
         sim = self.sim
@@ -77,7 +73,9 @@ class SingleProcess:
             speed[k], omega[k] = cmd.speed, cmd.omega
         for rid, pose in out:  # broadcasts of tick k are heard from tick k+1 on
             if pose is not None:
-                self.poses[rid].append(pose)
+                q = self.poses[rid]
+                q[pose.tick] = pose
+                q.pop(pose.tick - self.window, None)
         sim.step(speed, omega)
         return truth
 

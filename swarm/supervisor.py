@@ -92,7 +92,11 @@ class Supervisor:
                     continue  # nobody of this team came or went
                 from swarm import replan  # imported in the background after start (run())
 
-                if self.on_failure == "reassign":
+                if active == members:
+                    # the whole team is back (after a router restart every token goes and
+                    # returns, in any order): its S as designed, not a patched one
+                    new = design
+                elif self.on_failure == "reassign":
                     new = replan.reassign(cur, design.slots(), active)
                 else:
                     new = replan.reshape(cur, active, self.poses)

@@ -167,5 +167,6 @@ def test_router_restart_swarm_resumes_same_processes(spawn, free_port, tmp_path)
     first = min((f for _, f in run.formations), key=lambda f: f.version)
     print(f"supervisor: {sum(e.kind == 'formation' for e in live) - 1} re-plans over the "
           f"outage; S v{first.version} lead {first.teams[0]['lead']} -> S v{final.version} "
-          f"lead {final.teams[0]['lead']}, rows {final.teams[0]['rows']}"
-          f"{'' if same_rows(final, first) else ' (NOT the S of the start)'}")
+          f"lead {final.teams[0]['lead']}, rows {final.teams[0]['rows']}")
+    # whatever order the tokens went and came back in, the whole team back is the S designed
+    assert same_rows(final, first), (first, final)

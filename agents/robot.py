@@ -222,9 +222,15 @@ class Robot:
                 if msg is None:
                     return  # the bus closed
                 s = self.decoder.decode(m.Sensors, msg.key, msg.payload)
-                if not self.lockstep:  # act on the newest reading only
+                if not self.lockstep:
+                    # act on the newest reading only, but integrate the encoders of every
+                    # one: odometry comes as increments, and one skipped is drift for good
                     while (newer := rx.try_recv()) is not None:
-                        s = self.decoder.decode(m.Sensors, newer.key, newer.payload) or s
+                        s_new = self.decoder.decode(m.Sensors, newer.key, newer.payload)
+                        if s_new is not None:
+                            if s is not None:
+                                self.rc.dr.update(*s.odom)
+                            s = s_new
                 if s is not None:
                     self.cycle(s)
         except BusError:
@@ -251,7 +257,8 @@ class Robot:
         # zenoh's receive task, keep-alives included, until our lease runs out (measured
         # under the fuzz test while a BLOCK put waited). A lockstep tick's one sample is
         # never among the oldest 4096.
-        rx = bus.channel(t.sensors(self.id), keep="newest", size=4096 if self.lockstep else 8)
+        # realtime: deep enough to hold a stall of seconds (their odometry is integrated)
+        rx = bus.channel(t.sensors(self.id), keep="newest", size=4096 if self.lockstep else 256)
         self._fetch_formation()
         if self.lockstep:  # the world waits for our token: first know whom we follow
             with self.cond:

@@ -84,10 +84,9 @@ def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
     def in_ns(host, *args):
         return spawn(["ip", "netns", "exec", ns[host], sys.executable, "-m", "swarm.cli", *args])
 
-    in_ns("ws", "supervisor", *common)
-    in_ns("ws", "world", *common)
+    procs = {"supervisor": in_ns("ws", "supervisor", *common), "world": in_ns("ws", "world", *common)}
     for i in (1, 2, 3):
-        in_ns(f"r{i}", "robot", "--id", str(i), *common)
+        procs[f"robot {i}"] = in_ns(f"r{i}", "robot", "--id", str(i), *common)
 
     events: list[tuple[str, int | None, float]] = []
     versions: list[m.FormationMsg] = []
@@ -111,7 +110,9 @@ def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
             if v:
                 return v
             time.sleep(0.2)
-        pytest.fail(f"timed out waiting for {what}; events {events}; status {status()}")
+        logs = {name: p.err[-3:] for name, p in procs.items() if p.err}
+        pytest.fail(f"timed out waiting for {what}; events {events}; status {status()}; "
+                    f"stderr {logs}")
 
     with Bus(ep) as bus:
         bus.subscribe(Topics().event, on_event)

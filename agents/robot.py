@@ -168,11 +168,12 @@ class Robot:
             self.halted = False
             log.warning("robot %d: sensors again at tick %d; moving on", self.id, s.tick)
         with self.cond:
-            form = self.formation_for(s.fver)
-            while form is None and s.fver is not None and not self.stopping.is_set():
+            fver = s.fver if self.lockstep else None  # realtime: the newest S we hold
+            form = self.formation_for(fver)
+            while form is None and fver is not None and not self.stopping.is_set():
                 if not self.cond.wait(2.0):
                     break
-                form = self.formation_for(s.fver)
+                form = self.formation_for(fver)
         team, row = self.rc.begin(s, form)
         self._follow(row[0] if row else None, history=self.lockstep)
         p = self.leader_estimate(row[0], s.tick) if self.rc.needs_leader(row, s) else None

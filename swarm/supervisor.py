@@ -316,10 +316,38 @@ class Supervisor:
         with self.lock:
             return self.msg.to_wire() if self.msg else b""
 
+    def version_in_force(self) -> int:
+        """0 on a fresh run; for a supervisor started into a running swarm (the last one
+        died), the S version the world names in its sensors: robots take only newer ones."""
+        if not self.bus.alive_now(self.t.alive_role("world"), timeout=1.0):
+            return 0
+        rx = self.bus.subscribe_queue(self.t.sensors("*"), maxsize=64)
+        try:
+            # a ticking world sends sensors every dt; one still waiting for its first S
+            # (a fresh run where it started first) sends none: then this is a fresh run
+            deadline = time.monotonic() + 0.5
+            while (left := deadline - time.monotonic()) > 0:
+                msg = rx.recv(timeout=left)
+                if msg is None:
+                    break
+                try:
+                    fver = m.Sensors.from_wire(msg.payload).fver
+                except m.DecodeError:
+                    continue
+                if fver is not None:
+                    log.warning("supervisor: joining a running swarm at S version %d", fver)
+                    return fver
+            return 0
+        finally:
+            rx.undeclare()
+
     def run(self) -> int:
         t, bus = self.t, self.bus
         self.writer = threading.Thread(target=self._write_loop, name="writer", daemon=True)
         self.writer.start()
+        # first: a liveliness query right after a liveliness subscriber is declared on the
+        # same keys answers empty (zenoh 1.10, measured)
+        self.version = self.version_in_force()
         bus.subscribe(t.everything, self.on_sample)
         bus.queryable(t.query_formation, self.on_query_formation)
         bus.queryable(t.query_control, self.on_control)

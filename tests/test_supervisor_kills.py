@@ -9,11 +9,10 @@ Meanwhile the robots, which hear S only from the supervisor, keep their last S a
 going while no supervisor runs, and nothing else dies.
 
 What a restart looks like (checked here): the world in realtime waits for a supervisor (and
-its S) before its first tick, so the first supervisor starts the run; every later one
-publishes its S as version 1 again, which the robots ignore (they take only a newer version)
-and which is the same S, so they go on undisturbed. (Versions restarting at 1 would matter
-after a re-plan: a robot holding version n of a dead supervisor ignores a new one's S until
-its version passes n. Nobody fails here, so that case is not exercised.)
+its S) before its first tick, so the first supervisor starts the run; every later one finds
+the world ticking and goes on from the S version the world names in its sensors, so its S
+(the same one) is version k for the k-th supervisor: robots take only newer versions, and
+would ignore a new supervisor starting afresh at 1 after a re-plan of the old one.
 """
 
 from __future__ import annotations
@@ -158,7 +157,7 @@ def test_supervisor_sigkilled_20_times(router, spawn, tmp_path):
                                           f"S of supervisor {k}")
                 if killed_at is not None:
                     gaps.append((killed_at, s_at))  # no supervisor ran before its S came
-                assert s.version == 1  # a new supervisor starts its versions afresh
+                assert s.version == k  # it goes on from the version in force
                 rows = {rid: row[0] for team in s.teams for rid, row in team["rows"].items()}
                 s_rows = s_rows or rows
                 assert rows == s_rows
@@ -176,7 +175,7 @@ def test_supervisor_sigkilled_20_times(router, spawn, tmp_path):
                 last = max(x.log_time for x in kept)
                 loss = (killed_at - last) / 1e9
                 run = load(path)
-                assert run.truth and run.formations and run.formations[0][1].version == 1
+                assert run.truth and run.formations and run.formations[0][1].version == k
                 truth_end = max(x.log_time for x in kept if x.key == "swarm/world/truth")
                 last_truth = (killed_at - truth_end) / 1e9
                 print(f"kill {k:2d}: {len(kept)} messages ({len(run.truth)} truth) readable; recording "

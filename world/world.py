@@ -206,7 +206,9 @@ class World:
         ir, vision = sim.sense(leaders)
         self.bus.put(self.t.truth, m.Truth(sim.tick, sim.t, sim.truth_robots(),
                                            sim.obstacle_centres()).to_wire(), block=self.lockstep)
-        fver = form.version if (form is not None and self.lockstep) else None
+        # the S in force: lockstep robots act on it; in realtime it informs (a supervisor
+        # started into a running swarm goes on from it)
+        fver = form.version if form is not None else None
         with self.cond:
             self.got = int(np.count_nonzero(self.cmd_tick >= sim.tick))
             self.expect = len(self.waiting_for())

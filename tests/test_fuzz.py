@@ -81,6 +81,26 @@ def test_bad_cmds_are_rejected_and_counted(bad):
     assert dec.bad["swarm/robot/1/cmd"] == 1
 
 
+def test_bad_samples_are_logged_once_per_key_and_second(caplog, monkeypatch):
+    import swarm.decoding as decoding
+
+    now = [100.0]
+    monkeypatch.setattr(decoding.time, "monotonic", lambda: now[0])
+    dec = Decoder("robot 1")
+    with caplog.at_level("WARNING", logger="swarm.decoding"):
+        for k in range(1000):  # 1000 bad samples on two keys within 0.5 s
+            now[0] = 100.0 + k * 0.0005
+            dec.decode(m.Cmd, "swarm/robot/1/cmd", b"\xc1")
+            dec.decode(m.Pose, "swarm/robot/2/pose", b"\x00")
+        now[0] = 101.2  # a second later the next bad one is logged again, with the count
+        dec.decode(m.Cmd, "swarm/robot/1/cmd", b"\xc1")
+    lines = [r.getMessage() for r in caplog.records]
+    assert len(lines) == 3, lines
+    assert sum("robot/1/cmd" in x for x in lines) == 2 and "(1001 so far)" in lines[-1]
+    assert dec.bad == {"swarm/robot/1/cmd": 1001, "swarm/robot/2/pose": 1000}
+    assert dec.total_bad == 2001
+
+
 def test_huge_arrays_are_rejected():
     d = dict(GOOD[m.Sensors])
     d["ir"] = [0.5] * 100_000

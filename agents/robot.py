@@ -67,6 +67,7 @@ class Robot:
         self.failure: BaseException | None = None
         self.last_sensors: tuple[float, int] | None = None  # (monotonic time, tick) of the newest
         self.halted = False  # the watchdog has stopped us; the next sensor message resumes
+        self.world_over = False  # the world has said the run is over: silence is expected
 
     # --- zenoh callbacks (zenoh's threads) -------------------------------------------------
     def on_formation(self, key, payload, attachment):
@@ -84,6 +85,10 @@ class Robot:
         if msg is not None and msg.order == "exit":
             # `swarm kill`: fail as a crashed process does, without any goodbye
             os.kill(os.getpid(), signal.SIGKILL)
+
+    def on_event(self, key, payload, attachment):
+        if b"world_stats" in payload:  # the world's closing report: the run is over
+            self.world_over = True
 
     def on_liveliness(self, key, alive):
         rid = self.t.robot_id_of(key)
@@ -195,7 +200,8 @@ class Robot:
         if silent >= SENSOR_TIMEOUT:
             self.halted = True
             self.pub_cmd.put(m.Cmd(last[1], 0.0, 0.0).to_wire())
-            log.warning("robot %d: no sensors for %.2f s; stopped", self.id, silent)
+            if not self.world_over:
+                log.warning("robot %d: no sensors for %.2f s; stopped", self.id, silent)
 
     def _follow(self, leader: int | None, history: bool) -> None:
         """Radio mode: subscribe to the broadcast of the robot we follow now, and to no other
@@ -252,6 +258,8 @@ class Robot:
         self.pub_state = bus.publisher(t.state(self.id), block=block)
         bus.subscribe(t.formation, self.on_formation)
         bus.subscribe(t.control(self.id), self.on_control)
+        if not self.lockstep:
+            bus.subscribe(t.event, self.on_event)
         if not self.vision:
             bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
         # a ring, never a FIFO: anyone can flood our sensors key, and a full FIFO stalls

@@ -102,6 +102,13 @@ def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Itera
         "transport/link/tx/lease": int(lease_ms),
         # zenoh's own ratio: four keep-alives per lease survive one or two lost ones.
         "transport/link/tx/keep_alive": 4,
+        # DROP traffic (realtime) waits up to 10 ms for room in a link's queue, which holds
+        # 8 batches (zenoh's defaults: 1 ms, 2). With the defaults a realtime run of 24
+        # robots lost a quarter of its sensor messages and commands in the router whenever
+        # a tx task was not scheduled within the millisecond: 54 % of the ticks had a robot
+        # missing; with these, none lost and 0.5 % (docs/performance.md)
+        "transport/link/tx/queue/congestion_control/drop/wait_before_drop": 10000,
+        "transport/link/tx/queue/size/data": 8,
     }
     if mode == "router" or not multicast:
         # Opening waits scouting/delay (500 ms) for scouted peers; with nothing to scout

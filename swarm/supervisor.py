@@ -348,7 +348,11 @@ class Supervisor:
         # first: a liveliness query right after a liveliness subscriber is declared on the
         # same keys answers empty (zenoh 1.10, measured)
         self.version = self.version_in_force()
-        bus.subscribe(t.everything, self.on_sample)
+        # without a recording it needs only the truth (poses, sim time) and the events:
+        # hearing every sample of every robot only to drop it cost a realtime run at N = 24
+        # a sixth of a core here, and the router as much again to send them
+        for key in ([t.everything] if self.rec is not None else [t.truth, t.event]):
+            bus.subscribe(key, self.on_sample)
         bus.queryable(t.query_formation, self.on_query_formation)
         bus.queryable(t.query_control, self.on_control)
         bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)

@@ -26,7 +26,7 @@ import time
 from agents.cycle import RobotCycle, heard, latency, newest_usable, pose_window
 from swarm import messages as m
 from swarm import scenario as sc
-from swarm.bus import Bus, BusError
+from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
 from swarm.topics import Topics
 
@@ -44,7 +44,7 @@ START_WAIT = 20.0  # s, lockstep: longest wait for a first S before declaring ou
 def bus_options(scenario: sc.Scenario) -> dict:
     """How a robot opens its session (tools/bench_floor measures the same). A lockstep
     robot's broadcasts are cached for late subscribers, which needs timestamps."""
-    return {"timestamping": scenario.clock == "lockstep"}
+    return {"timestamping": scenario.clock == "lockstep", "extra": session_extra(scenario.clock)}
 
 
 class Robot:
@@ -297,7 +297,8 @@ class Robot:
         """Late starters ask the supervisor for the S in force instead of waiting for the next."""
         try:
             for reply in self.bus.query(self.t.query_formation, timeout=2.0):
-                self.on_formation(self.t.formation, reply, None)
+                if reply:  # empty: the supervisor has no S yet (it comes by subscription)
+                    self.on_formation(self.t.formation, reply, None)
         except BusError:
             pass  # no supervisor yet: the first S arrives by subscription
 

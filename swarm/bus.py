@@ -102,13 +102,6 @@ def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Itera
         "transport/link/tx/lease": int(lease_ms),
         # zenoh's own ratio: four keep-alives per lease survive one or two lost ones.
         "transport/link/tx/keep_alive": 4,
-        # DROP traffic (realtime) waits up to 10 ms for room in a link's queue, which holds
-        # 8 batches (zenoh's defaults: 1 ms, 2). With the defaults a realtime run of 24
-        # robots lost a quarter of its sensor messages and commands in the router whenever
-        # a tx task was not scheduled within the millisecond: 54 % of the ticks had a robot
-        # missing; with these, none lost and 0.5 % (docs/performance.md)
-        "transport/link/tx/queue/congestion_control/drop/wait_before_drop": 10000,
-        "transport/link/tx/queue/size/data": 8,
     }
     if mode == "router" or not multicast:
         # Opening waits scouting/delay (500 ms) for scouted peers; with nothing to scout
@@ -145,6 +138,24 @@ def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Itera
                 raise BusError(f"bad endpoint in {' '.join(value)}: {_why(e)}") from None
             raise BusError(f"bad zenoh config {path}={value!r}: {_why(e)}") from None
     return config
+
+
+# Realtime runs send droppable (DROP) traffic: let it wait up to 10 ms for room in a link's
+# queue of 8 batches (zenoh's defaults: 1 ms, 2). With the defaults a realtime run of 24
+# robots lost a quarter of its sensor messages and commands in the router whenever a tx task
+# was not scheduled within the millisecond (54 % of the ticks had a robot missing); with
+# these none was lost (0.5 %, docs/performance.md). Lockstep traffic is BLOCK and keeps the
+# defaults: there only a flood is droppable, and under the fuzz test's 100 000 bad samples
+# the longer wait let a robot's link to the router lapse once in about six runs.
+REALTIME_QUEUES = {
+    "transport/link/tx/queue/congestion_control/drop/wait_before_drop": 10000,
+    "transport/link/tx/queue/size/data": 8,
+}
+
+
+def session_extra(clock: str) -> dict[str, Any]:
+    """The config items a process of a run with this clock adds to its sessions."""
+    return dict(REALTIME_QUEUES) if clock == "realtime" else {}
 
 
 def _credentials(path: str) -> tuple[str, str]:
@@ -648,11 +659,13 @@ def main_router(argv: list[str] | None = None) -> int:
                         help="lease announced to clients (default 1000)")
     parser.add_argument("--auth-file", metavar="FILE",
                         help="usrpwd dictionary file (user:password per line)")
+    parser.add_argument("--realtime", action="store_true",
+                        help="queue settings for a realtime run (longer wait before a drop)")
     parser.add_argument("--acl", metavar="FILE",
                         help='access-control list, JSON {"access_control": {...}} '
                              "(as swarm/secure.py writes it)")
     args = parser.parse_args(argv)
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = session_extra("realtime" if args.realtime else "lockstep")
     if args.auth_file:
         extra["transport/auth/usrpwd/dictionary_file"] = args.auth_file
     if args.acl:

@@ -129,6 +129,8 @@ class Launcher:
                 raise InputError(f"--listen: {a.listen} is in use (another swarm running? "
                                  f"use --listen tcp/127.0.0.1:PORT or --connect)")
             router_argv = ["swarm.bus", "--listen", a.listen]
+            if self.sc.clock == "realtime":
+                router_argv.append("--realtime")
             if getattr(a, "secure", False):
                 router_argv += self.make_secrets()
             router = self.spawn("router", router_argv, subprocess.PIPE)

@@ -19,7 +19,7 @@ import time
 
 from swarm import formation as fm
 from swarm import messages as m
-from swarm.bus import Bus, BusError
+from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
 from swarm.formation_cli import load_spec
 from swarm.recorder import Recorder
@@ -383,7 +383,7 @@ def main(args) -> int:
             rec = Recorder(args.record, {"scenario": scenario.name, "seed": scenario.seed,
                                          "clock": scenario.clock, "sensing": scenario.sensing,
                                          "robot": scenario.robot, "dt": scenario.dt})
-        with Bus(args.connect) as bus:
+        with Bus(args.connect, extra=session_extra(scenario.clock)) as bus:
             sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec)
             signal.signal(signal.SIGTERM, lambda *_: sup.stopping.set())
             signal.signal(signal.SIGINT, lambda *_: sup.stopping.set())

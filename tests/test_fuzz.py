@@ -140,8 +140,7 @@ with Bus(ep) as bus:
         for p in pubs:
             p.put(payload(sent))
             sent += 1
-        if sent % 2000 < len(pubs):
-            time.sleep(0.002)
+        time.sleep(0.008)  # about 3 000 a second, so that the flood lasts the run
     for k in range(200):
         try:
             bus.query("swarm/q/control", payload(k), timeout=0.5)
@@ -155,7 +154,7 @@ print(f"sent {sent} bad samples in {time.monotonic() - t0:.1f} s", flush=True)
 def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, tmp_path):
     def run(port, rec, fuzz: bool):
         child = up(spawn, port, "--n", "6", "--formation", "hexagon", "--clock", "lockstep",
-                   "--duration", "30", "--seed", "5", "--record", str(rec))
+                   "--duration", "60", "--seed", "5", "--record", str(rec))
         fz = None
         if fuzz:
             ep = f"tcp/127.0.0.1:{port}"
@@ -167,7 +166,10 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
             assert fz.returncode == 0, fz.stderr[-500:]
             print(fz.stdout.strip())
         assert child.wait(timeout=300) == 0, child.err[-10:]
+        logs.append(child.err)
         return fz
+
+    logs: list[list[str]] = []
 
     clean, fuzzed = tmp_path / "clean.mcap", tmp_path / "fuzzed.mcap"
     run(free_port, clean, False)
@@ -189,15 +191,20 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
     a, b = truths(clean), truths(fuzzed)
     # every process lived to the end: the world ran every tick, every robot answered
     # every tick, and the world counted the bad commands it dropped
-    assert len(b) == len(a) == 1500
+    assert len(b) == len(a) == 3000
     run_f = load(fuzzed, with_states=False)
     for rid in range(1, 7):
-        assert run_f.counts[f"swarm/robot/{rid}/state"] >= 1500 - 1
+        assert run_f.counts[f"swarm/robot/{rid}/state"] >= 3000 - 1
     stats = next(e for e in run_f.events if e.kind == "world_stats")
     print(f"world dropped {stats.info.get('bad_samples')} bad samples")
     assert stats.info.get("bad_samples", 0) > 0
     ta, ea = map(np.array, error_series(load(clean, with_states=False)))
     tb, eb = map(np.array, error_series(run_f))
     print(f"final error clean {ea[-1]:.4f} m, fuzzed {eb[-1]:.4f} m")
-    assert abs(eb[-1] - ea[-1]) <= 0.1 * ea[-1] + 1e-9
-    assert a == b  # lockstep: bad samples change nothing at all
+    why = ([(e.kind, e.robot, round(e.t, 2)) for e in run_f.events if e.kind != "formation"],
+           [x for x in logs[-1] if "dropped bad sample" not in x][-8:])
+    assert abs(eb[-1] - ea[-1]) <= 0.1 * ea[-1] + 1e-9, why
+    first = next((k for k, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    if first is not None:
+        print(f"first differing tick {first}; events {why[0]}; stderr {why[1]}")
+    assert a == b, (f"first differing tick {first}", why)  # lockstep: bad samples change nothing

@@ -20,7 +20,7 @@ from collections import deque
 import numpy as np
 
 from swarm import messages as m
-from swarm.bus import Bus, BusError
+from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
 from swarm.scenario import Scenario
 from swarm.topics import Topics
@@ -327,7 +327,7 @@ def main(args) -> int:
 
     scenario = scenario_from_args(args)
     try:
-        with Bus(args.connect) as bus:
+        with Bus(args.connect, extra=session_extra(scenario.clock)) as bus:
             world = World(scenario, bus, Topics(args.prefix), args.duration)
 
             def stop(*_):

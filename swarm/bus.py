@@ -282,29 +282,22 @@ class Channel(Handle):
 
     def recv(self) -> Msg | None:
         """The next sample, waiting for it; None once the bus (or this channel) is closed."""
-        sub = self._entity
-        while sub is not None:
-            try:
-                sample = sub.handler.recv()
-            except (zenoh.ZError, AttributeError):
-                return None
-            if sample.kind == _PUT:
-                att = sample.attachment
-                return Msg(str(sample.key_expr), sample.payload.to_bytes(),
-                           None if att is None else att.to_bytes())
-        return None
+        return self._next(wait=True)
 
     def try_recv(self) -> Msg | None:
         """The next sample if one is there now, else None."""
+        return self._next(wait=False)
+
+    def _next(self, wait: bool) -> Msg | None:
         sub = self._entity
         while sub is not None:
             try:
-                sample = sub.handler.try_recv()
+                sample = sub.handler.recv() if wait else sub.handler.try_recv()
             except (zenoh.ZError, AttributeError):
                 return None
             if sample is None:
                 return None
-            if sample.kind == _PUT:
+            if sample.kind == _PUT:  # deletes are skipped
                 att = sample.attachment
                 return Msg(str(sample.key_expr), sample.payload.to_bytes(),
                            None if att is None else att.to_bytes())

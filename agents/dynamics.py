@@ -174,13 +174,16 @@ def relax(v: float, v_d: float, alpha: float, dt: float) -> float:
 
 # --- fixed points ---------------------------------------------------------------------------
 
-_GRID = np.linspace(-math.pi, math.pi, 361)[:-1]
+# half a degree off the whole degrees: the force-lets (19) jump at the antipode of their
+# sensor, and sensors sit at whole degrees; a grid point exactly there gets the sign that
+# rounding gives it, which made the fixed points depend on the frame
+_GRID = np.linspace(-math.pi, math.pi, 361)[:-1] + math.pi / 360
 
 
 def fixed_points(f, centre: float = 0.0, grid: np.ndarray = _GRID):
     """Zeros of a heading vector field f (vectorised over phi) on the circle, with their
     stability: (attractors, repellers) as angles in (-pi, pi]. An attractor is a zero where f
-    crosses from + to - as phi grows. Found on a 1 deg grid and refined linearly."""
+    crosses from + to - as phi grows. Found on a 1 deg grid (at half degrees) and refined linearly."""
     phis = grid + centre
     vals = np.asarray(f(phis), dtype=float)
     pos = vals > 0

@@ -5,10 +5,12 @@ DIR/REPORT.md: for each one the figures (`swarm plot`) and the measured metrics
 from __future__ import annotations
 
 import json
+import math
 import socket
 import subprocess
 import sys
 import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,11 +44,14 @@ EXPERIMENTS = [
                "each barrier, then recovers", (1,), ("formed_end", "no_collision")),
     Experiment("moving-obstacle", "Sects. 1, 5.1.1", "a moving obstacle crosses the team, which "
                "avoids it and re-forms", (1,), ("formed_end", "no_collision")),
-    Experiment("leader-failure-hex3", "Figs. 26-28", "lead robot fails at 40 s, S_hex3 (same "
-               "shape, new lead): the error stays low through the switch", (1,),
-               ("formed_end", "no_collision")),
+    Experiment("leader-failure-hex3", "Figs. 26-28", "lead robot fails at 40 s (its body taken "
+               "out), S_hex3 (same shape, new lead): the error stays low through the switch",
+               (1,), ("under_through_switch", "formed_end", "no_collision")),
     Experiment("leader-failure-reassign", "Figs. 26-28 (automatic)", "as above, S re-planned "
-               "by the supervisor", (1,), ("formed_end", "no_collision")),
+               "by the supervisor", (1,), ("under_through_switch", "formed_end", "no_collision")),
+    Experiment("leader-failure-hex3-body", "Figs. 26-28 (body left)", "as leader-failure-hex3, "
+               "but the failed robot's body stays where it stopped, an obstacle", (1,),
+               ("formed_end", "no_collision")),
     Experiment("leader-failure-penta", "Figs. 29-31", "lead robot stops at 40 s, S_penta (new "
                "shape): a higher error at the switch, then re-formed", (1,),
                ("reformed_20", "no_collision")),
@@ -91,6 +96,13 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         lim = [s["threshold"] for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
         ok = bool(fin) and all(f is not None and f < t for f, t in zip(fin, lim, strict=True))
         return ok, "error at the end " + ", ".join(_m(f) for f in fin)
+    if name == "under_through_switch":  # formed at the switch and never above 10 % after it
+        after = [s for s in segs if s["version"] > min(x["version"] for x in segs)]
+        ok = bool(after) and all(s.get("time_to_formation") == 0.0 and s.get("max_error") is not
+                                 None and s["max_error"] < s["threshold"] for s in after)
+        worst = max((s.get("max_error") or math.inf for s in after), default=None)
+        return ok, (f"worst error after the switch {_m(worst)} (10 %: "
+                    f"{_m(after[0]['threshold'] if after else None)})")
     if name == "reformed_20":
         last = max(segs, key=lambda s: s["version"])
         tt = last.get("time_to_formation")
@@ -120,19 +132,27 @@ def _s(x) -> str:
     return "never" if x is None else f"{x:.1f} s"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _free_ports(n: int) -> list[int]:
+    """n distinct free ports, all held open until chosen, so that no two runs share one."""
+    socks = [socket.socket() for _ in range(n)]
+    try:
+        for s in socks:
+            s.bind(("127.0.0.1", 0))
+        return [s.getsockname()[1] for s in socks]
+    finally:
+        for s in socks:
+            s.close()
 
 
 def _bar(done: float, total: float, label: str, t0: float) -> None:
     frac = min(1.0, done / total) if total else 1.0
     n = int(frac * 30)
     el = time.monotonic() - t0
-    eta = el / frac - el if frac > 0 else 0
-    print(f"\r[{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%  {label:<34} "
-          f"{el:5.0f} s elapsed, ~{eta:4.0f} s left", end="", file=sys.stderr, flush=True)
+    left = f"~{el / frac - el:4.0f} s left" if frac > 0 else "time left unknown"
+    tty = sys.stderr.isatty()  # a log gets one line per finished run, not a redraw a second
+    line = f"[{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%  {label:<34} {el:5.0f} s elapsed, "
+    print(("\r" if tty else "") + line + f"{left:<17}", end="" if tty else "\n",
+          file=sys.stderr, flush=True)
 
 
 def _swarm(*args: str, timeout: float) -> subprocess.CompletedProcess:
@@ -140,38 +160,63 @@ def _swarm(*args: str, timeout: float) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout)
 
 
-def run(out: Path, only: list[str] | None = None, quick: bool = False) -> Path:
+def _job(e: Experiment, seed: int, dur: float, out: Path, port: int) -> dict:
+    """One experiment and seed: the run, its report and (first seed) its figures."""
+    tag = f"{e.name}-seed{seed}"
+    rec = out / f"{tag}.mcap"
+    r = _swarm("up", "--scenario", str(SCENARIOS / f"{e.name}.toml"), "--seed", str(seed),
+               "--duration", str(dur), "--record", str(rec), "--quiet",
+               "--listen", f"tcp/127.0.0.1:{port}", timeout=60 + 10 * dur)
+    if r.returncode != 0:
+        raise RuntimeError(f"{tag}: swarm up exited {r.returncode}: {r.stderr.strip()[-300:]}")
+    rep = json.loads(_swarm("report", str(rec), "--json", timeout=300).stdout)
+    (out / f"{tag}.json").write_text(json.dumps(rep, indent=1))
+    if seed == e.seeds[0]:
+        _swarm("plot", str(rec), "--out", str(out / "figures" / e.name), timeout=300)
+    return rep
+
+
+def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int = 2) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     exps = [e for e in EXPERIMENTS if not only or e.name in only]
     if only and len(exps) != len(only):
         known = ", ".join(e.name for e in EXPERIMENTS)
         raise InputError(f"--only: unknown experiment (known: {known})")
-    jobs = []
+    if jobs < 1:
+        raise InputError(f"--jobs: expected at least 1, got {jobs}")
+    todo = []
     for e in exps:
         s = sc.load(SCENARIOS / f"{e.name}.toml")
         dur = min(s.duration or 60.0, 3.0) if quick else (s.duration or 60.0)
         for seed in (e.seeds[:1] if quick else e.seeds):
-            jobs.append((e, seed, dur))
-    total = sum(d for _, _, d in jobs)
+            todo.append((e, seed, dur))
+    total = sum(d for _, _, d in todo)
     done, t0 = 0.0, time.monotonic()
-    results: dict[str, list[tuple[int, dict]]] = {}
-    for e, seed, dur in jobs:
-        tag = f"{e.name}-seed{seed}"
-        _bar(done, total, tag, t0)
-        rec = out / f"{tag}.mcap"
-        r = _swarm("up", "--scenario", str(SCENARIOS / f"{e.name}.toml"), "--seed", str(seed),
-                   "--duration", str(dur), "--record", str(rec), "--quiet",
-                   "--listen", f"tcp/127.0.0.1:{_free_port()}", timeout=60 + 10 * dur)
-        if r.returncode != 0:
-            raise RuntimeError(f"{tag}: swarm up exited {r.returncode}: {r.stderr.strip()[-300:]}")
-        rep = json.loads(_swarm("report", str(rec), "--json", timeout=300).stdout)
-        (out / f"{tag}.json").write_text(json.dumps(rep, indent=1))
-        if seed == e.seeds[0]:
-            _swarm("plot", str(rec), "--out", str(out / "figures" / e.name), timeout=300)
-        results.setdefault(e.name, []).append((seed, rep))
-        done += dur
-    _bar(total, total, "done", t0)
+    reports: dict[tuple[str, int], dict] = {}
+    # a lockstep run uses every core while it steps, but its start-up, report and figures
+    # do not: two at a time fill those gaps (and each run repeats exactly however loaded).
+    # Longest first, so that the last to finish is a short one.
+    ports = _free_ports(len(todo))
+    with ThreadPoolExecutor(max_workers=jobs) as pool:
+        futs = {pool.submit(_job, e, seed, dur, out, port): (e, seed, dur)
+                for (e, seed, dur), port in zip(sorted(todo, key=lambda j: -j[2]), ports,
+                                                strict=True)}
+        pending, label = set(futs), f"{len(todo)} runs, {jobs} at a time"
+        redrawn = False
+        while pending:
+            if sys.stderr.isatty() or not redrawn:
+                _bar(done, total, label, t0)  # on a terminal, redrawn each second
+                redrawn = True
+            finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                e, seed, dur = futs[fut]
+                reports[(e.name, seed)] = fut.result()  # a failed run raises, naming itself
+                done += dur
+                label, redrawn = f"{e.name}-seed{seed} done", False
+        _bar(done, total, "done", t0)
     print(file=sys.stderr)
+    results = {e.name: [(seed, reports[(e.name, seed)]) for ee, seed, _ in todo if ee is e]
+               for e in exps}
     path = out / "REPORT.md"
     path.write_text(render(exps, results, time.monotonic() - t0, quick, out))
     return path
@@ -206,6 +251,6 @@ def render(exps, results, wall: float, quick: bool, out: Path) -> str:
 
 
 def main(args) -> int:
-    path = run(Path(args.out), args.only, args.quick)
+    path = run(Path(args.out), args.only, args.quick, args.jobs)
     print(f"wrote {path}")
     return 0

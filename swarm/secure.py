@@ -71,10 +71,11 @@ def acl(prefix: str, robots: list[int]) -> dict:
                        f"{p}/alive/world/**"]},
     ]
     subjects = [{"id": u, "usernames": [u]} for u in ("supervisor", "world", "control", "monitor")]
+    common = ["receive", "listen", "be-told", "ask-supervisor"]
     policies = [
-        {"rules": ["receive", "listen", "be-told", "ask-supervisor", "supervisor"], "subjects": ["supervisor"]},
-        {"rules": ["receive", "listen", "be-told", "ask-supervisor", "world"], "subjects": ["world"]},
-        {"rules": ["receive", "listen", "be-told", "ask-supervisor"], "subjects": ["control", "monitor"]},
+        {"rules": [*common, "supervisor"], "subjects": ["supervisor"]},
+        {"rules": [*common, "world"], "subjects": ["world"]},
+        {"rules": common, "subjects": ["control", "monitor"]},
     ]
     for i in robots:
         rules.append({"id": f"robot-{i}", "permission": "allow", "flows": ["ingress"],

@@ -152,3 +152,13 @@ def _deadline(request):
     threading.Thread(target=watchdog, daemon=True, name="test-deadline").start()
     yield
     done.set()
+
+
+def pytest_collection_modifyitems(config, items):
+    # The suite runs on two xdist workers (pyproject addopts). Tests that measure or bound
+    # wall-clock time share one group, so one worker runs them one after another and never two
+    # side by side; the other worker takes the rest (lockstep runs, whose results do not depend
+    # on load, and the unit tests).
+    for item in items:
+        if item.get_closest_marker("timing") is not None:
+            item.add_marker(pytest.mark.xdist_group("timing"))

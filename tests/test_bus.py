@@ -17,7 +17,7 @@ import pytest
 
 from swarm.bus import Bus, BusError, QueryError, make_config, wait_for_router
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
 CHILD = str(Path(__file__).with_name("helpers_bus_child.py"))
 

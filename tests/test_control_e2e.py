@@ -36,6 +36,7 @@ def cli(spawn, port, *args):
     return rc, "\n".join(c.out), "\n".join(c.err)
 
 
+@pytest.mark.timing
 def test_kill_lead_realtime_replans_and_reforms(spawn, free_port, tmp_path):
     rec = tmp_path / "kill.mcap"
     child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
@@ -101,6 +102,7 @@ def test_mid_chain_kill_reparents_followers(spawn, free_port, tmp_path):
         assert all(s.leader != 2 for s in states if s.t > t_new + 0.1), rid
 
 
+@pytest.mark.timing
 def test_invalid_formation_set_is_refused(spawn, free_port, tmp_path):
     child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--clock", "realtime",
                "--duration", "30")
@@ -144,6 +146,7 @@ def test_invalid_formation_set_is_refused(spawn, free_port, tmp_path):
     assert child.wait(timeout=30) == 0
 
 
+@pytest.mark.timing
 def test_failure_detection_times(spawn, free_port):
     """SIGKILL of a robot 20 times: time to the supervisor's robot_lost event; then SIGSTOP,
     declared lost within the lease plus a margin, and back after SIGCONT."""

@@ -67,6 +67,7 @@ def test_lockstep_repeats_exactly(spawn, tmp_path):
     assert truths[0] == truths[1]
 
 
+@pytest.mark.timing
 def test_sigkill_follower_swarm_keeps_running(spawn, free_port, tmp_path):
     rec = tmp_path / "kill.mcap"
     child = up(spawn, free_port, "--n", "6", "--formation", "hex1", "--clock", "realtime",
@@ -138,6 +139,7 @@ def test_port_in_use_exits_2(spawn, free_port):
     assert not swarm_pids(f"127.0.0.1:{free_port}")
 
 
+@pytest.mark.timing
 def test_world_sigkilled_robots_stop_and_the_launcher_fails(spawn, free_port, tmp_path):
     """No sensor data means no motion: each robot commands a stop once its sensors go
     silent, the supervisor records the world's loss, the launcher exits non-zero."""

@@ -204,7 +204,7 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
     why = ([(e.kind, e.robot, round(e.t, 2)) for e in run_f.events if e.kind != "formation"],
            [x for x in logs[-1] if "dropped bad sample" not in x][-8:])
     assert abs(eb[-1] - ea[-1]) <= 0.1 * ea[-1] + 1e-9, why
-    first = next((k for k, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    first = next((k for k, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), None)
     if first is not None:
         print(f"first differing tick {first}; events {why[0]}; stderr {why[1]}")
     assert a == b, (f"first differing tick {first}", why)  # lockstep: bad samples change nothing

@@ -18,7 +18,7 @@ from swarm import messages as m
 from swarm.bus import Bus
 from swarm.topics import Topics
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
 
 def sh(*args: str, check: bool = True) -> subprocess.CompletedProcess:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import functools
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from swarm.viz_schema import SCHEMAS
+from tests.npm import npm_ready
 from tests.test_tools import synthetic
 from tools.recording import samples
 from tools.recover import recover
@@ -28,17 +28,7 @@ NODE_DIR = Path(__file__).resolve().parent / "node"
 @functools.cache
 def node_unavailable() -> str | None:
     """None when node and the npm packages are ready, else the reason they are not."""
-    if not shutil.which("node") or not shutil.which("npm"):
-        return "node or npm is not installed"
-    if not (NODE_DIR / "node_modules" / "@mcap" / "core").is_dir():
-        try:
-            r = subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"],
-                               cwd=NODE_DIR, capture_output=True, text=True, timeout=100)
-        except subprocess.TimeoutExpired:
-            return "npm ci did not finish within 100 s (no registry?)"
-        if r.returncode != 0:
-            return f"npm ci failed: {(r.stderr or r.stdout).strip().splitlines()[-1:]}"
-    return None
+    return npm_ready(NODE_DIR, "@mcap/core")
 
 
 def node_check(*paths: Path) -> list[dict]:

@@ -23,7 +23,7 @@ from swarm.topics import Topics
 from tests.test_e2e import swarm, swarm_pids
 from tools.recording import load
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
 N = 3
 ROBOTS = set(range(1, N + 1))

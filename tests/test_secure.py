@@ -63,6 +63,7 @@ def test_secrets_are_owner_only(tmp_path):
     assert len(set(s.users.values())) == len(s.users)  # one password each
 
 
+@pytest.mark.timing
 def test_no_credentials_no_connection(secured):
     s, ep = secured
     with pytest.raises(BusError):
@@ -71,6 +72,7 @@ def test_no_credentials_no_connection(secured):
         Bus(ep, user="robot-1", password="wrong", connect_timeout=2.0).close()
 
 
+@pytest.mark.timing
 def test_only_the_right_identity_publishes(secured):
     s, ep = secured
     assert delivered(s, ep, "supervisor", "swarm/formation")  # the one who may
@@ -115,6 +117,7 @@ def test_secure_lockstep_run_equals_a_plain_one(spawn, tmp_path):
     assert not cred.parent.exists()  # the run's secrets go with the run
 
 
+@pytest.mark.timing
 @pytest.mark.e2e
 def test_secure_swarm_up_shuts_out_strangers_and_obeys_control(spawn, free_port):
     from tests.conftest import ROOT

@@ -37,7 +37,7 @@ from swarm.bus import Bus
 from tests.test_tools import truth_on_disk
 from tools.recording import ReadEnd, is_complete, load, samples
 
-pytestmark = pytest.mark.e2e
+pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
 KILLS = 20
 SEED = 8

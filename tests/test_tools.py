@@ -294,6 +294,7 @@ class Collector:
             time.sleep(0.02)
 
 
+@pytest.mark.timing
 def test_replay_at_rate_10_delivers_exactly_the_recorded_samples(synth, router, spawn):
     keys = ["swarm/robot/*/cmd", "swarm/event", "swarm/formation"]
     want = [(s.key, s.data) for s in samples(synth, keys=keys)]
@@ -318,6 +319,7 @@ def test_replay_at_rate_10_delivers_exactly_the_recorded_samples(synth, router, 
     assert f"sent {len(want)} samples" in child.out[-1]
 
 
+@pytest.mark.timing
 def test_replay_window_and_exclude(synth, router, spawn):
     keep = [s for s in samples(synth, exclude=["swarm/robot/**"])
             if 5.0 <= (s.log_time - T0) / 1e9 <= 7.0 and not s.key.startswith("/viz/")]
@@ -335,6 +337,7 @@ def test_replay_window_and_exclude(synth, router, spawn):
     assert got == [(s.key, s.data) for s in keep] and len(got) == 101
 
 
+@pytest.mark.timing
 def test_replay_stops_cleanly_on_ctrl_c(synth, router, spawn):
     sub = Collector(router, "swarm/world/truth")
     try:
@@ -369,6 +372,7 @@ def truth_on_disk(path: Path) -> int:
         return 0
 
 
+@pytest.mark.timing
 def test_supervisor_sigkilled_mid_run(spawn, free_port, tmp_path):
     path = tmp_path / "killed.mcap"
     up = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "3", "--formation", "triangle",

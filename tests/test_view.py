@@ -11,9 +11,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import signal
-import subprocess
 import tempfile
 import time
 import urllib.error
@@ -28,6 +26,7 @@ from swarm import view_model as vm
 from swarm.bodies import BODIES
 from swarm.recorder import Recorder
 from swarm.view_replay import Replay
+from tests.npm import npm_ready
 from tests.test_e2e import swarm, up
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -214,6 +213,7 @@ def start_view(spawn, *args) -> tuple[object, str]:
     return child, line.split()[2]
 
 
+@pytest.mark.timing
 def test_server_serves_page_events_and_guards_commands(spawn, tmp_path, free_port):
     path = tmp_path / "run.mcap"
     write_recording(path, n=4, seconds=4.0)
@@ -262,6 +262,7 @@ def test_bad_input_exits_2(spawn, tmp_path, free_port):
     assert c.wait(timeout=20) == 2 and "--port" in "\n".join(c.err) and "in use" in "\n".join(c.err)
 
 
+@pytest.mark.timing
 def test_live_view_without_router_says_so_and_exits_cleanly(spawn, free_port):
     child, url = start_view(spawn, "--connect", f"tcp/127.0.0.1:{free_port}", "--port", "0")
     deadline = time.monotonic() + 15
@@ -277,6 +278,7 @@ def test_live_view_without_router_says_so_and_exits_cleanly(spawn, free_port):
     assert child.wait(timeout=15) == 0
 
 
+@pytest.mark.timing
 @pytest.mark.e2e
 def test_swarm_up_view_starts_and_stops_the_view(spawn, free_port):
     view_port = find_port()
@@ -303,19 +305,9 @@ def find_port() -> int:
 # --- the page in headless Chromium --------------------------------------------------------------------
 
 def browser_unavailable() -> str | None:
-    if not shutil.which("node") or not shutil.which("npm"):
-        return "node or npm is not installed"
     if not Path(CHROMIUM).exists():
         return f"no chromium at {CHROMIUM} (apt-get install -y chromium)"
-    if not (BROWSER_DIR / "node_modules" / "playwright-core").is_dir():
-        try:
-            r = subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"],
-                               cwd=BROWSER_DIR, capture_output=True, text=True, timeout=100)
-        except subprocess.TimeoutExpired:
-            return "npm ci of playwright-core did not finish within 100 s (no registry?)"
-        if r.returncode != 0:
-            return f"npm ci of playwright-core failed: {(r.stderr or r.stdout).strip()[-200:]}"
-    return None
+    return npm_ready(BROWSER_DIR, "playwright-core")
 
 
 def browser(spawn, *args: str):
@@ -339,6 +331,7 @@ def steps(child, until: str, timeout: float) -> dict:
     pytest.fail(f"no step {until!r} from the browser within {timeout} s")
 
 
+@pytest.mark.timing
 @pytest.mark.e2e
 def test_page_shows_live_swarm_and_kill_from_page_replans(spawn, free_port, tmp_path):
     if (why := browser_unavailable()) is not None:
@@ -373,6 +366,7 @@ def test_page_shows_live_swarm_and_kill_from_page_replans(spawn, free_port, tmp_
     assert page.wait(timeout=20) == 0
 
 
+@pytest.mark.timing
 @pytest.mark.e2e
 def test_page_keeps_20_fps_with_100_robots(spawn, tmp_path):
     if (why := browser_unavailable()) is not None:

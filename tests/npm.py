@@ -1,0 +1,28 @@
+"""The node packages some tests drive (tests/node: @mcap/core; tests/browser: playwright-core),
+installed on first use with `npm ci` from the folder's lock file."""
+
+from __future__ import annotations
+
+import fcntl
+import shutil
+import subprocess
+from pathlib import Path
+
+
+def npm_ready(folder: Path, package: str) -> str | None:
+    """None once `folder/node_modules/package` is there, else why it cannot be. A file lock
+    makes the pytest workers take turns: two `npm ci` in one folder would wreck each other."""
+    if not shutil.which("node") or not shutil.which("npm"):
+        return "node or npm is not installed"
+    with open(folder / "node_modules.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if (folder / "node_modules" / package).is_dir():
+            return None
+        try:
+            r = subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"],
+                               cwd=folder, capture_output=True, text=True, timeout=100)
+        except subprocess.TimeoutExpired:
+            return f"npm ci of {package} did not finish within 100 s (no registry?)"
+        if r.returncode != 0:
+            return f"npm ci of {package} failed: {(r.stderr or r.stdout).strip()[-200:]}"
+    return None

@@ -99,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
                        ("resume", "let a stopped robot ID move again")):
         k = sub.add_parser(name, help=what)
         k.add_argument("id", type=int, metavar="ID")
+        if name == "kill":
+            k.add_argument("--remove", action="store_true",
+                           help="also take its body out of the arena (by default it stays "
+                                "where it stopped, an obstacle)")
         _connect(k)
     st = sub.add_parser("status", help="each robot: alive, leader, row, errors")
     st.add_argument("--json", action="store_true")
@@ -146,6 +150,9 @@ def build_parser() -> argparse.ArgumentParser:
     rpr.add_argument("--out", metavar="DIR", default="reproduction", help="output folder")
     rpr.add_argument("--only", nargs="+", metavar="NAME", help="only these experiments")
     rpr.add_argument("--quick", action="store_true", help="3 s of each, one seed (a smoke test)")
+    rpr.add_argument("--jobs", type=int, default=2, metavar="J",
+                     help="runs at a time (default 2: a run's start-up, report and figures "
+                          "leave the cores idle; results do not depend on it)")
 
     from tools.bench import add_arguments as bench_arguments
 

@@ -68,6 +68,9 @@ def main(args) -> int:
                   f"{'-' if row[0] is None else row[0]:>6} {math.degrees(row[1]):>9.1f} "
                   f"{row[2]:>6.2f} {de:>11} {be:>16}")
         return 0
-    reply = request(args, {"op": args.command, "id": args.id})
+    req = {"op": args.command, "id": args.id}
+    if getattr(args, "remove", False):
+        req["remove"] = True
+    reply = request(args, req)
     print(reply.get("did", "done"))
     return 0

@@ -500,7 +500,8 @@ class Event(Message):
 
 @dataclass(frozen=True)
 class Control(Message):
-    """Supervisor -> robot: "stop" (halt, stay alive), "resume", or "exit" (crash on purpose)."""
+    """Supervisor -> robot: "stop" (halt, stay alive), "resume", "exit" (crash on purpose), or
+    "remove" (for the world: take the robot's body out of the arena; sent before "exit")."""
 
     order: str
 

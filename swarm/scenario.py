@@ -52,10 +52,14 @@ class Event:
     formation: Any = None  # a preset/generator name or inline rows
     team: int = 1
     target: tuple[float, float] | None = None
+    # a kill whose body is then taken out of the arena, as the paper's simulated failures
+    # seem to be (Fig. 28 shows no detour round the failed lead robot, which robot 6 of
+    # S_hex1 drives straight at); a plain kill leaves the body where it stopped
+    remove: int | None = None
 
     @property
     def action(self) -> str:
-        for a in ("kill", "stop", "resume", "formation", "target"):
+        for a in ("kill", "stop", "resume", "remove", "formation", "target"):
             if getattr(self, a) is not None:
                 return a
         return "none"
@@ -358,13 +362,15 @@ def _walls(d: Any) -> list[dict]:
 
 def _event(d: Any, k: int, robots: set[int], nteams: int) -> Event:
     where = f"event[{k}]"
-    r = _Reader(d, where, {"t", "kill", "stop", "resume", "formation", "team", "target"})
+    r = _Reader(d, where, {"t", "kill", "stop", "resume", "remove", "formation", "team",
+                           "target"})
     if "t" not in d:
         raise ScenarioError(f"{where}.t: missing (the simulated time of the event)")
-    acts = [a for a in ("kill", "stop", "resume", "formation", "target") if a in d]
+    acts = [a for a in ("kill", "stop", "resume", "remove", "formation", "target") if a in d]
     if len(acts) != 1:
-        raise ScenarioError(f"{where}: exactly one of kill, stop, resume, formation, target")
-    ids = {a: r.integer(a) for a in ("kill", "stop", "resume")}
+        raise ScenarioError(f"{where}: exactly one of kill, stop, resume, remove, formation, "
+                            "target")
+    ids = {a: r.integer(a) for a in ("kill", "stop", "resume", "remove")}
     for a, i in ids.items():
         if i is not None and i not in robots:
             raise ScenarioError(f"{where}.{a}: robot {i} is not in any team")
@@ -375,7 +381,7 @@ def _event(d: Any, k: int, robots: set[int], nteams: int) -> Event:
     if form is not None and not isinstance(form, str | list):
         raise ScenarioError(f"{where}.formation: a name or rows, got {form!r}")
     return Event(r.num("t", lo=0.0), ids["kill"], ids["stop"], ids["resume"], form, team,
-                 r.vec("target"))
+                 r.vec("target"), ids["remove"])
 
 
 def _check_params(p: Any) -> None:

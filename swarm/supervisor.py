@@ -203,8 +203,9 @@ class Supervisor:
 
     def apply_event(self, i: int) -> dict:
         ev = self.sc.events[i]
-        if ev.action == "kill":
-            return self.kill(ev.kill, source="scenario")
+        if ev.action in ("kill", "remove"):
+            return self.kill(getattr(ev, ev.action), source="scenario",
+                             remove=ev.action == "remove")
         if ev.action in ("stop", "resume"):
             return self.order(getattr(ev, ev.action), ev.action, source="scenario")
         if ev.action == "target":
@@ -249,11 +250,15 @@ class Supervisor:
         return {"ok": True, "version": msg.version, "formation": msg.to_dict(),
                 "did": f"team {team} now in {f.name} (S version {msg.version})"}
 
-    def kill(self, rid: int, source: str = "cli") -> dict:
+    def kill(self, rid: int, source: str = "cli", remove: bool = False) -> dict:
+        """The robot's process ends as in a crash; with `remove` the world also takes its
+        body out of the arena (it hears the order on the robot's control key)."""
         if self.team_index(rid) is None:
             raise fm.FormationError(f"ID: robot {rid} is not in the swarm")
+        if remove:
+            self.bus.put(self.t.control(rid), m.Control("remove").to_wire(), block=True)
         self.bus.put(self.t.control(rid), m.Control("exit").to_wire(), block=True)
-        self.event("kill", rid, source=source)
+        self.event("kill", rid, source=source, **({"removed": True} if remove else {}))
         # the process ends at once; do not wait for its token to vanish to re-plan
         self.robot_seen(rid, False, source)
         msg = self.msg
@@ -301,7 +306,7 @@ class Supervisor:
             elif op == "formation":
                 reply = self.set_formation(req["spec"], int(req.get("team", 1)), "command")
             elif op == "kill":
-                reply = self.kill(int(req["id"]))
+                reply = self.kill(int(req["id"]), remove=bool(req.get("remove", False)))
             elif op in ("stop", "resume"):
                 reply = self.order(int(req["id"]), op)
             elif op == "status":

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from swarm import scenario as sc
 from world.kinematics import (
     odometry,
     resolve_contacts,
@@ -14,6 +15,7 @@ from world.kinematics import (
     wrap_angle,
 )
 from world.obstacles import Obstacle, disc_clearance, geometry, pairwise_clearance
+from world.sim import WorldSim
 
 R = 0.15  # paper-sim robot radius
 
@@ -166,3 +168,31 @@ def test_contacts_never_create_an_overlap(seed):
     np.testing.assert_array_equal(poses[:, 2], old[:, 2] + step[:, 2])  # headings always turn
     moved_back = np.any(poses[:, :2] != (old + step)[:, :2], axis=1)
     assert np.all(hit[moved_back])
+
+
+def test_a_removed_body_is_gone_from_sensors_contacts_and_truth():
+    """`remove` (scenario event, `swarm kill --remove`): the body leaves the arena."""
+    s = sc.from_dict({"team": [{"formation": "column", "robots": [1, 2, 3],
+                                "start": {"layout": "column", "spacing": 0.5}}],
+                      "event": [{"t": 1.0, "remove": 1}]})
+    assert s.events[0].action == "remove" and s.events[0].remove == 1
+    w = WorldSim(s)
+    ir, _ = w.sense()
+    front = w.body.sensor_angles.index(0.0)
+    assert ir[w.index[2], front] < w.body.range_max  # robot 2 sees robot 1 ahead
+    w.remove(1)
+    ir, _ = w.sense()
+    assert ir[w.index[2], front] == w.body.range_max
+    assert sorted(w.truth_robots()) == [2, 3]
+    # robot 2 drives into where robot 1 stands: no contact any more
+    speed = np.array([0.0, 0.5, 0.0])
+    for _ in range(100):
+        hit = w.step(speed, np.zeros(3))
+        assert 1 not in hit and 2 not in hit
+    assert w.poses[w.index[2], 0] > w.poses[w.index[1], 0]
+
+
+def test_remove_event_is_validated():
+    with pytest.raises(sc.ScenarioError, match=r"event\[1\]\.remove: robot 9"):
+        sc.from_dict({"team": [{"formation": "column", "robots": [1, 2]}],
+                      "event": [{"t": 1.0, "remove": 9}]})

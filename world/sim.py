@@ -31,6 +31,7 @@ class WorldSim:
         self.rng_vision = np.random.default_rng([seed, 103])
         self.rng_dt = np.random.default_rng([seed, 104])
         self.odom = np.zeros((len(self.ids), 2))  # (ds, dphi) of the last step, as encoders read
+        self.present = np.ones(len(self.ids), bool)  # False: the body was taken out (remove)
         self.tick, self.t = 0, 0.0
         self.dt = self._next_dt()
 
@@ -41,6 +42,11 @@ class WorldSim:
         lo, hi = self.sc.dt_jitter
         return round(float(self.rng_dt.uniform(lo, hi)), 6)
 
+    def remove(self, rid: int) -> None:
+        """Take robot rid's body out of the arena: no longer seen, touched or in the truth."""
+        self.present[self.index[rid]] = False
+        self.speed[self.index[rid]] = 0.0
+
     def geometry(self):
         return obs.geometry(self.obstacles, self.t)
 
@@ -48,7 +54,8 @@ class WorldSim:
         """(ir (N, S), vision {id: (distance, bearing)}) at the current tick. `leaders` maps
         a robot to the robot it follows, for the camera of vision mode."""
         segs, circs = self.geometry()
-        ir = sen.ir_readings(self.poses, self.body, segs, circs, rng=self.rng_ir)
+        ir = sen.ir_readings(self.poses, self.body, segs, circs, rng=self.rng_ir,
+                             active=None if self.present.all() else self.present)
         vision: dict[int, tuple[float, float]] = {}
         if leaders:
             rows = np.array([self.index.get(leaders.get(i, -1), -1) for i in self.ids])
@@ -65,7 +72,10 @@ class WorldSim:
         new = kin.unicycle_step(self.poses, v, w, dt)
         t_next = self.t + dt
         segs, circs = obs.geometry(self.obstacles, t_next)
-        new, hit = kin.resolve_contacts(self.poses, new, self.body.radius, segs, circs)
+        here = self.present
+        new[~here] = self.poses[~here]
+        new, hit = kin.resolve_contacts(self.poses, new, self.body.radius, segs, circs,
+                                        active_mask=None if here.all() else here)
         moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
         ds_true = np.where(hit, 0.0, v * dt)
         ds_true = np.where(hit, np.sign(v) * moved, ds_true)
@@ -80,14 +90,15 @@ class WorldSim:
 
     def truth_robots(self) -> dict[int, tuple[float, float, float, float]]:
         return {i: (float(p[0]), float(p[1]), float(p[2]), float(v))
-                for i, p, v in zip(self.ids, self.poses, self.speed, strict=True)}
+                for i, p, v, here in zip(self.ids, self.poses, self.speed, self.present,
+                                         strict=True) if here}
 
     def obstacle_centres(self) -> tuple[tuple[float, float], ...]:
         return tuple(tuple(map(float, o.center_at(self.t))) for o in self.obstacles)
 
     def clearances(self) -> tuple[float, float]:
         """(min robot-robot, min robot-obstacle) surface distance now, m."""
-        pts = self.poses[:, :2]
+        pts = self.poses[self.present, :2]
         rr = obs.pairwise_clearance(pts, self.body.radius)
         segs, circs = self.geometry()
         ro = obs.disc_clearance(pts, self.body.radius, segs, circs)

@@ -104,6 +104,9 @@ class World:
                 self.halted.add(rid)
             elif msg.order == "resume":
                 self.halted.discard(rid)
+            elif msg.order == "remove":  # realtime; lockstep takes the body out by its events
+                self.dead.add(rid)
+                self.sim.remove(rid)
 
     def on_robot_liveliness(self, key, alive):
         rid = self.t.robot_id_of(key)
@@ -189,9 +192,12 @@ class World:
                         self.formations[f.version] = f
                 except m.DecodeError as e:
                     log.error("world: bad formation in the supervisor's reply: %s", e)
-            if ev.action == "kill":
+            if ev.action in ("kill", "remove"):
+                rid = getattr(ev, ev.action)
                 with self.cond:
-                    self.dead.add(ev.kill)
+                    self.dead.add(rid)
+                    if ev.action == "remove":  # at this tick, so that the run repeats
+                        self.sim.remove(rid)
 
     def publish_tick(self, pubs) -> None:
         sim = self.sim

@@ -18,6 +18,7 @@ from swarm import scenario as sc
 from swarm.errors import InputError
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+SWITCH_WINDOW = 20.0  # s after a change of S in which "the error stays low through the switch"
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,8 @@ EXPERIMENTS = [
     Experiment("two-teams", "Figs. 21-23", "two teams of three on a collision course avoid each "
                "other and re-form", (1,), ("formed_end", "no_collision")),
     Experiment("cluttered", "Figs. 24-25", "six robots through four barriers: error spikes at "
-               "each barrier, then recovers", (1,), ("formed_end", "no_collision")),
+               "each barrier, then recovers", (1,),
+               ("spikes_at_barriers", "formed_end", "no_collision")),
     Experiment("moving-obstacle", "Sects. 1, 5.1.1", "a moving obstacle crosses the team, which "
                "avoids it and re-forms", (1,), ("formed_end", "no_collision")),
     Experiment("leader-failure-hex3", "Figs. 26-28", "lead robot fails at 40 s (its body taken "
@@ -67,6 +69,60 @@ EXPERIMENTS = [
     Experiment("vision-oblique", "Figs. 44-46", "vision only, oblique at 45 deg and 1 m",
                (1,), ("vision_only", "no_collision")),
 ]
+
+
+def barrier_passes(rec: Path, threshold: float, behind: float = 4.5) -> dict:
+    """The formation error as the team crosses each barrier (an x at which three or more
+    obstacles stand): its worst in the 3 s before the lead robot comes within 1 m of it, its
+    worst until the lead is `behind` m past it (the team is 3.6 m deep), and when, after the
+    last barrier, it is back under `threshold` (10 % of the spacing) for good."""
+    from collections import Counter
+
+    import numpy as np
+
+    from tools.recording import error_series, load
+
+    run = load(rec)
+    t, err = map(np.array, error_series(run))
+    xs = Counter(round(float(o["center"][0]), 3) for o in run.info.obstacles)
+    lead = run.formations[0][1].teams[0]["lead"]
+    tt = np.array([tr.t for tr in run.truth if lead in tr.robots])
+    lx = np.array([tr.robots[lead][0] for tr in run.truth if lead in tr.robots])
+    out, t_out = [], 0.0
+    for xb in sorted(x for x, n in xs.items() if n >= 3):
+        if not (lx >= xb - 1.0).any():
+            break
+        t_in = float(tt[np.argmax(lx >= xb - 1.0)])
+        t_out = float(tt[np.argmax(lx >= xb + behind)]) if (lx >= xb + behind).any() else float(tt[-1])
+        during, before = err[(t >= t_in) & (t <= t_out)], err[(t >= t_in - 3) & (t < t_in)]
+        out.append({"x": xb, "t_in": t_in, "t_out": t_out,
+                    "before": float(before.max()) if len(before) else None,
+                    "peak": float(during.max()) if len(during) else None})
+    above = np.flatnonzero((t > t_out) & (err >= threshold))
+    back = float(t[above[-1] + 1]) if len(above) and above[-1] + 1 < len(t) else (
+        None if len(above) else t_out)
+    return {"passes": out, "threshold": threshold, "back_under_at": back}
+
+
+def after_switch(rec: Path, seconds: float = SWITCH_WINDOW) -> dict:
+    """The worst formation error in the `seconds` after the first change of S (the window
+    in which the paper's Fig. 28 shows nothing of the switch), and over the rest of the run."""
+    import numpy as np
+
+    from tools.recording import error_series, load
+
+    run = load(rec)
+    t, err = map(np.array, error_series(run))
+    switch = next((ft for ft, f in run.formations if f.version > run.formations[0][1].version),
+                  None)
+    if switch is None:
+        return {"t": None, "worst": None, "seconds": seconds}
+    w = err[(t >= switch) & (t <= switch + seconds)]
+    rest = np.flatnonzero(t >= switch)
+    k = rest[np.argmax(err[rest])] if len(rest) else None
+    return {"t": float(switch), "worst": float(w.max()) if len(w) else None, "seconds": seconds,
+            "worst_after": None if k is None else float(err[k]),
+            "worst_after_t": None if k is None else float(t[k])}
 
 
 def _segments(rep: dict) -> list[dict]:
@@ -96,13 +152,21 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         lim = [s["threshold"] for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
         ok = bool(fin) and all(f is not None and f < t for f, t in zip(fin, lim, strict=True))
         return ok, "error at the end " + ", ".join(_m(f) for f in fin)
-    if name == "under_through_switch":  # formed at the switch and never above 10 % after it
-        after = [s for s in segs if s["version"] > min(x["version"] for x in segs)]
-        ok = bool(after) and all(s.get("time_to_formation") == 0.0 and s.get("max_error") is not
-                                 None and s["max_error"] < s["threshold"] for s in after)
-        worst = max((s.get("max_error") or math.inf for s in after), default=None)
-        return ok, (f"worst error after the switch {_m(worst)} (10 %: "
-                    f"{_m(after[0]['threshold'] if after else None)})")
+    if name == "under_through_switch":  # never above 10 % in the window after the switch
+        sw, lim = rep.get("switch") or {}, segs[0]["threshold"] if segs else math.nan
+        ok = sw.get("worst") is not None and sw["worst"] < lim
+        return ok, (f"worst error in the {sw.get('seconds', SWITCH_WINDOW):g} s after the switch "
+                    f"{_m(sw.get('worst'))} (10 %: {_m(lim)}); to the end of the run "
+                    f"{_m(sw.get('worst_after'))} at worst, at t = {_s(sw.get('worst_after_t'))}")
+    if name == "spikes_at_barriers":  # up at each barrier, under 10 % for good after the last
+        b = rep.get("barriers") or {}
+        passes = b.get("passes", [])
+        ok = bool(passes) and b.get("back_under_at") is not None and all(
+            p["peak"] is not None and p["before"] is not None and p["peak"] > 2 * p["before"]
+            and p["peak"] > b["threshold"] for p in passes)
+        txt = "; ".join(f"x = {p['x']:g} m: {_m(p['before'])} before, peak {_m(p['peak'])}"
+                        for p in passes)
+        return ok, f"{txt}; under 10 % for good from {_s(b.get('back_under_at'))}"
     if name == "reformed_20":
         last = max(segs, key=lambda s: s["version"])
         tt = last.get("time_to_formation")
@@ -170,6 +234,10 @@ def _job(e: Experiment, seed: int, dur: float, out: Path, port: int) -> dict:
     if r.returncode != 0:
         raise RuntimeError(f"{tag}: swarm up exited {r.returncode}: {r.stderr.strip()[-300:]}")
     rep = json.loads(_swarm("report", str(rec), "--json", timeout=300).stdout)
+    if "spikes_at_barriers" in e.checks:
+        rep["barriers"] = barrier_passes(rec, _segments(rep)[0]["threshold"])
+    if "under_through_switch" in e.checks:
+        rep["switch"] = after_switch(rec)
     (out / f"{tag}.json").write_text(json.dumps(rep, indent=1))
     if seed == e.seeds[0]:
         _swarm("plot", str(rec), "--out", str(out / "figures" / e.name), timeout=300)

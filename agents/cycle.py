@@ -18,6 +18,10 @@ from swarm import scenario as sc
 from swarm.bodies import body
 
 FIXED_POINTS_EVERY = 5  # cycles between two fixed-point searches (10 Hz at 20 ms)
+# The state (behaviour variables) goes out with each fixed-point search, and at once whenever
+# its discrete part changes (mode, leader, obstacle flag): the attractors exist only then,
+# the rest moves smoothly at 10 Hz, and a state a tick was a third of a robot's messages.
+STATE_EVERY = FIXED_POINTS_EVERY
 POSE_WINDOW = 8  # broadcasts of a leader kept: the newest heard one among them is used
 
 
@@ -45,6 +49,7 @@ class RobotCycle:
         self.dr = DeadReckoning(x, y, phi)
         self.fp_count = 0
         self.ctl_dt = scenario.dt
+        self.state_key: tuple | None = None  # (mode, leader, obstacle) of the last state sent
 
     def _params(self, dt: float):
         return for_platform(self.sc.robot, round(dt, 6), **self.sc.params)
@@ -69,7 +74,7 @@ class RobotCycle:
 
     def finish(self, s: m.Sensors, team, row, p: m.Pose | None):
         """The rest of the cycle, with the leader's broadcast `p` if `needs_leader`:
-        (pose broadcast or None in vision mode, state, command)."""
+        (pose broadcast or None in vision mode, state or None when none is due, command)."""
         target = leader = v_ref = None
         phi = 0.0 if self.vision else self.dr.phi
         if row is not None and not s.halt:
@@ -92,13 +97,17 @@ class RobotCycle:
                               math.atan2(py - self.dr.y, px - self.dr.x))
                     v_ref = p.speed
         self.fp_count += 1
+        search = self.fp_count % FIXED_POINTS_EVERY == 1
         out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target),
-                            fixed_points=self.fp_count % FIXED_POINTS_EVERY == 1)
+                            fixed_points=search)
         pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
                                                out.speed)
-        state = m.State(s.tick, s.t, phi, out.speed, out.omega,
-                        "stopped" if s.halt else out.mode, row[0] if row else -1, out.obstacle,
-                        out.u_obs, out.v_des, out.attractors, out.repellers, out.psi, out.l)
+        mode, lead = "stopped" if s.halt else out.mode, row[0] if row else -1
+        state = None
+        if search or (mode, lead, out.obstacle) != self.state_key:
+            self.state_key = (mode, lead, out.obstacle)
+            state = m.State(s.tick, s.t, phi, out.speed, out.omega, mode, lead, out.obstacle,
+                            out.u_obs, out.v_des, out.attractors, out.repellers, out.psi, out.l)
         return pose, state, m.Cmd(s.tick, out.speed, out.omega)
 
 

@@ -187,7 +187,8 @@ class Robot:
         # the world steps once it has every command, and by then the pose is out
         if pose is not None:
             self.pub_pose.put(pose.to_wire())
-        self.pub_state.put(state.to_wire())
+        if state is not None:
+            self.pub_state.put(state.to_wire())
         self.pub_cmd.put(cmd.to_wire())
 
     def watchdog(self) -> None:

@@ -15,6 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from agents.cycle import STATE_EVERY
 from swarm import messages as m
 from swarm.decoding import Decoder
 from tests.test_e2e import swarm_pids, up
@@ -192,9 +193,11 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
     # every process lived to the end: the world ran every tick, every robot answered
     # every tick, and the world counted the bad commands it dropped
     assert len(b) == len(a) == 3000
-    run_f = load(fuzzed, with_states=False)
-    for rid in range(1, 7):
-        assert run_f.counts[f"swarm/robot/{rid}/state"] >= 3000 - 1
+    run_f = load(fuzzed)
+    for rid in range(1, 7):  # a state at least every STATE_EVERY ticks, from first to last
+        ticks = sorted({s.tick for s in run_f.states[rid]})
+        assert ticks[0] == 0 and ticks[-1] >= 3000 - STATE_EVERY, rid
+        assert max(b - a for a, b in zip(ticks, ticks[1:], strict=False)) <= STATE_EVERY, rid
     stats = next(e for e in run_f.events if e.kind == "world_stats")
     print(f"world dropped {stats.info.get('bad_samples')} bad samples")
     assert stats.info.get("bad_samples", 0) > 0

@@ -268,9 +268,11 @@ def stray(marker: str) -> list[int]:
 
 def check_recording(path: Path, n: int) -> dict:
     """Counts per key family in the recording, and whether every tick's samples are there:
-    each robot's sensors, cmd, pose and state for every recorded truth tick (the last tick
-    may be cut short by the stop)."""
+    each robot's sensors, cmd and pose for every recorded truth tick (the last tick may be
+    cut short by the stop), and a state for at least every STATE_EVERY-th."""
     from mcap.reader import make_reader
+
+    from agents.cycle import STATE_EVERY
 
     counts: dict[str, int] = {}
     total = 0
@@ -289,8 +291,9 @@ def check_recording(path: Path, n: int) -> dict:
     truth = counts.get("swarm/world/truth", 0)
     short = 0
     for rid in range(1, n + 1):
-        for fam in ("sensors", "cmd", "pose", "state"):
+        for fam in ("sensors", "cmd", "pose"):
             c = counts.get(f"swarm/robot/{rid}/{fam}", 0)
             short = max(short, truth - 1 - c)
+        short = max(short, (truth - 1) // STATE_EVERY - counts.get(f"swarm/robot/{rid}/state", 0))
     return {"messages": total, "truth": truth, "complete": short <= 0,
             "missing_per_channel_max": max(short, 0)}

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from agents.cycle import STATE_EVERY
 from tools.recording import Run, Series, check_file, load, team_count, team_series
 from world import obstacles as obs
 
@@ -156,10 +157,13 @@ def _last_move(run: Run, rid: int, before: float) -> float:
     return last
 
 
-def tick_gaps(ticks: list[int]) -> dict:
+def tick_gaps(ticks: list[int], stride: int = 1) -> dict:
+    """Gaps in a key's tick sequence. A key sent every `stride` ticks (a robot's state, see
+    agents.cycle.STATE_EVERY) misses a sample only where two are more than `stride` apart."""
     u = sorted(set(ticks))
-    gaps = [[a + 1, b - 1] for a, b in zip(u, u[1:], strict=False) if b - a > 1]
-    return {"first": u[0], "last": u[-1], "missing": (u[-1] - u[0] + 1) - len(u),
+    gaps = [[a + 1, b - 1] for a, b in zip(u, u[1:], strict=False) if b - a > stride]
+    missing = sum((b - a - 1) // stride for a, b in zip(u, u[1:], strict=False) if b - a > stride)
+    return {"first": u[0], "last": u[-1], "missing": missing,
             "duplicates": len(ticks) - len(u), "gaps": gaps[:20]}
 
 
@@ -169,7 +173,7 @@ def messages(run: Run) -> dict:
         keys[key] = {"count": n}
         ticks = [t.tick for t in run.truth] if key.endswith("world/truth") else run.ticks.get(key)
         if ticks:
-            keys[key].update(tick_gaps(ticks))
+            keys[key].update(tick_gaps(ticks, STATE_EVERY if key.endswith("/state") else 1))
     return {"total": sum(run.counts.values()), "undecodable": run.bad, "keys": keys}
 
 

@@ -102,6 +102,25 @@ def test_mid_chain_kill_reparents_followers(spawn, free_port, tmp_path):
         assert all(s.leader != 2 for s in states if s.t > t_new + 0.1), rid
 
 
+def test_removed_lead_robot_leaves_the_arena(spawn, free_port, tmp_path):
+    """Scenario event `remove`: killed, and its body taken out of the world at that tick."""
+    sc = tmp_path / "rm.toml"
+    sc.write_text('duration = 4.0\nclock = "lockstep"\n[[team]]\nformation = "hex1"\n'
+                  'robots = [1, 2, 3, 4, 5, 6]\ntarget = [30.0, 0.0]\n'
+                  'start = { layout = "line", order = "slots" }\n[[event]]\nt = 2.0\nremove = 1\n')
+    rec = tmp_path / "rm.mcap"
+    child = up(spawn, free_port, "--scenario", str(sc), "--record", str(rec))
+    assert child.wait(timeout=90) == 0, child.err[-5:]
+    run = load(rec)
+    kill = next(e for e in run.events if e.kind == "kill")
+    assert kill.robot == 1 and kill.info.get("removed") is True
+    assert all(1 in tr.robots for tr in run.truth if tr.t < 2.0 - 1e-9)
+    assert all(1 not in tr.robots for tr in run.truth if tr.t > 2.0 + 1e-9)
+    assert run.truth[-1].t > 3.9 and sorted(run.truth[-1].robots) == [2, 3, 4, 5, 6]
+    last = max((f for _, f in run.formations), key=lambda f: f.version)
+    assert last.teams[0]["lead"] != 1 and 1 not in last.teams[0]["rows"]
+
+
 @pytest.mark.timing
 def test_invalid_formation_set_is_refused(spawn, free_port, tmp_path):
     child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--clock", "realtime",

@@ -265,7 +265,8 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
     # do not: two at a time fill those gaps (and each run repeats exactly however loaded).
     # Longest first, so that the last to finish is a short one.
     ports = _free_ports(len(todo))
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    try:
         futs = {pool.submit(_job, e, seed, dur, out, port): (e, seed, dur)
                 for (e, seed, dur), port in zip(sorted(todo, key=lambda j: -j[2]), ports,
                                                 strict=True)}
@@ -282,6 +283,10 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
                 done += dur
                 label, redrawn = f"{e.name}-seed{seed} done", False
         _bar(done, total, "done", t0)
+    finally:
+        # on Ctrl-C or a failed run, start no more: the runs under way end with their
+        # `swarm up` (Ctrl-C reaches it too), the queued ones are dropped
+        pool.shutdown(wait=True, cancel_futures=True)
     print(file=sys.stderr)
     results = {e.name: [(seed, reports[(e.name, seed)]) for ee, seed, _ in todo if ee is e]
                for e in exps}

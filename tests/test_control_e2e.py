@@ -83,15 +83,20 @@ def test_lead_failure_lockstep_reforms_within_30s(spawn, free_port, tmp_path):
     assert back[-1] < 0.15
 
 
-def test_mid_chain_kill_reparents_followers(spawn, free_port, tmp_path):
-    sc = tmp_path / "mid.toml"
-    sc.write_text('duration = 12.0\nclock = "lockstep"\n[[team]]\nformation = "hex1"\n'
+def hex1_with_event(spawn, port, tmp_path, duration: float, event: str):
+    """A lockstep S_hex1 run from a line start with one scenario event; its recording."""
+    sc = tmp_path / "scenario.toml"
+    sc.write_text(f'duration = {duration}\nclock = "lockstep"\n[[team]]\nformation = "hex1"\n'
                   'robots = [1, 2, 3, 4, 5, 6]\ntarget = [30.0, 0.0]\n'
-                  'start = { layout = "line", order = "slots" }\n[[event]]\nt = 5.0\nkill = 2\n')
-    rec = tmp_path / "mid.mcap"
-    child = up(spawn, free_port, "--scenario", str(sc), "--record", str(rec))
+                  f'start = {{ layout = "line", order = "slots" }}\n[[event]]\n{event}\n')
+    rec = tmp_path / "run.mcap"
+    child = up(spawn, port, "--scenario", str(sc), "--record", str(rec))
     assert child.wait(timeout=90) == 0, child.err[-5:]
-    run = load(rec)
+    return load(rec)
+
+
+def test_mid_chain_kill_reparents_followers(spawn, free_port, tmp_path):
+    run = hex1_with_event(spawn, free_port, tmp_path, 12.0, "t = 5.0\nkill = 2")
     last = max((f for _, f in run.formations), key=lambda f: f.version)
     rows = last.teams[0]["rows"]
     assert 2 not in rows and rows[4][0] != 2  # robot 4 followed robot 2
@@ -104,14 +109,7 @@ def test_mid_chain_kill_reparents_followers(spawn, free_port, tmp_path):
 
 def test_removed_lead_robot_leaves_the_arena(spawn, free_port, tmp_path):
     """Scenario event `remove`: killed, and its body taken out of the world at that tick."""
-    sc = tmp_path / "rm.toml"
-    sc.write_text('duration = 4.0\nclock = "lockstep"\n[[team]]\nformation = "hex1"\n'
-                  'robots = [1, 2, 3, 4, 5, 6]\ntarget = [30.0, 0.0]\n'
-                  'start = { layout = "line", order = "slots" }\n[[event]]\nt = 2.0\nremove = 1\n')
-    rec = tmp_path / "rm.mcap"
-    child = up(spawn, free_port, "--scenario", str(sc), "--record", str(rec))
-    assert child.wait(timeout=90) == 0, child.err[-5:]
-    run = load(rec)
+    run = hex1_with_event(spawn, free_port, tmp_path, 4.0, "t = 2.0\nremove = 1")
     kill = next(e for e in run.events if e.kind == "kill")
     assert kill.robot == 1 and kill.info.get("removed") is True
     assert all(1 in tr.robots for tr in run.truth if tr.t < 2.0 - 1e-9)

@@ -52,6 +52,7 @@ class Live:
         self.log = vm.Log()
         self.trails, self.errors = vm.Trails(), vm.ErrorHistory()
         self.last: m.Truth | None = None
+        self.status_ids: frozenset[int] = frozenset()  # robots of the truth the last status had
         self.frame: dict | None = None  # the last one, so that a new browser shows something
         self.supervisor: dict | None = None
         self.misses = 0  # status queries unanswered in a row
@@ -172,19 +173,24 @@ class Live:
         try:
             while not self.stopping.wait(1.0 / vm.FPS):
                 raw = self.truth_raw
+                shown = None
                 if raw is not None and raw is not last_raw:
                     last_raw = raw
-                    self._frame(raw)
-                if time.monotonic() >= next_status:
+                    shown = self._frame(raw)
+                # a frame with other robots than the panel's goes out with a status: the
+                # panel never lists fewer robots than the arena shows
+                if time.monotonic() >= next_status or (shown is not None
+                                                       and shown != self.status_ids):
                     next_status = time.monotonic() + vm.STATUS_PERIOD
                     self._push_status()
         finally:
             self.bus.close()
 
-    def _frame(self, raw: bytes) -> None:
+    def _frame(self, raw: bytes) -> frozenset[int] | None:
+        """Publish the frame of a truth sample; the ids of its robots (None if undecodable)."""
         tr = self._decode(m.Truth, raw)
         if tr is None:
-            return
+            return None
         ir = {}
         for rid, p in list(self.ir_raw.items()):
             s = self._decode(m.Sensors, p)
@@ -197,6 +203,7 @@ class Live:
             self.errors.feed(tr.t, f["e"])
             self.frame = f
         self.hub.publish("frame", f, latest=True)
+        return frozenset(tr.robots)
 
     def _poll(self) -> None:
         """The supervisor's word on who is alive; 'not answering' goes to the page."""
@@ -228,6 +235,7 @@ class Live:
         with self.lock:
             tr = self.last
             robots = sorted(set(tr.robots if tr else ()) | set(self.info.robots if self.info else ()))
+            self.status_ids = frozenset(tr.robots if tr else ())
             rate = None
             if len(self.ticks) > 1 and now - self.ticks[-1][0] < 1.0:
                 (w0, k0), (w1, k1) = self.ticks[0], self.ticks[-1]

@@ -12,7 +12,6 @@ import json
 import math
 import os
 import signal
-import tempfile
 import time
 import urllib.error
 import urllib.request
@@ -33,8 +32,12 @@ ROOT = Path(__file__).resolve().parent.parent
 BROWSER_DIR = ROOT / "tests" / "browser"
 # screenshots go to docs/figures only when asked (SWARM_UPDATE_FIGURES=1), so that a test run
 # leaves the tree clean
-FIGURES = (Path(__file__).resolve().parent.parent / "docs" / "figures"
-           if os.environ.get("SWARM_UPDATE_FIGURES") else Path(tempfile.gettempdir()))
+DOC_FIGURES = Path(__file__).resolve().parent.parent / "docs" / "figures"
+
+
+def figures(tmp_path: Path) -> Path:
+    """Where a test's screenshots go: docs/figures when asked, else the test's own folder."""
+    return DOC_FIGURES if os.environ.get("SWARM_UPDATE_FIGURES") else tmp_path
 CHROMIUM = os.environ.get("CHROMIUM", "/usr/bin/chromium")
 
 
@@ -310,11 +313,13 @@ def browser_unavailable() -> str | None:
     return npm_ready(BROWSER_DIR, "playwright-core")
 
 
-def browser(spawn, *args: str):
+def browser(spawn, tmp_path: Path, *args: str):
+    """The page checker in headless Chromium. Its profile and Playwright's files go under the
+    test's folder (TMPDIR), so that a checker killed on a failure leaves nothing in /tmp."""
     if (why := browser_unavailable()) is not None:
         pytest.skip(f"browser tests need node and chromium: {why}")
     return spawn(["node", str(BROWSER_DIR / "view_check.mjs"), *args],
-                 env={"CHROMIUM": CHROMIUM})
+                 env={"CHROMIUM": CHROMIUM, "TMPDIR": str(tmp_path)})
 
 
 def steps(child, until: str, timeout: float) -> dict:
@@ -340,9 +345,9 @@ def test_page_shows_live_swarm_and_kill_from_page_replans(spawn, free_port, tmp_
     run = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
              "--duration", "60")
     _, url = start_view(spawn, "--connect", ep, "--port", str(find_port()))
-    FIGURES.mkdir(parents=True, exist_ok=True)
-    shot = FIGURES / "view.png"
-    page = browser(spawn, "live", url, "--robots", "6", "--seconds", "10", "--shot", str(shot), "--stale")
+    shot = figures(tmp_path) / "view.png"
+    page = browser(spawn, tmp_path, "live", url, "--robots", "6", "--seconds", "10",
+                   "--shot", str(shot), "--stale")
     got = steps(page, "robots", 60)
     assert got["n"] == 6 and got["rows"] == 6 and got["version"] >= 1
     moving = steps(page, "moving", 30)
@@ -376,8 +381,8 @@ def test_page_keeps_20_fps_with_100_robots(spawn, tmp_path):
     write_recording(path, n=100, seconds=24.0, kill=(7, 6.0), every=5)
     print(f"a 100-robot recording of 24 s written in {time.monotonic() - t0:.1f} s")
     _, url = start_view(spawn, str(path), "--port", str(find_port()))
-    page = browser(spawn, "fps", url, "--robots", "100", "--seconds", "10",
-                   "--shot", str(FIGURES / "view-100.png"))
+    page = browser(spawn, tmp_path, "fps", url, "--robots", "100", "--seconds", "10",
+                   "--shot", str(figures(tmp_path) / "view-100.png"))
     got = steps(page, "fps", 100)
     print(f"100 robots in headless Chromium: {got['median']:.1f} fps (median of 10 one-second "
           f"counts {got['each']}; mean {got['mean']:.1f}, worst {got['min']:.1f}; draw "

@@ -11,7 +11,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
+import tempfile
 import time
 import urllib.error
 import urllib.request
@@ -313,13 +315,23 @@ def browser_unavailable() -> str | None:
     return npm_ready(BROWSER_DIR, "playwright-core")
 
 
-def browser(spawn, tmp_path: Path, *args: str):
-    """The page checker in headless Chromium. Its profile and Playwright's files go under the
-    test's folder (TMPDIR), so that a checker killed on a failure leaves nothing in /tmp."""
+@pytest.fixture
+def browser_tmp():
+    """A folder for the page checker's Chromium profile and Playwright's files (its TMPDIR),
+    removed after the test, also when a failure killed the checker before it could clean up.
+    Short, not under tmp_path: Chromium's socket path there passes the 108-byte limit. Ask
+    for it before `spawn`, so that it outlives the checker."""
+    d = tempfile.mkdtemp(prefix="swarm-view-")
+    yield Path(d)
+    shutil.rmtree(d, ignore_errors=True)
+
+
+def browser(spawn, tmp: Path, *args: str):
+    """The page checker in headless Chromium, with `tmp` (browser_tmp) as its TMPDIR."""
     if (why := browser_unavailable()) is not None:
         pytest.skip(f"browser tests need node and chromium: {why}")
     return spawn(["node", str(BROWSER_DIR / "view_check.mjs"), *args],
-                 env={"CHROMIUM": CHROMIUM, "TMPDIR": str(tmp_path)})
+                 env={"CHROMIUM": CHROMIUM, "TMPDIR": str(tmp)})
 
 
 def steps(child, until: str, timeout: float) -> dict:
@@ -338,7 +350,7 @@ def steps(child, until: str, timeout: float) -> dict:
 
 @pytest.mark.timing
 @pytest.mark.e2e
-def test_page_shows_live_swarm_and_kill_from_page_replans(spawn, free_port, tmp_path):
+def test_page_shows_live_swarm_and_kill_from_page_replans(browser_tmp, spawn, free_port, tmp_path):
     if (why := browser_unavailable()) is not None:
         pytest.skip(f"browser tests need node and chromium: {why}")
     ep = f"tcp/127.0.0.1:{free_port}"
@@ -346,7 +358,7 @@ def test_page_shows_live_swarm_and_kill_from_page_replans(spawn, free_port, tmp_
              "--duration", "60")
     _, url = start_view(spawn, "--connect", ep, "--port", str(find_port()))
     shot = figures(tmp_path) / "view.png"
-    page = browser(spawn, tmp_path, "live", url, "--robots", "6", "--seconds", "10",
+    page = browser(spawn, browser_tmp, "live", url, "--robots", "6", "--seconds", "10",
                    "--shot", str(shot), "--stale")
     got = steps(page, "robots", 60)
     assert got["n"] == 6 and got["rows"] == 6 and got["version"] >= 1
@@ -373,7 +385,7 @@ def test_page_shows_live_swarm_and_kill_from_page_replans(spawn, free_port, tmp_
 
 @pytest.mark.timing
 @pytest.mark.e2e
-def test_page_keeps_20_fps_with_100_robots(spawn, tmp_path):
+def test_page_keeps_20_fps_with_100_robots(browser_tmp, spawn, tmp_path):
     if (why := browser_unavailable()) is not None:
         pytest.skip(f"browser tests need node and chromium: {why}")
     path = tmp_path / "wedge100.mcap"
@@ -381,7 +393,7 @@ def test_page_keeps_20_fps_with_100_robots(spawn, tmp_path):
     write_recording(path, n=100, seconds=24.0, kill=(7, 6.0), every=5)
     print(f"a 100-robot recording of 24 s written in {time.monotonic() - t0:.1f} s")
     _, url = start_view(spawn, str(path), "--port", str(find_port()))
-    page = browser(spawn, tmp_path, "fps", url, "--robots", "100", "--seconds", "10",
+    page = browser(spawn, browser_tmp, "fps", url, "--robots", "100", "--seconds", "10",
                    "--shot", str(figures(tmp_path) / "view-100.png"))
     got = steps(page, "fps", 100)
     print(f"100 robots in headless Chromium: {got['median']:.1f} fps (median of 10 one-second "

@@ -28,7 +28,6 @@ from swarm.topics import Topics
 
 log = logging.getLogger("swarm.supervisor")
 RECHECK = 1.0  # s between two presence re-checks
-WRITER_BATCH = 0.004  # s the writer waits after a wake-up for the rest of a burst
 
 
 class Supervisor:
@@ -159,8 +158,7 @@ class Supervisor:
         tasks then waited on us, sometimes past a lease (a link dropped: a robot went
         silent, or we heard nothing more). Nothing is dropped: the queue is drained whole."""
         self.inbox.append((time.time_ns(), key, payload))
-        if not self.inbox_ready.is_set():  # set() takes a lock and wakes the writer: once
-            self.inbox_ready.set()
+        self.inbox_ready.set()
         if key == self.t.event and b"world_stats" in payload:
             self.run_over = True  # robots are being shut down, not failing: no re-plans
 
@@ -182,10 +180,7 @@ class Supervisor:
 
     def _write_loop(self) -> None:
         while not self.stopping.is_set():
-            if self.inbox_ready.wait(0.2):
-                # let the rest of the burst (a tick's samples) come: one wake-up for it all
-                # instead of one per sample, each of which took the GIL from zenoh's threads
-                time.sleep(WRITER_BATCH)
+            self.inbox_ready.wait(0.2)
             self.inbox_ready.clear()
             try:
                 self.drain()

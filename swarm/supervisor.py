@@ -159,19 +159,23 @@ class Supervisor:
         silent, or we heard nothing more). Nothing is dropped: the queue is drained whole."""
         self.inbox.append((time.time_ns(), key, payload))
         self.inbox_ready.set()
-        if key == self.t.event and b"world_stats" in payload:
+        if key == self.t.truth:
+            # the poses a re-plan starts from, taken here and not by the writer: a lockstep
+            # event's query follows the truth of the tick before it on the same link, so its
+            # re-plan always sees that truth and the run repeats exactly (the writer could lag
+            # a tick). No lock: one assignment, and a re-plan holding the lock may be
+            # publishing, which must not wait on this thread
+            msg = self.decoder.decode(m.Truth, key, payload)
+            if msg is not None:
+                self.poses, self.sim_t = msg.robots, msg.t
+        elif key == self.t.event and b"world_stats" in payload:
             self.run_over = True  # robots are being shut down, not failing: no re-plans
 
     def _handle(self, now_ns: int, key: str, payload: bytes) -> None:
         if self.rec is not None:
             self.rec.write(key, payload, log_time_ns=now_ns)
-        if key == self.t.truth:
-            msg = self.decoder.decode(m.Truth, key, payload)
-            if msg is not None:
-                with self.lock:
-                    self.poses, self.sim_t = msg.robots, msg.t
-                if self.sc.clock == "realtime":
-                    self.run_due_events()
+        if key == self.t.truth and self.sc.clock == "realtime":
+            self.run_due_events()
 
     def drain(self) -> None:
         """Handle every queued sample, in the order they came."""

@@ -11,7 +11,9 @@ import pytest
 from tests.conftest import find_free_port
 from tools.recording import load, samples
 
-pytestmark = pytest.mark.e2e
+# timing: the run repeats only if no bounded wait (a leader's broadcast, 1.5 s; a command,
+# 2 s) runs out, which a second worker's swarm beside it made happen in CI
+pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
 SCENARIO = """
 duration = 5.0

@@ -94,6 +94,7 @@ def _cred_file(child) -> str:
     return line.split("SWARM_CREDENTIALS=", 1)[1].strip()
 
 
+@pytest.mark.timing  # as tests/test_lockstep_leaders.py: the two runs must not time out a wait
 @pytest.mark.e2e
 def test_secure_lockstep_run_equals_a_plain_one(spawn, tmp_path):
     """The ACL lets through all the swarm needs, late leaders' cached broadcasts included:

@@ -31,10 +31,12 @@ from swarm.decoding import Decoder
 from swarm.topics import Topics
 
 log = logging.getLogger("swarm.robot")
-# s, lockstep: longest wait for the leader's broadcast of the last tick. It exists once the
-# leader has answered that tick, so only a dead or frozen leader (whose token goes within
-# the lease) ends the wait early; below the world's own wait for us (LOCKSTEP_WAIT, 2 s).
-LEADER_WAIT = 1.5
+# s, lockstep: longest wait for the leader's broadcast of the last tick (or the S the world
+# names). It exists once the leader has answered that tick, so only a dead or frozen leader
+# (whose token goes within the lease, 1 s) ends the wait early. Long, because a wait that
+# runs out breaks the exact repeat of the run, and a loaded machine (CI starting a hundred
+# processes beside us) can stall a process for seconds; below the world's own wait for us.
+LEADER_WAIT = 8.0
 # s, realtime: no sensor message for this long (the world is dead or cut off) and the robot
 # commands a stop, as a real robot must with no idea where it is going
 SENSOR_TIMEOUT = 0.4  # checked every 50 ms: stopped within 0.45 s
@@ -174,11 +176,18 @@ class Robot:
             log.warning("robot %d: sensors again at tick %d; moving on", self.id, s.tick)
         with self.cond:
             fver = s.fver if self.lockstep else None  # realtime: the newest S we hold
-            form = self.formation_for(fver)
-            while form is None and fver is not None and not self.stopping.is_set():
-                if not self.cond.wait(2.0):
+            # lockstep: the very version the world names, not an older one we happen to
+            # hold, else the run would depend on which of the two came first
+            deadline = time.monotonic() + LEADER_WAIT
+            while (fver is not None and (not self.formations or max(self.formations) < fver)
+                   and not self.stopping.is_set()):
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    log.warning("robot %d: no S version %d after %.1f s; using the newest we "
+                                "hold", self.id, fver, LEADER_WAIT)
                     break
-                form = self.formation_for(fver)
+                self.cond.wait(left)
+            form = self.formation_for(fver)
         team, row = self.rc.begin(s, form)
         self._follow(row[0] if row else None, history=self.lockstep)
         p = self.leader_estimate(row[0], s.tick) if self.rc.needs_leader(row, s) else None

@@ -46,6 +46,7 @@ class Supervisor:
         self.world_alive = False
         self.ever_alive: set[int] = set()
         self.lost_at: dict[int, float] = {}
+        self.killed: set[int] = set()  # killed by us, and no new token seen since
         self.poses: dict[int, tuple] = {}
         self.sim_t = 0.0
         self.next_event = 0
@@ -111,6 +112,9 @@ class Supervisor:
         rid = self.t.robot_id_of(key)
         if rid is None:
             return
+        if alive:  # a new token: the process was started again
+            with self.lock:
+                self.killed.discard(rid)
         self.robot_seen(rid, alive, "liveliness")
 
     def on_world_liveliness(self, key: str, alive: bool) -> None:
@@ -140,14 +144,21 @@ class Supervisor:
 
     def recheck(self) -> None:
         """Presence by query: catches a return that the liveliness subscriber missed."""
+        asked = time.monotonic()
         try:
             keys = self.bus.alive_now(self.t.alive_role("robot"), timeout=0.5)
         except BusError:
             return
         # only returns: a reply can be partial under load, and losses come reliably from the
-        # liveliness subscriber (token gone, or lease run out)
+        # liveliness subscriber (token gone, or lease run out). A robot lost (or killed)
+        # while the query was out may still be in its reply, and a killed robot's token
+        # lingers until its process is gone: neither is a return, and taking it for one
+        # would publish an S with the dead robot in it
         now = {self.t.robot_id_of(k) for k in keys} - {None}
-        for rid in now - self.alive:
+        with self.lock:
+            back = {rid for rid in now - self.alive - self.killed
+                    if self.lost_at.get(rid, -math.inf) < asked}
+        for rid in back:
             self.robot_seen(rid, True, "recheck")
 
     # --- truth, events, recording ------------------------------------------------------------
@@ -259,6 +270,8 @@ class Supervisor:
         body out of the arena (it hears the order on the robot's control key)."""
         if self.team_index(rid) is None:
             raise fm.FormationError(f"ID: robot {rid} is not in the swarm")
+        with self.lock:
+            self.killed.add(rid)
         if remove:
             self.bus.put(self.t.control(rid), m.Control("remove").to_wire(), block=True)
         self.bus.put(self.t.control(rid), m.Control("exit").to_wire(), block=True)

@@ -9,6 +9,7 @@ import sys
 import pytest
 
 from tests.conftest import find_free_port
+from swarm import messages as m
 from tools.recording import load, samples
 
 # timing: the run repeats only if no bounded wait (a leader's broadcast, 1.5 s; a command,
@@ -52,6 +53,22 @@ def test_new_leaders_in_lockstep_repeat_exactly(spawn, tmp_path):
     # while the run shuts down may add one more S)
     assert [d.get(3) for d in leaders][:3] == [1, 2, 1], leaders
     assert len(truths[0]) == 250
-    assert truths[0] == truths[1]
+    assert truths[0] == truths[1], why_runs_differ(tmp_path / "r0.mcap", tmp_path / "r1.mcap", errs)
     for err in errs:  # no follower ever went without the broadcast it waited for
         assert not [line for line in err if "no broadcast of robot" in line], err[-5:]
+
+
+def why_runs_differ(a, b, errs=()) -> str:
+    """For a failed repeat: the first tick whose truth differs, each run's events (S
+    versions, losses, silences) and the processes' warnings."""
+    ta, tb = ([m.Truth.from_wire(s.data) for s in samples(r, ["swarm/world/truth"])] for r in (a, b))
+    first = next((x.tick for x, y in zip(ta, tb) if x != y), None)
+    out = [f"first differing tick: {first} (of {len(ta)} and {len(tb)})"]
+    for r in (a, b):
+        evs = [m.Event.from_wire(s.data) for s in samples(r, ["swarm/event"])]
+        out.append(f"{r.name}: " + "; ".join(
+            f"{e.t:.2f} {e.kind} {e.robot if e.robot is not None else ''} "
+            f"{e.info.get('version', '')}{e.info.get('how', '')}".rstrip() for e in evs))
+    for k, err in enumerate(errs):
+        out += [f"run {k}: {line}" for line in err[:40] if not line.startswith("swarm up:")]
+    return "\n".join(out)

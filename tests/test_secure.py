@@ -100,20 +100,21 @@ def test_secure_lockstep_run_equals_a_plain_one(spawn, tmp_path):
     """The ACL lets through all the swarm needs, late leaders' cached broadcasts included:
     a secured lockstep run with a formation change and a kill repeats the plain one exactly."""
     from tests.conftest import find_free_port
-    from tests.test_lockstep_leaders import SCENARIO
+    from tests.test_lockstep_leaders import SCENARIO, why_runs_differ
     from tools.recording import samples
 
     sc = tmp_path / "s.toml"
     sc.write_text(SCENARIO)
-    truths = []
+    truths, errs = [], []
     for flags in ([], ["--secure"]):
         rec = tmp_path / f"r{len(truths)}.mcap"
         up = spawn([sys.executable, "-m", "swarm.cli", "up", *flags, "--quiet", "--scenario",
                     str(sc), "--listen", f"tcp/127.0.0.1:{find_free_port()}", "--record", str(rec)])
         assert up.wait(timeout=90) == 0, up.err[-10:]
         truths.append([s.data for s in samples(rec, ["swarm/world/truth"])])
+        errs.append(up.err)
     assert len(truths[1]) == 250
-    assert truths[0] == truths[1]
+    assert truths[0] == truths[1], why_runs_differ(tmp_path / "r0.mcap", tmp_path / "r1.mcap", errs)
     cred = Path(_cred_file(up))
     assert not cred.parent.exists()  # the run's secrets go with the run
 

@@ -27,7 +27,10 @@ from swarm.topics import Topics
 from world.sim import WorldSim
 
 log = logging.getLogger("swarm.world")
-LOCKSTEP_WAIT = 2.0  # s a lockstep tick waits for a robot before counting it failed
+# s a lockstep tick waits for a live robot before counting it failed; a dead or frozen one
+# is let go within the lease (1 s), so this bounds only a live process that is stalled
+# (a loaded machine) or hung: long, since giving up breaks the exact repeat of the run
+LOCKSTEP_WAIT = 10.0
 START_WAIT = 30.0  # s to wait for the supervisor and every robot before the first tick
 WATCHDOG = 0.25  # s, realtime: a command older than this stops the robot
 

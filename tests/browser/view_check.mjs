@@ -56,7 +56,8 @@ async function fpsOver(page, secs) {
 }
 
 async function live(page) {
-  await until(page, (n) => window.__view.cur && window.__view.cur.ids.length >= n && window.__view.formation, robots, 45000, `${robots} robots on the page`);
+  await until(page, (n) => window.__view.cur && window.__view.cur.ids.length >= n && window.__view.formation
+    && document.querySelectorAll("#robots tr").length >= n, robots, 45000, `${robots} robots on the page and in the panel`);
   const a = await snapshot(page);
   say({ step: "robots", n: a.n, rows: a.rows, tick: a.tick, version: a.version, lead: a.lead });
   await sleep(2000);

@@ -1,0 +1,81 @@
+"""The supervisor's view of who is alive, with an in-memory bus: a presence re-check must not
+bring back a robot that was lost, or killed, while its query was out (its reply still names
+the robot), which published an S with a dead robot in it at a moment set by the wall clock."""
+
+from __future__ import annotations
+
+from swarm import messages as m
+from swarm import scenario
+from swarm.supervisor import Supervisor
+from swarm.topics import Topics
+
+
+class MemoryBus:
+    """What the supervisor's logic calls on a bus, kept in memory."""
+
+    def __init__(self, t: Topics):
+        self.t = t
+        self.sent: list[tuple[str, bytes]] = []
+        self.tokens: set[int] = set()
+        self.during_query = None  # called while a liveliness query is "out"
+
+    def put(self, key, payload, block=False):
+        self.sent.append((key, payload))
+
+    def alive_now(self, key, timeout=1.0):
+        reply = [self.t.alive("robot", rid) for rid in sorted(self.tokens)]
+        if self.during_query is not None:
+            self.during_query()
+        return reply
+
+    def versions(self) -> list[int]:
+        return [m.FormationMsg.from_wire(p).version for k, p in self.sent
+                if k == self.t.formation]
+
+
+def start(n: int = 4):
+    t = Topics("swarm")
+    bus = MemoryBus(t)
+    sup = Supervisor(scenario.default(n, "column"), bus, t, on_failure="reshape")
+    sup.publish("start")
+    for rid in range(1, n + 1):
+        bus.tokens.add(rid)
+        sup.on_liveliness(t.alive("robot", rid), True)
+    return sup, bus, t
+
+
+def test_a_killed_robot_whose_token_lingers_is_not_brought_back():
+    sup, bus, t = start()
+    sup.kill(2)
+    assert 2 not in sup.alive
+    after_kill = bus.versions()
+    sup.recheck()  # the process is still going down: its token is still there
+    assert 2 not in sup.alive
+    assert bus.versions() == after_kill
+    assert all(2 not in team["rows"] for team in sup.msg.teams)
+
+
+def test_a_robot_lost_while_the_query_was_out_stays_lost():
+    sup, bus, t = start()
+    bus.during_query = lambda: sup.on_liveliness(t.alive("robot", 3), False)
+    sup.recheck()  # its reply was made before the loss, and names robot 3
+    assert 3 not in sup.alive
+    assert all(3 not in team["rows"] for team in sup.msg.teams)
+
+
+def test_a_killed_robot_started_again_is_back():
+    sup, bus, t = start()
+    sup.kill(2)
+    sup.on_liveliness(t.alive("robot", 2), False)
+    before = len(bus.versions())
+    sup.on_liveliness(t.alive("robot", 2), True)  # a new process, a new token
+    assert 2 in sup.alive
+    assert len(bus.versions()) == before + 1
+    assert any(2 in team["rows"] for team in sup.msg.teams)
+
+
+def test_a_lost_robot_found_by_a_later_recheck_is_back():
+    sup, bus, t = start()
+    sup.on_liveliness(t.alive("robot", 3), False)
+    sup.recheck()  # a later query that names it: the liveliness subscriber missed its return
+    assert 3 in sup.alive

@@ -399,6 +399,8 @@ class Bus:
         # Counted always, logged at most once a second per key: a callback failing on every
         # sample at 50 Hz must not flood the log.
         with self._lock:
+            if self._closed and isinstance(err, BusError):
+                return  # a sample that came as the bus closed, whose handling publishes
             self.callback_errors += 1
             now = time.monotonic()
             if now - self._last_logged.get(key, -1e9) < 1.0:

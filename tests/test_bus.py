@@ -190,6 +190,36 @@ def test_query_without_queryable_raises_bus_error_naming_key(two):
         a.query("nobody/home", timeout=0.5)
 
 
+def test_a_callback_publishing_as_the_bus_closes_is_not_an_error(router, caplog):
+    """A sample handled while its bus closes (a robot's token going as the run ends) may
+    try to publish: that is shutdown, not a failure to report with a traceback."""
+    entered, outcome = threading.Event(), []
+
+    def on_sample(key, payload, att):
+        entered.set()
+        deadline = time.monotonic() + 5.0
+        while not a.closed and time.monotonic() < deadline:
+            time.sleep(0.01)
+        try:
+            a.put("late/out", b"x")
+        except BusError as e:
+            outcome.append(e)
+            raise
+
+    with Bus(router) as b:
+        a = Bus(router)
+        try:
+            a.subscribe("late/in", on_sample)
+            pub = b.publisher("late/in", block=True)
+            assert eventually(lambda: (pub.put(b"go"), entered.wait(0.2))[1])
+        finally:
+            with caplog.at_level(logging.ERROR, logger="swarm.bus"):
+                a.close()
+                assert eventually(lambda: bool(outcome))
+    assert a.callback_errors == 0
+    assert not [r for r in caplog.records if "late/in" in r.getMessage()]
+
+
 def test_callback_exceptions_are_counted_logged_once_and_do_not_stop_delivery(two, caplog):
     a, b = two
     good: list[bytes] = []

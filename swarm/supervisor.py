@@ -9,6 +9,7 @@ re-plans on failure as `--on-failure` says, and records every sample on `swarm/*
 
 from __future__ import annotations
 
+import collections
 import logging
 import math
 import signal
@@ -27,10 +28,6 @@ from swarm.topics import Topics
 
 log = logging.getLogger("swarm.supervisor")
 RECHECK = 1.0  # s between two presence re-checks
-# samples the writer's FIFO holds: at N = 96 a lockstep run sends about 6500 a second, so a
-# writer stalled this long is a stuck disk; only then does zenoh's receive wait for it
-RECORD_QUEUE = 1 << 20
-WRITER_POLL = 0.002  # s the writer sleeps when the FIFO is empty: a burst is read at once
 
 
 class Supervisor:
@@ -56,7 +53,9 @@ class Supervisor:
         self.stopping = threading.Event()
         self.msg: m.FormationMsg | None = None
         self.run_over = False
-        self.rx = None  # the samples the writer thread records (see _write_loop)
+        # every sample, with the time it came, for the writer thread (see on_sample)
+        self.inbox: collections.deque = collections.deque()
+        self.inbox_ready = threading.Event()
         self.writer: threading.Thread | None = None
 
     # --- S -----------------------------------------------------------------------------------
@@ -163,18 +162,24 @@ class Supervisor:
             self.robot_seen(rid, True, "recheck")
 
     # --- truth, events, recording ------------------------------------------------------------
-    def on_truth(self, key: str, payload: bytes, attachment) -> None:
-        """The poses a re-plan starts from, taken in zenoh's callback and not by the writer:
-        a lockstep event's query follows the truth of the tick before it on the same link, so
-        its re-plan always sees that truth and the run repeats exactly (the writer may lag a
-        tick). No lock: one assignment, and a re-plan holding the lock may be publishing,
-        which must not wait on this thread."""
-        msg = self.decoder.decode(m.Truth, key, payload)
-        if msg is not None:
-            self.poses, self.sim_t = msg.robots, msg.t
-
-    def on_event(self, key: str, payload: bytes, attachment) -> None:
-        if b"world_stats" in payload:
+    def on_sample(self, key: str, payload: bytes, attachment) -> None:
+        """zenoh's callback only queues the sample, with the time it came: the writer thread
+        records it. Recording on this thread made zenoh wait whenever the recorder fell
+        behind, and with BLOCK traffic that back-pressure reached the router, whose link
+        tasks then waited on us, sometimes past a lease (a link dropped: a robot went
+        silent, or we heard nothing more). Nothing is dropped: the queue is drained whole."""
+        self.inbox.append((time.time_ns(), key, payload))
+        self.inbox_ready.set()
+        if key == self.t.truth:
+            # the poses a re-plan starts from, taken here and not by the writer: a lockstep
+            # event's query follows the truth of the tick before it on the same link, so its
+            # re-plan always sees that truth and the run repeats exactly (the writer could lag
+            # a tick). No lock: one assignment, and a re-plan holding the lock may be
+            # publishing, which must not wait on this thread
+            msg = self.decoder.decode(m.Truth, key, payload)
+            if msg is not None:
+                self.poses, self.sim_t = msg.robots, msg.t
+        elif key == self.t.event and b"world_stats" in payload:
             self.run_over = True  # robots are being shut down, not failing: no re-plans
 
     def _handle(self, now_ns: int, key: str, payload: bytes) -> None:
@@ -183,39 +188,26 @@ class Supervisor:
         if key == self.t.truth and self.sc.clock == "realtime":
             self.run_due_events()
 
-    def drain(self) -> int:
-        """Handle every sample the channel holds, in the order they came; how many."""
-        n = 0
-        while self.rx is not None and (msg := self.rx.try_recv()) is not None:
-            self._handle(time.time_ns(), msg.key, msg.payload)
-            n += 1
-        return n
+    def drain(self) -> None:
+        """Handle every queued sample, in the order they came."""
+        while self.inbox:
+            self._handle(*self.inbox.popleft())
 
     def _write_loop(self) -> None:
-        """The writer reads zenoh's FIFO itself, a tick's burst at a time: a callback would
-        hand each sample to a Python thread of its own first (zenoh-python's callbacks run
-        indirect), a wake-up and a GIL hand-over per sample, 4N + 1 of them a tick. Recording
-        on zenoh's thread instead made it wait whenever the recorder fell behind, and with
-        BLOCK traffic that reached the router, whose link tasks then waited on us past a
-        lease; the FIFO is deep enough (RECORD_QUEUE) to hold many seconds of any run."""
-        while True:
+        while not self.stopping.is_set():
+            self.inbox_ready.wait(0.2)
+            self.inbox_ready.clear()
             try:
-                n = self.drain()
+                self.drain()
             except Exception as e:  # noqa: BLE001 - keep recording whatever one sample does
                 log.error("supervisor: handling a sample failed: %s: %s", type(e).__name__, e)
-                continue
-            if n == 0:
-                if self.stopping.is_set():
-                    return  # drained after the stop: all that came is recorded
-                time.sleep(WRITER_POLL)
 
     def finish(self) -> None:
-        """Before the bus is closed: the writer's backlog, all of it."""
+        """After the bus is closed (no more samples): the writer's backlog, all of it."""
         self.stopping.set()
         if self.writer is not None:
             self.writer.join(10.0)
-        if self.writer is None or not self.writer.is_alive():
-            self.drain()
+        self.drain()
 
     def run_due_events(self) -> None:
         evs = self.sc.events
@@ -373,19 +365,16 @@ class Supervisor:
 
     def run(self) -> int:
         t, bus = self.t, self.bus
+        self.writer = threading.Thread(target=self._write_loop, name="writer", daemon=True)
+        self.writer.start()
         # first: a liveliness query right after a liveliness subscriber is declared on the
         # same keys answers empty (zenoh 1.10, measured)
         self.version = self.version_in_force()
-        # without a recording it needs only the truth (poses, sim time; in realtime the
-        # clock of the events) and the events: hearing every sample of every robot only to
-        # drop it cost a realtime run at N = 24 a sixth of a core here, and the router as
-        # much again to send them
-        self.rx = bus.channel(t.everything if self.rec is not None else t.truth,
-                              keep="all", size=RECORD_QUEUE)
-        bus.subscribe(t.truth, self.on_truth)
-        bus.subscribe(t.event, self.on_event)
-        self.writer = threading.Thread(target=self._write_loop, name="writer", daemon=True)
-        self.writer.start()
+        # without a recording it needs only the truth (poses, sim time) and the events:
+        # hearing every sample of every robot only to drop it cost a realtime run at N = 24
+        # a sixth of a core here, and the router as much again to send them
+        for key in ([t.everything] if self.rec is not None else [t.truth, t.event]):
+            bus.subscribe(key, self.on_sample)
         bus.queryable(t.query_formation, self.on_query_formation)
         bus.queryable(t.query_control, self.on_control)
         bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
@@ -397,7 +386,6 @@ class Supervisor:
         threading.Thread(target=_import_replan, name="import-replan", daemon=True).start()
         while not self.stopping.wait(RECHECK):
             self.recheck()
-        self.finish()  # on the open bus: zenoh's FIFO goes with it
         return 0
 
 
@@ -421,7 +409,9 @@ def main(args) -> int:
             sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec)
             signal.signal(signal.SIGTERM, lambda *_: sup.stopping.set())
             signal.signal(signal.SIGINT, lambda *_: sup.stopping.set())
-            return sup.run()
+            code = sup.run()
+        sup.finish()  # the bus is closed: record what is still queued
+        return code
     except BusError as e:
         print(f"swarm supervisor: {e}", file=sys.stderr)
         return 1

@@ -52,3 +52,10 @@ def test_bench_tiny_run_writes_json(tmp_path):
     assert res["micro"]["world_step_20_obstacles"]["100"]["step_us"] > 0
     assert res["recorder"]["over_zenoh"]["dropped"] == 0
     assert "lockstep" in proc.stdout and "realtime" in proc.stdout
+    # the summary against issue 7's targets: those for N = 6 and 24 are not measured by a
+    # run of 2 robots; the world step and the memory are
+    got = {t["target"].split(":")[0]: t["met"] for t in res["targets"]}
+    assert len(got) == 7 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
+    assert got["world step, 100 robots and 20 obstacles"] is not None
+    assert got["memory"] is not None
+    assert "targets (issue 7):" in proc.stdout

@@ -238,6 +238,9 @@ def table(res: dict) -> str:
                      f"{oz['recorded']}/{oz['sent']} recorded ({oz['dropped']} dropped)")
     for section, why in res.get("errors", {}).items():
         lines.append(f"{section}: FAILED {why}")
+    from tools import bench_targets
+
+    lines += ["", *bench_targets.lines(res)]
     return "\n".join(lines)
 
 
@@ -280,6 +283,9 @@ def main(args: argparse.Namespace) -> int:
             print(f"bench: {section} failed: {type(e).__name__}: {e}", file=sys.stderr)
     res["machine"]["loadavg_end"] = os.getloadavg()[0]
     res["wall_s"] = round(time.monotonic() - t0, 1)
+    from tools import bench_targets
+
+    res["targets"] = bench_targets.evaluate(res)
     Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
     print(table(res))
     print(f"bench: {res['wall_s']} s; results in {args.json}", file=sys.stderr)

@@ -1,0 +1,94 @@
+"""The performance targets of issue 7, checked against one `swarm bench` result: what was
+measured for each and whether it is met. A summary for people, not a test: a target whose
+section was not run reads "not measured"."""
+
+from __future__ import annotations
+
+# realtime: a run counts as held when under this share of its ticks is late ...
+LATE_MAX = 0.01
+# ... and the sensor -> command latency p99 is under this, ms
+P99_MAX_MS = 10.0
+# lockstep: "falls no faster than 1/N" allows this much below the smallest N's N x ticks/s
+ONE_OVER_N_SLACK = 0.9
+
+
+def _get(d, *path):
+    for k in path:
+        if not isinstance(d, dict) or k not in d:
+            return None
+        d = d[k]
+    return d
+
+
+def _rate(run: dict | None) -> float | None:
+    if not isinstance(run, dict) or run.get("error"):
+        return None
+    return run.get("window_tick_rate") or _get(run, "world", "tick_rate")
+
+
+def evaluate(res: dict) -> list[dict]:
+    """[{target, measured, met}] with met True, False or None (not measured)."""
+    out = []
+
+    def add(target: str, measured: str | None, met: bool | None) -> None:
+        out.append({"target": target, "measured": measured or "not measured",
+                    "met": None if measured is None else met})
+
+    lock = res.get("lockstep") or {}
+    for n, goal in (("6", 600), ("24", 200)):
+        r = _rate(lock.get(n))
+        add(f"lockstep N = {n}: at least {goal} ticks/s",
+            None if r is None else f"{r:.1f} ticks/s", r is not None and r >= goal)
+
+    rates = sorted((int(n), _rate(r)) for n, r in lock.items() if _rate(r))
+    if len(rates) >= 2:
+        n0, r0 = rates[0]
+        worst = min(n * r / (n0 * r0) for n, r in rates[1:])
+        add("lockstep: throughput falls no faster than 1/N",
+            f"N x ticks/s at least {worst:.2f} of N = {n0}'s", worst >= ONE_OVER_N_SLACK)
+    else:
+        add("lockstep: throughput falls no faster than 1/N", None, None)
+
+    held = []
+    for n, r in (res.get("realtime") or {}).items():
+        w = r.get("world", {}) if isinstance(r, dict) else {}
+        ticks, late, p99 = w.get("ticks"), w.get("late_ticks"), w.get("latency_p99_ms")
+        if ticks and late is not None and p99 is not None and not r.get("error"):
+            held.append((int(n), late / ticks < LATE_MAX and p99 < P99_MAX_MS))
+    if held:
+        ok = [n for n, h in sorted(held) if h]
+        largest = max(ok) if ok else None
+        add(f"realtime 50 Hz: under {LATE_MAX:.0%} late and p99 under {P99_MAX_MS:.0f} ms "
+            "up to N = 100", f"largest N held: {largest if largest else 'none'} "
+            f"(of {', '.join(str(n) for n, _ in sorted(held))})",
+            largest is not None and largest >= 100)
+    else:
+        add("realtime 50 Hz: under 1 % late and p99 under 10 ms up to N = 100", None, None)
+
+    rss = [(_get(r, "processes", "robot", "rss_mb_max"), _get(r, "processes", "robot", "pss_mb_max"))
+           for section in ("lockstep", "realtime") for r in (res.get(section) or {}).values()]
+    rss = [(a, b) for a, b in rss if a]
+    if rss:
+        top = max(a for a, _ in rss)
+        pss = max((b for _, b in rss if b), default=None)
+        add("memory: under 40 MB resident per robot process",
+            f"RSS {top:.1f} MB" + (f" (PSS {pss:.1f} MB)" if pss else ""), top < 40)
+    else:
+        add("memory: under 40 MB resident per robot process", None, None)
+
+    step = _get(res, "micro", "world_step_20_obstacles", "100", "step_us")
+    add("world step, 100 robots and 20 obstacles: under 2 ms",
+        None if step is None else f"{step / 1000:.2f} ms", step is not None and step < 2000)
+
+    start = _get(lock, "6", "startup_s") or _get(res, "realtime", "6", "startup_s")
+    add("start-up, N = 6, to the first tick: under 2 s",
+        None if start is None else f"{start:.1f} s", start is not None and start < 2.0)
+    return out
+
+
+def lines(res: dict) -> list[str]:
+    rows = evaluate(res)
+    width = max(len(r["target"]) for r in rows)
+    verdict = {True: "met", False: "MISSED", None: "-"}
+    return ["targets (issue 7):"] + [
+        f"  {r['target']:<{width}}  {r['measured']:<46} {verdict[r['met']]}" for r in rows]

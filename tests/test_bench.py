@@ -59,3 +59,15 @@ def test_bench_tiny_run_writes_json(tmp_path):
     assert got["world step, 100 robots and 20 obstacles"] is not None
     assert got["memory"] is not None
     assert "targets (issue 7):" in proc.stdout
+
+
+@pytest.mark.parametrize("args, named", [(["--window", "-1"], "--window"),
+                                         (["--warmup", "x"], "--warmup"),
+                                         (["--sections", "floor,bogus"], "--sections")])
+def test_bad_options_exit_2_naming_the_option(args, named, tmp_path):
+    out = tmp_path / "b.json"
+    proc = subprocess.run([sys.executable, "-m", "swarm.cli", "bench", *args, "--json", str(out)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2
+    assert named in proc.stderr.strip().splitlines()[-1]
+    assert not out.exists()

@@ -73,6 +73,18 @@ def _ints(text: str) -> list[int]:
     return out
 
 
+def _seconds(positive: bool):
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+        if not (x > 0 if positive else x >= 0) or x != x or x == float("inf"):
+            raise argparse.ArgumentTypeError(f"must be {'> 0' if positive else '>= 0'} s, got {text}")
+        return x
+    return parse
+
+
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The options of `swarm bench` (swarm/cli.py) and `python -m tools.bench`."""
     p.add_argument("--quick", action="store_true",
@@ -84,10 +96,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help=f"robot counts for lockstep runs (default {','.join(map(str, LOCKSTEP_N))})")
     p.add_argument("--realtime-n", type=_ints, metavar="N,N,...",
                    help=f"robot counts for realtime runs (default {','.join(map(str, REALTIME_N))})")
-    p.add_argument("--window", type=float, help="seconds measured per swarm run (default 10, quick 4)")
-    p.add_argument("--warmup", type=float, default=1.0, help="seconds after the first tick before "
+    p.add_argument("--window", type=_seconds(True), help="seconds measured per swarm run (default 10, quick 4)")
+    p.add_argument("--warmup", type=_seconds(False), default=1.0, help="seconds after the first tick before "
                                                               "measuring (default 1)")
-    p.add_argument("--startup-timeout", type=float, default=120.0,
+    p.add_argument("--startup-timeout", type=_seconds(True), default=120.0,
                    help="longest wait for a run's first tick (default 120 s)")
     p.add_argument("--no-record", action="store_true", help="lockstep runs without --record")
     p.add_argument("--json", metavar="FILE", default="bench.json",

@@ -8,12 +8,12 @@ import sys
 
 import pytest
 
-from tests.conftest import find_free_port
 from swarm import messages as m
+from tests.conftest import find_free_port
 from tools.recording import load, samples
 
-# timing: the run repeats only if no bounded wait (a leader's broadcast, 1.5 s; a command,
-# 2 s) runs out, which a second worker's swarm beside it made happen in CI
+# timing: the run repeats only if no bounded wait (a leader's broadcast, 8 s; a command,
+# 10 s) runs out, which a second worker's swarm beside it made happen in CI (at 1.5 and 2 s)
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
 SCENARIO = """
@@ -62,7 +62,7 @@ def why_runs_differ(a, b, errs=()) -> str:
     """For a failed repeat: the first tick whose truth differs, each run's events (S
     versions, losses, silences) and the processes' warnings."""
     ta, tb = ([m.Truth.from_wire(s.data) for s in samples(r, ["swarm/world/truth"])] for r in (a, b))
-    first = next((x.tick for x, y in zip(ta, tb) if x != y), None)
+    first = next((x.tick for x, y in zip(ta, tb, strict=False) if x != y), None)
     out = [f"first differing tick: {first} (of {len(ta)} and {len(tb)})"]
     for r in (a, b):
         evs = [m.Event.from_wire(s.data) for s in samples(r, ["swarm/event"])]

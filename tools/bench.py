@@ -24,6 +24,8 @@ import sys
 import time
 
 # only what argparse needs at the top: swarm/cli.py imports this module for every command
+from tools import bench_targets  # pure Python, no imports of its own
+from tools.bench_targets import dig as _g
 
 SECTIONS = ("floor", "lockstep", "realtime", "micro", "recorder")
 LOCKSTEP_N = [6, 12, 24, 48, 96]
@@ -73,7 +75,8 @@ def _ints(text: str) -> list[int]:
     return out
 
 
-def _seconds(positive: bool):
+def seconds_arg(positive: bool):
+    """An argparse type: seconds, > 0 (`positive`) or >= 0, finite."""
     def parse(text: str) -> float:
         try:
             x = float(text)
@@ -96,10 +99,11 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help=f"robot counts for lockstep runs (default {','.join(map(str, LOCKSTEP_N))})")
     p.add_argument("--realtime-n", type=_ints, metavar="N,N,...",
                    help=f"robot counts for realtime runs (default {','.join(map(str, REALTIME_N))})")
-    p.add_argument("--window", type=_seconds(True), help="seconds measured per swarm run (default 10, quick 4)")
-    p.add_argument("--warmup", type=_seconds(False), default=1.0, help="seconds after the first tick before "
-                                                              "measuring (default 1)")
-    p.add_argument("--startup-timeout", type=_seconds(True), default=120.0,
+    p.add_argument("--window", type=seconds_arg(True),
+                   help="seconds measured per swarm run (default 10, quick 4)")
+    p.add_argument("--warmup", type=seconds_arg(False), default=1.0,
+                   help="seconds after the first tick before measuring (default 1)")
+    p.add_argument("--startup-timeout", type=seconds_arg(True), default=120.0,
                    help="longest wait for a run's first tick (default 120 s)")
     p.add_argument("--no-record", action="store_true", help="lockstep runs without --record")
     p.add_argument("--json", metavar="FILE", default="bench.json",
@@ -176,14 +180,6 @@ def recorder_section(quick: bool) -> dict:
 
 # --- the table -----------------------------------------------------------------------------
 
-def _g(d: dict, *path, default=None):
-    for k in path:
-        if not isinstance(d, dict) or k not in d:
-            return default
-        d = d[k]
-    return d
-
-
 def _f(x, fmt: str = "{:.1f}") -> str:
     return "-" if x is None else fmt.format(x)
 
@@ -250,8 +246,6 @@ def table(res: dict) -> str:
                      f"{oz['recorded']}/{oz['sent']} recorded ({oz['dropped']} dropped)")
     for section, why in res.get("errors", {}).items():
         lines.append(f"{section}: FAILED {why}")
-    from tools import bench_targets
-
     lines += ["", *bench_targets.lines(res)]
     return "\n".join(lines)
 
@@ -295,8 +289,6 @@ def main(args: argparse.Namespace) -> int:
             print(f"bench: {section} failed: {type(e).__name__}: {e}", file=sys.stderr)
     res["machine"]["loadavg_end"] = os.getloadavg()[0]
     res["wall_s"] = round(time.monotonic() - t0, 1)
-    from tools import bench_targets
-
     res["targets"] = bench_targets.evaluate(res)
     Path(args.json).write_text(json.dumps(res, indent=2) + "\n")
     print(table(res))

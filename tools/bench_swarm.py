@@ -66,12 +66,15 @@ def role(pid: int) -> str | None:
     return None
 
 
+def cpu_ticks(stat: str) -> int:
+    """utime + stime, in clock ticks, of a /proc/.../stat line (a process's or a thread's)."""
+    fields = stat.rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
 def cpu_seconds(pid: int) -> float | None:
     stat = _read(f"/proc/{pid}/stat")
-    if stat is None:
-        return None
-    fields = stat.rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime
+    return None if stat is None else cpu_ticks(stat) / CLK_TCK
 
 
 def memory_mb(pid: int) -> tuple[float | None, float | None]:

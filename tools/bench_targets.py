@@ -12,7 +12,8 @@ P99_MAX_MS = 10.0
 ONE_OVER_N_SLACK = 0.9
 
 
-def _get(d, *path):
+def dig(d, *path):
+    """d[path[0]][path[1]]..., or None where a step is missing."""
     for k in path:
         if not isinstance(d, dict) or k not in d:
             return None
@@ -23,7 +24,7 @@ def _get(d, *path):
 def _rate(run: dict | None) -> float | None:
     if not isinstance(run, dict) or run.get("error"):
         return None
-    return run.get("window_tick_rate") or _get(run, "world", "tick_rate")
+    return run.get("window_tick_rate") or dig(run, "world", "tick_rate")
 
 
 def evaluate(res: dict) -> list[dict]:
@@ -65,7 +66,7 @@ def evaluate(res: dict) -> list[dict]:
     else:
         add("realtime 50 Hz: under 1 % late and p99 under 10 ms up to N = 100", None, None)
 
-    rss = [(_get(r, "processes", "robot", "rss_mb_max"), _get(r, "processes", "robot", "pss_mb_max"))
+    rss = [(dig(r, "processes", "robot", "rss_mb_max"), dig(r, "processes", "robot", "pss_mb_max"))
            for section in ("lockstep", "realtime") for r in (res.get(section) or {}).values()]
     rss = [(a, b) for a, b in rss if a]
     if rss:
@@ -76,11 +77,11 @@ def evaluate(res: dict) -> list[dict]:
     else:
         add("memory: under 40 MB resident per robot process", None, None)
 
-    step = _get(res, "micro", "world_step_20_obstacles", "100", "step_us")
+    step = dig(res, "micro", "world_step_20_obstacles", "100", "step_us")
     add("world step, 100 robots and 20 obstacles: under 2 ms",
         None if step is None else f"{step / 1000:.2f} ms", step is not None and step < 2000)
 
-    start = _get(lock, "6", "startup_s") or _get(res, "realtime", "6", "startup_s")
+    start = dig(lock, "6", "startup_s") or dig(res, "realtime", "6", "startup_s")
     add("start-up, N = 6, to the first tick: under 2 s",
         None if start is None else f"{start:.1f} s", start is not None and start < 2.0)
     return out

@@ -6,7 +6,8 @@
 A sampling profiler (py-spy) counts a thread blocked in zenoh's native code as busy; this
 counts what the kernel charged each thread, so it tells which threads burn the cores: the
 main thread, the other Python threads ("python": the writer, and zenoh-python's callback
-threads, one per callback subscriber, each sample handed to one), zenoh's own rx/tx threads. It prints a line per process, busiest first.
+threads, one per callback subscriber, each sample handed to one), zenoh's own rx/tx
+threads. It prints a line per process, busiest first.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import sys
 import time
 from pathlib import Path
 
-ROLES = ("world", "supervisor", "robot", "swarm.bus")
+from tools import bench_swarm
+from tools.bench import seconds_arg
 
 
 def threads(pid: int) -> dict[int, tuple[str, int]]:
@@ -35,26 +37,18 @@ def threads(pid: int) -> dict[int, tuple[str, int]]:
         name = stat[stat.index("(") + 1:stat.rindex(")")]
         if int(tid) == pid:
             name = "main"  # Python's threads all carry the process's name: tell this one
-        fields = stat[stat.rindex(")") + 2:].split()
-        out[int(tid)] = (name, int(fields[11]) + int(fields[12]))
+        out[int(tid)] = (name, bench_swarm.cpu_ticks(stat))
     return out
 
 
 def role(pid: int) -> str | None:
     """What swarm process pid is ('robot 3', 'world', ...), or None for another one."""
-    try:
-        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
-        return None
-    args = [a.decode(errors="replace") for a in argv]
-    if "swarm.bus" in args:
-        return "router"
-    for k, a in enumerate(args[:-1]):
-        if a == "swarm.cli" and args[k + 1] in ROLES:
-            if args[k + 1] == "robot" and "--id" in args:
-                return f"robot {args[args.index('--id') + 1]}"
-            return args[k + 1]
-    return None
+    r = bench_swarm.role(pid)
+    if r == "robot":
+        args = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        if "--id" in args[:-1]:
+            return f"robot {args[args.index('--id') + 1]}"
+    return r
 
 
 def swarm_pids() -> list[int]:
@@ -77,13 +71,11 @@ def measure(pids: list[int], window: float) -> list[tuple[int, str, float, list]
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.thread_cpu", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--window", type=float, default=5.0, help="seconds measured (default 5)")
+    ap.add_argument("--window", type=seconds_arg(True), default=5.0,
+                    help="seconds measured (default 5)")
     ap.add_argument("--pid", type=int, action="append", help="a process to measure (repeatable; "
                     "default: every swarm process on this host)")
     args = ap.parse_args(argv)
-    if args.window <= 0:
-        print("--window: must be > 0", file=sys.stderr)
-        return 2
     pids = args.pid or swarm_pids()
     if not pids:
         print("no swarm process is running (start one: swarm up ...)", file=sys.stderr)

@@ -107,7 +107,8 @@ class World:
                 self.halted.add(rid)
             elif msg.order == "resume":
                 self.halted.discard(rid)
-            elif msg.order == "remove":  # realtime; lockstep takes the body out by its events
+            elif msg.order == "remove":  # `swarm kill --remove`; a scenario's remove event
+                # also takes the body out in apply_events, at its tick, so that a run repeats
                 self.dead.add(rid)
                 self.sim.remove(rid)
 

@@ -54,11 +54,12 @@ def test_defaults_angle_and_velocity():
         ({**RECT, "velocity": [1, "a"]}, "obstacle[2].velocity: expected a finite number"),
         ({**RECT, "radius": 1.0}, "obstacle[2].radius: not a field of a rect"),
         ({"kind": "rect", "size": [1, 1]}, "obstacle[2].center: missing"),
-        ({"kind": "box"}, "obstacle[2].kind: must be one of"),
-        ({"kind": "polygon", "points": [[0, 0], [1, 0]]}, "obstacle[2].points: need 3"),
-        ({"kind": "polygon", "points": [[0, 0], [1, 1], [2, 2]]}, "obstacle[2].points: the polygon"),
-        ({"kind": "polygon", "points": [[0, 0], [3, 0], [0, 1], [1, 1]]}, "obstacle[2].points: edges cross"),
-        ({"kind": "polygon", "points": [[0, 0], [1, 0], "x"]}, "obstacle[2].points[2]: expected two"),
+        ({"kind": "box"}, "obstacle[2].kind: expected one of"),
+        ({"kind": "polygon", "points": [[0, 0], [1, 0]]}, "obstacle[2].points: a polygon needs 3"),
+        ({"kind": "polygon", "points": [[0, 0], [1, 1], [2, 2]]}, "obstacle[2].points: no area"),
+        ({"kind": "polygon", "points": [[0, 0], [3, 0], [0, 1], [1, 1]]},
+         "obstacle[2].points: edges 2 and 4 cross"),
+        ({"kind": "polygon", "points": [[0, 0], [1, 0], "x"]}, "obstacle[2].points[3]: expected two"),
         ("circle", "obstacle[2]: expected a table"),
     ],
 )
@@ -73,7 +74,7 @@ def test_label_may_be_a_name_and_direct_construction_validates():
         Obstacle.from_dict({**CIRCLE, "radius": 0}, "wall")
     with pytest.raises(ValueError, match=r"^obstacle\.size"):
         Obstacle("rect", center=(0, 0), size=(-1, 1))
-    with pytest.raises(ValueError, match=r"^obstacle\[1\]\.radius"):
+    with pytest.raises(ValueError, match=r"^obstacle\[2\]\.radius"):
         parse_obstacles([CIRCLE, {**CIRCLE, "radius": 0}])
 
 

@@ -11,20 +11,14 @@ inside some solid, even where solids overlap; loose segments would count as soli
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from numbers import Integral, Real
+from numbers import Integral
 from typing import Any
 
 import numpy as np
 
-KINDS = ("circle", "rect", "polygon")
-MAX_POINTS = 256  # per polygon; keeps the O(n^2) self-crossing check cheap
-_FIELDS = {
-    "circle": {"kind", "center", "radius", "velocity"},
-    "rect": {"kind", "center", "size", "angle", "velocity"},
-    "polygon": {"kind", "points", "velocity"},
-}
+from swarm import shapes
+from swarm.shapes import KINDS, MAX_POINTS  # noqa: F401 - part of this module's interface
 
 Pair = tuple[float, float]
 
@@ -46,41 +40,16 @@ class Obstacle:
         for name in ("center", "size", "velocity"):
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         object.__setattr__(self, "points", tuple(tuple(float(v) for v in p) for p in self.points))
-        _check(self.kind, self.radius, self.size, self.points, "obstacle")
+        shapes.check_obstacle(self.to_dict(), "obstacle")
         if self.kind == "polygon":
-            object.__setattr__(self, "center", _centroid(np.asarray(self.points, float)))
+            object.__setattr__(self, "center", shapes.centroid(self.points))
 
     @classmethod
     def from_dict(cls, d: Any, where: int | str | None = None) -> Obstacle:
-        """Parse and validate one obstacle map; `where` (an index or a name) labels errors."""
+        """Parse and validate one obstacle map (`swarm.shapes.check_obstacle`); `where`, a
+        number counted from 1 as in the scenario file or a name, labels errors."""
         label = f"obstacle[{where}]" if isinstance(where, Integral) else (where or "obstacle")
-        if not isinstance(d, dict):
-            raise ValueError(f"{label}: expected a table of fields")
-        kind = d.get("kind")
-        if kind not in KINDS:
-            raise ValueError(f"{label}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
-        extra = sorted(str(k) for k in set(d) - _FIELDS[kind])
-        if extra:
-            raise ValueError(f"{label}.{extra[0]}: not a field of a {kind}")
-        missing = sorted(_FIELDS[kind] - {"angle", "velocity"} - set(d))
-        if missing:
-            raise ValueError(f"{label}.{missing[0]}: missing")
-        kw: dict[str, Any] = {"velocity": _pair(d.get("velocity", (0.0, 0.0)), f"{label}.velocity")}
-        if kind == "circle":
-            kw["center"] = _pair(d["center"], f"{label}.center")
-            kw["radius"] = _number(d["radius"], f"{label}.radius")
-        elif kind == "rect":
-            kw["center"] = _pair(d["center"], f"{label}.center")
-            kw["size"] = _pair(d["size"], f"{label}.size")
-            kw["angle"] = _number(d.get("angle", 0.0), f"{label}.angle")
-        else:
-            pts = d["points"]
-            if not isinstance(pts, list | tuple):
-                raise ValueError(f"{label}.points: expected a list of [x, y]")
-            kw["points"] = tuple(_pair(p, f"{label}.points[{i}]") for i, p in enumerate(pts))
-        _check(kind, kw.get("radius", 0.0), kw.get("size", (0.0, 0.0)), kw.get("points", ()),
-               label)
-        return cls(kind=kind, **kw)
+        return cls(**shapes.check_obstacle(d, label))
 
     def to_dict(self) -> dict:
         """The map of `WorldInfo.obstacles`, exactly the fields its decoder keeps."""
@@ -103,7 +72,7 @@ class Obstacle:
             return _rect_outlines([self], t)[0]
         if self.kind == "polygon":
             pts = np.asarray(self.points, float)
-            if _area(pts) < 0:
+            if shapes.signed_area(pts) < 0:
                 pts = pts[::-1]
             return pts + np.array(self.velocity) * t
         raise ValueError("obstacle: a circle has no outline")
@@ -112,7 +81,7 @@ class Obstacle:
 def parse_obstacles(items: Any) -> tuple[Obstacle, ...]:
     if not isinstance(items, list | tuple):
         raise ValueError("obstacles: expected a list")
-    return tuple(Obstacle.from_dict(d, i) for i, d in enumerate(items))
+    return tuple(Obstacle.from_dict(d, i) for i, d in enumerate(items, 1))
 
 
 def geometry(obstacles, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -209,73 +178,3 @@ def pairwise_clearance(points, radius: float) -> np.ndarray:
     d = np.sqrt(dx * dx + dy * dy) - 2 * radius
     np.fill_diagonal(d, np.inf)
     return d
-
-
-# --- validation ----------------------------------------------------------------------------
-
-
-def _number(x: Any, label: str) -> float:
-    if isinstance(x, bool) or not isinstance(x, Real) or not math.isfinite(float(x)):
-        raise ValueError(f"{label}: expected a finite number, got {x!r}")
-    return float(x)
-
-
-def _pair(x: Any, label: str) -> Pair:
-    if not isinstance(x, list | tuple | np.ndarray) or len(x) != 2:
-        raise ValueError(f"{label}: expected two numbers [x, y]")
-    return (_number(x[0], label), _number(x[1], label))
-
-
-def _check(kind: str, radius: float, size: Pair, points: tuple, label: str) -> None:
-    if kind not in KINDS:
-        raise ValueError(f"{label}.kind: must be one of {', '.join(KINDS)}, got {kind!r}")
-    if kind == "circle" and not radius > 0:
-        raise ValueError(f"{label}.radius: must be > 0")
-    if kind == "rect" and not (size[0] > 0 and size[1] > 0):
-        raise ValueError(f"{label}.size: both sides must be > 0")
-    if kind == "polygon":
-        if not 3 <= len(points) <= MAX_POINTS:
-            raise ValueError(f"{label}.points: need 3 to {MAX_POINTS} points, got {len(points)}")
-        pts = np.asarray(points, float)
-        if abs(_area(pts)) < 1e-12:
-            raise ValueError(f"{label}.points: the polygon has no area")
-        if _self_crossing(pts):
-            raise ValueError(f"{label}.points: edges cross each other")
-
-
-def _area(pts: np.ndarray) -> float:
-    x, y = pts[:, 0], pts[:, 1]
-    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
-
-
-def _centroid(pts: np.ndarray) -> Pair:
-    x, y = pts[:, 0], pts[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
-    cr = x * yn - xn * y
-    a6 = 3.0 * cr.sum()
-    return (float(((x + xn) * cr).sum() / a6), float(((y + yn) * cr).sum() / a6))
-
-
-def _self_crossing(pts: np.ndarray) -> bool:
-    """True if two non-adjacent edges of the closed polygon properly cross or touch."""
-    n = len(pts)
-    a, b = pts, np.roll(pts, -1, axis=0)
-
-    def orient(p, q, r):  # sign of the turn p -> q -> r, broadcast over edge pairs
-        return np.sign((q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1])
-                       - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0]))
-
-    i, j = np.triu_indices(n, k=2)
-    keep = ~((i == 0) & (j == n - 1))  # the last edge is adjacent to the first
-    i, j = i[keep], j[keep]
-    if not len(i):
-        return False
-    a1, b1, a2, b2 = a[i], b[i], a[j], b[j]
-    o1, o2 = orient(a1, b1, a2), orient(a1, b1, b2)
-    o3, o4 = orient(a2, b2, a1), orient(a2, b2, b1)
-    cross = (o1 * o2 <= 0) & (o3 * o4 <= 0)
-    # collinear pairs pass the sign test without meeting: require overlapping extents
-    lo1, hi1 = np.minimum(a1, b1), np.maximum(a1, b1)
-    lo2, hi2 = np.minimum(a2, b2), np.maximum(a2, b2)
-    boxes = np.all((lo1 <= hi2) & (lo2 <= hi1), axis=1)
-    return bool(np.any(cross & boxes))

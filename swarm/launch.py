@@ -9,7 +9,6 @@ not a reason to stop; nor is the supervisor's death: the robots keep their last 
 from __future__ import annotations
 
 import ctypes
-import dataclasses
 import math
 import os
 import shutil
@@ -53,7 +52,7 @@ def scenario_from_args(args) -> sc.Scenario:
         raise InputError(f"--robot: unknown platform {changes['robot']!r}")
     if "dt" in changes and not changes["dt"] > 0:
         raise InputError("--dt: must be > 0")
-    return dataclasses.replace(s, **changes) if changes else s
+    return sc.override(s, **changes) if changes else s  # checked again: seed, body change starts
 
 
 def _die_with_parent() -> None:

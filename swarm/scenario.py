@@ -1,12 +1,18 @@
 """Scenario files (TOML, DESIGN.md) -> validated frozen dataclasses.
 
-Validated once, here, at the edge: every mistake raises ScenarioError naming the field
-(`team[1].start.layout: ...`). Processes receive the file path and load it themselves, so a
-robot on another host needs only the same file.
+Validated once, here, at the edge, before any process starts: every mistake raises
+ScenarioError with one line naming the field in the file's own numbering, tables and list
+entries counted from 1 (`team[1].start.layout: ...`, `obstacle[2].points: edges 1 and 3
+cross`). Each field is checked where it is read; what depends on several fields (robots'
+bodies on obstacles and on each other at the start, targets, the events in time order) is
+checked at the end by `check_whole`, again after command-line overrides (`override`).
+Processes receive the file path and load it themselves, so a robot on another host needs
+only the same file.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -16,8 +22,10 @@ from typing import Any
 import numpy as np
 
 from swarm import formation as fm
+from swarm import shapes
 from swarm.bodies import BODIES
 from swarm.errors import InputError
+from swarm.formation_cli import load_spec
 
 
 class ScenarioError(InputError):
@@ -56,6 +64,7 @@ class Event:
     # seem to be (Fig. 28 shows no detour round the failed lead robot, which robot 6 of
     # S_hex1 drives straight at); a plain kill leaves the body where it stopped
     remove: int | None = None
+    number: int = 0  # its place in the file, from 1 (events run sorted by t): for messages
 
     @property
     def action(self) -> str:
@@ -92,6 +101,9 @@ class Scenario:
     params: dict = field(default_factory=dict)
     odometry_drift: tuple[float, float] = (0.0, 0.0)  # (scale error, heading bias rad/m)
     name: str = "scenario"
+    # [arena] as read: ((width, height), centre, wall thickness); its four walls are the
+    # last four of `obstacles`
+    arena: tuple[tuple[float, float], tuple[float, float], float] | None = None
 
     @property
     def robots(self) -> list[int]:
@@ -107,8 +119,15 @@ class Scenario:
         out: dict[int, tuple[float, float, float]] = {}
         for k, t in enumerate(self.teams):
             out.update(_layout(t, np.random.default_rng([self.seed, 7919, k]),
-                               BODIES[self.robot].diameter))
+                               BODIES[self.robot].diameter, f"team[{k + 1}].start"))
         return out
+
+    def obstacle_names(self) -> list[str]:
+        """How errors name each of `obstacles`: as the file numbers them, or as a wall."""
+        n = len(self.obstacles) - (4 if self.arena else 0)
+        walls = ["arena (north wall)", "arena (south wall)", "arena (east wall)",
+                 "arena (west wall)"]
+        return [f"obstacle[{k}]" for k in range(1, n + 1)] + (walls if self.arena else [])
 
     def formation_teams(self) -> list[dict]:
         return [{"lead": t.formation.lead, "target": t.target, "rows": t.formation.to_wire_rows(),
@@ -128,7 +147,7 @@ def _ordered(t: Team) -> list[int]:
     return list(o)
 
 
-def _layout(t: Team, rng: np.random.Generator, diameter: float) -> dict[int, tuple]:
+def _layout(t: Team, rng: np.random.Generator, diameter: float, where: str) -> dict[int, tuple]:
     s = t.start
     ax, ay, h = s.at[0], s.at[1], s.heading
     c, si = math.cos(h), math.sin(h)
@@ -144,16 +163,17 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float) -> dict[int, tup
     # random: uniform in the box, centres at least `spacing` apart (and never closer than two
     # diameters), headings within 45 deg of the given one
     pts: list[tuple[float, float]] = []
+    gap = max(2 * diameter, s.spacing)
     for _ in range(100000):
         if len(pts) == n:
             break
         x = ax + rng.uniform(-s.size[0] / 2, s.size[0] / 2)
         y = ay + rng.uniform(-s.size[1] / 2, s.size[1] / 2)
-        gap = max(2 * diameter, s.spacing)
         if all(math.hypot(x - px, y - py) >= gap for px, py in pts):
             pts.append((x, y))
     if len(pts) < n:
-        raise ScenarioError(f"start.size: {n} robots do not fit in a {s.size} box")
+        raise ScenarioError(f"{where}.size: {n} robots {gap:g} m apart do not fit in a "
+                            f"{s.size[0]:g} x {s.size[1]:g} m box")
     if s.order != "robots":
         # left to right across the heading, as the ids are ordered (by slot, or as listed)
         pts.sort(key=lambda p: -(-si * (p[0] - ax) + c * (p[1] - ay)))
@@ -163,8 +183,21 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float) -> dict[int, tup
 
 # --- loading --------------------------------------------------------------------------------
 
+# Every top-level key the format knows. A new one: add it here, read it in `from_dict` (a
+# `_Reader` names its errors), give `Scenario` a field, and check in `check_whole` whatever it
+# must agree with elsewhere in the file.
 _TOP = {"duration", "dt", "dt_jitter", "clock", "sensing", "seed", "robot", "team", "obstacle",
         "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name"}
+_LAYOUT_KEYS = {  # which [team.start] keys each layout reads; any other is a mistake
+    "line": {"at", "heading", "spacing", "order"},
+    "column": {"at", "heading", "spacing", "order"},
+    "random": {"at", "heading", "spacing", "size", "order"},
+    "poses": {"poses"},
+}
+MAX_DT = 1.0  # s: a cycle longer than this is no control loop
+MAX_SEED = 2**63 - 1  # numpy's generators and the radio's hash take any int >= 0; msgpack int64
+MAX_COORD = shapes.MAX_COORD
+_TOUCH = 1e-9  # m: bodies this close count as touching, not overlapping (rounding of layouts)
 
 
 class _Reader:
@@ -172,7 +205,7 @@ class _Reader:
 
     def __init__(self, d: Any, where: str, known: set[str]):
         if not isinstance(d, dict):
-            raise ScenarioError(f"{where}: expected a table")
+            raise ScenarioError(f"{where}: expected a table, got {_short(d)}")
         extra = sorted(set(d) - known)
         if extra:
             raise ScenarioError(f"{where}{'.' if where else ''}{extra[0]}: unknown key "
@@ -182,41 +215,72 @@ class _Reader:
     def name(self, key: str) -> str:
         return f"{self.where}.{key}" if self.where else key
 
-    def num(self, key: str, default=None, lo=None, positive=False):
+    def num(self, key: str, default=None, lo=None, positive=False, hi=None):
         if key not in self.d:
             return default
-        x = self.d[key]
-        if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
-            raise ScenarioError(f"{self.name(key)}: expected a number, got {x!r}")
-        if positive and not x > 0:
-            raise ScenarioError(f"{self.name(key)}: must be > 0, got {x!r}")
-        if lo is not None and x < lo:
-            raise ScenarioError(f"{self.name(key)}: must be >= {lo}, got {x!r}")
-        return float(x)
+        return _number(self.d[key], self.name(key), lo, positive, hi)
 
-    def integer(self, key: str, default=None):
+    def integer(self, key: str, default=None, lo=None, hi=None):
         if key not in self.d:
             return default
         x = self.d[key]
         if isinstance(x, bool) or not isinstance(x, int):
-            raise ScenarioError(f"{self.name(key)}: expected an integer, got {x!r}")
+            raise ScenarioError(f"{self.name(key)}: expected an integer, got {_short(x)}")
+        if lo is not None and x < lo:
+            raise ScenarioError(f"{self.name(key)}: must be >= {lo}, got {x}")
+        if hi is not None and x > hi:
+            raise ScenarioError(f"{self.name(key)}: must be <= {hi}, got {x}")
         return x
 
     def choice(self, key: str, options, default):
         x = self.d.get(key, default)
-        if x not in options:
-            raise ScenarioError(f"{self.name(key)}: expected one of {', '.join(options)}, got {x!r}")
+        if isinstance(x, bool) or x not in options:
+            if x is None:
+                raise ScenarioError(f"{self.name(key)}: missing (one of {', '.join(options)})")
+            raise ScenarioError(f"{self.name(key)}: expected one of {', '.join(options)}, "
+                                f"got {_short(x)}")
         return x
 
-    def vec(self, key: str, n: int = 2, default=None):
+    def vec(self, key: str, n: int = 2, default=None, what: str = "[x, y]"):
         if key not in self.d:
             return default
-        x = self.d[key]
-        if (not isinstance(x, list) or len(x) != n or
-                any(isinstance(e, bool) or not isinstance(e, int | float) or not math.isfinite(e)
-                    for e in x)):
-            raise ScenarioError(f"{self.name(key)}: expected {n} numbers, got {x!r}")
-        return tuple(float(e) for e in x)
+        return _vec(self.d[key], self.name(key), n, what)
+
+    def text(self, key: str, default: str) -> str:
+        x = self.d.get(key, default)
+        if not isinstance(x, str) or not x:
+            raise ScenarioError(f"{self.name(key)}: expected a non-empty string, got {_short(x)}")
+        return x
+
+
+def _number(x: Any, name: str, lo=None, positive=False, hi=None) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+        raise ScenarioError(f"{name}: expected a number, got {_short(x)}")
+    if abs(x) > MAX_COORD:
+        raise ScenarioError(f"{name}: at most {MAX_COORD:g} in size, got {x!r}")
+    if positive and not x > 0:
+        raise ScenarioError(f"{name}: must be > 0, got {x!r}")
+    if lo is not None and x < lo:
+        raise ScenarioError(f"{name}: must be >= {lo:g}, got {x!r}")
+    if hi is not None and x > hi:
+        raise ScenarioError(f"{name}: must be <= {hi:g}, got {x!r}")
+    return float(x)
+
+
+def _vec(x: Any, name: str, n: int, what: str) -> tuple[float, ...]:
+    if not isinstance(x, list) or len(x) != n:
+        raise ScenarioError(f"{name}: expected {n} numbers {what}, got {_short(x)}")
+    return tuple(_number(e, name) for e in x)
+
+
+def _unprefixed(e: Exception) -> str:
+    """A formation error's message without its own `formation: `, which the field names."""
+    return str(e).removeprefix("formation: ")
+
+
+def _short(x: Any) -> str:
+    s = repr(x)
+    return s if len(s) <= 60 else s[:57] + "..."
 
 
 def load(path: str | Path) -> Scenario:
@@ -225,6 +289,8 @@ def load(path: str | Path) -> Scenario:
         data = tomllib.loads(path.read_text())
     except OSError as e:
         raise ScenarioError(f"{path}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not valid TOML (not UTF-8 text)") from None
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML ({e})") from None
     try:
@@ -236,52 +302,48 @@ def load(path: str | Path) -> Scenario:
 def from_dict(data: dict, name: str = "scenario") -> Scenario:
     r = _Reader(data, "", _TOP)
     robot = r.choice("robot", list(BODIES), "paper-sim")
+    dt = r.num("dt", 0.02, positive=True, hi=MAX_DT)
+    duration = r.num("duration", None, positive=True)
+    if duration is not None and duration < dt:
+        raise ScenarioError(f"duration: shorter than one cycle (dt = {dt:g} s), got {duration:g}")
+    jit = r.vec("dt_jitter", 2, None, "[min, max]")
+    if jit is not None and not 0 < jit[0] <= jit[1] <= MAX_DT:
+        raise ScenarioError(f"dt_jitter: expected [min, max] with 0 < min <= max <= {MAX_DT:g}, "
+                            f"got {list(jit)}")
     teams_raw = data.get("team")
     if not isinstance(teams_raw, list) or not teams_raw:
         raise ScenarioError("team: at least one [[team]] is needed")
-    teams = tuple(_team(t, k + 1) for k, t in enumerate(teams_raw))
+    teams = tuple(_team(t, k) for k, t in enumerate(teams_raw, 1))
     seen: set[int] = set()
-    for k, t in enumerate(teams):
+    for k, t in enumerate(teams, 1):
         dup = seen & set(t.robots)
         if dup:
-            raise ScenarioError(f"team[{k + 1}].robots: robot {min(dup)} is in two teams")
+            raise ScenarioError(f"team[{k}].robots: robot {min(dup)} is in two teams")
         seen |= set(t.robots)
-    obstacles = [_obstacle(o, k + 1) for k, o in enumerate(_list(data, "obstacle"))]
-    if "arena" in data:
-        obstacles += _walls(data["arena"])
-    events = tuple(sorted((_event(e, k + 1, seen, len(teams)) for k, e in
-                           enumerate(_list(data, "event"))), key=lambda e: e.t))
-    dt = r.num("dt", 0.02, positive=True)
-    jit = r.vec("dt_jitter")
-    if jit is not None and not 0 < jit[0] <= jit[1]:
-        raise ScenarioError(f"dt_jitter: expected [min, max] with 0 < min <= max, got {list(jit)}")
-    radio = _Reader(data.get("radio", {}), "radio", {"loss", "delay", "jitter"})
-    loss = radio.num("loss", 0.0, lo=0.0)
-    if loss > 1:
-        raise ScenarioError(f"radio.loss: a probability in [0, 1], got {loss}")
-    delay, jitter = radio.num("delay", 0.0, lo=0.0), radio.num("jitter", 0.0, lo=0.0)
-    if delay + jitter > MAX_RADIO_DELAY:
-        raise ScenarioError(f"radio.delay: delay + jitter at most {MAX_RADIO_DELAY:g} s, "
-                            f"got {delay + jitter:g}")
-    params = data.get("params", {})
-    _check_params(params)
-    seed = r.integer("seed", 1)
-    return Scenario(
-        teams=teams, duration=r.num("duration", None, positive=True), dt=dt, dt_jitter=jit,
+    obstacles = [_obstacle(o, k) for k, o in enumerate(_list(data, "obstacle"), 1)]
+    arena = _arena(data["arena"]) if "arena" in data else None
+    if arena:
+        obstacles += _walls(*arena)
+    events = tuple(_event(e, k, seen, len(teams)) for k, e in enumerate(_list(data, "event"), 1))
+    s = Scenario(
+        teams=teams, duration=duration, dt=dt, dt_jitter=jit,
         clock=r.choice("clock", ["lockstep", "realtime"], "lockstep"),
-        sensing=r.choice("sensing", ["radio", "vision"], "radio"), seed=seed, robot=robot,
-        obstacles=tuple(obstacles), events=events,
+        sensing=r.choice("sensing", ["radio", "vision"], "radio"),
+        seed=r.integer("seed", 1, lo=0, hi=MAX_SEED), robot=robot,
+        obstacles=tuple(obstacles), events=tuple(sorted(events, key=lambda e: e.t)),
         on_failure=r.choice("on_failure", ["keep", "reassign", "reshape"], "reassign"),
-        radio=Radio(loss, delay, jitter),
-        params=dict(params), odometry_drift=r.vec("odometry_drift", 2, (0.0, 0.0)),
-        name=str(data.get("name", name)),
+        radio=_radio(data.get("radio", {})), params=_params(data.get("params", {})),
+        odometry_drift=_drift(r), name=r.text("name", name), arena=arena,
     )
+    _check_events(s, events)
+    check_whole(s)
+    return s
 
 
 def _list(data: dict, key: str) -> list:
     x = data.get(key, [])
     if not isinstance(x, list):
-        raise ScenarioError(f"{key}: expected [[{key}]] tables")
+        raise ScenarioError(f"{key}: expected [[{key}]] tables, got {_short(x)}")
     return x
 
 
@@ -291,115 +353,157 @@ def _team(d: Any, k: int) -> Team:
     robots = d.get("robots")
     if (not isinstance(robots, list) or not robots or
             any(isinstance(i, bool) or not isinstance(i, int) or i <= 0 for i in robots)):
-        raise ScenarioError(f"{where}.robots: expected a list of positive robot ids, got {robots!r}")
+        raise ScenarioError(f"{where}.robots: expected a list of positive robot ids, "
+                            f"got {_short(robots)}")
     if len(set(robots)) != len(robots):
-        raise ScenarioError(f"{where}.robots: an id appears twice")
+        dup = next(i for i in robots if robots.count(i) > 1)
+        raise ScenarioError(f"{where}.robots: robot {dup} appears twice")
     if "formation" not in d:
         raise ScenarioError(f"{where}.formation: missing (a preset name or rows)")
+    if not isinstance(d["formation"], str | list):
+        raise ScenarioError(f"{where}.formation: a name or rows, got {_short(d['formation'])}")
     try:
         f = fm.resolve(d["formation"], robots, r.num("scale", 1.0, positive=True))
     except fm.FormationError as e:
-        raise ScenarioError(f"{where}.formation: {e}") from None
+        raise ScenarioError(f"{where}.formation: {_unprefixed(e)}") from None
     return Team(f, tuple(robots), r.vec("target"), _start(d.get("start", {}), where, robots))
 
 
 def _start(d: Any, where: str, robots: list[int]) -> Start:
     where = f"{where}.start"
-    r = _Reader(d, where, {"layout", "at", "heading", "spacing", "size", "poses", "order"})
-    layout = r.choice("layout", ["line", "column", "random", "poses"], "line")
+    r = _Reader(d, where, {"layout"} | set().union(*_LAYOUT_KEYS.values()))
+    layout = r.choice("layout", list(_LAYOUT_KEYS), "line")
+    unused = sorted(set(d) - {"layout"} - _LAYOUT_KEYS[layout])
+    if unused:
+        raise ScenarioError(f"{where}.{unused[0]}: not used by the {layout} layout (it reads "
+                            f"{', '.join(sorted(_LAYOUT_KEYS[layout]))})")
     poses: tuple = ()
     if layout == "poses":
         raw = d.get("poses")
         if not isinstance(raw, list) or len(raw) != len(robots):
-            raise ScenarioError(f"{where}.poses: expected {len(robots)} [x, y, phi] entries")
-        poses = tuple(_Reader({"p": p}, where, {"p"}).vec("p", 3) for p in raw)
+            raise ScenarioError(f"{where}.poses: expected {len(robots)} [x, y, phi] entries, "
+                                f"one per robot, got {_short(raw)}")
+        poses = tuple(_vec(p, f"{where}.poses[{i}]", 3, "[x, y, phi]")
+                      for i, p in enumerate(raw, 1))
     order = d.get("order", "robots")
     if isinstance(order, list):
-        if sorted(order) != sorted(robots):
-            raise ScenarioError(f"{where}.order: must list the team's robots, got {order!r}")
+        if (any(isinstance(i, bool) or not isinstance(i, int) for i in order)
+                or sorted(order) != sorted(robots)):
+            raise ScenarioError(f"{where}.order: must list each of the team's robots once, "
+                                f"got {_short(order)}")
         order = tuple(order)
     elif order not in ("robots", "slots"):
-        raise ScenarioError(f"{where}.order: expected robots, slots or a list of ids, got {order!r}")
+        raise ScenarioError(f"{where}.order: expected robots, slots or a list of ids, "
+                            f"got {_short(order)}")
+    size = r.vec("size", 2, (6.0, 6.0), "[width, height]")
+    if not min(size) > 0:
+        raise ScenarioError(f"{where}.size: both sides must be > 0, got {list(size)}")
     return Start(layout, r.vec("at", 2, (0.0, 0.0)), r.num("heading", 0.0),
-                 r.num("spacing", 1.0, positive=True), r.vec("size", 2, (6.0, 6.0)), poses, order)
+                 r.num("spacing", 1.0, positive=True), size, poses, order)
 
 
 def _obstacle(d: Any, k: int) -> dict:
-    where = f"obstacle[{k}]"
-    r = _Reader(d, where, {"kind", "center", "size", "radius", "points", "velocity", "angle"})
-    kind = r.choice("kind", ["rect", "circle", "polygon"], None)
-    out: dict[str, Any] = {"kind": kind, "velocity": r.vec("velocity", 2, (0.0, 0.0))}
-    need = {"rect": ("center", "size"), "circle": ("center", "radius"), "polygon": ("points",)}[kind]
-    for key in need:
-        if key not in d:
-            raise ScenarioError(f"{where}.{key}: missing for a {kind}")
-    if kind == "rect":
-        out.update(center=r.vec("center"), size=r.vec("size"), angle=r.num("angle", 0.0))
-        if min(out["size"]) <= 0:
-            raise ScenarioError(f"{where}.size: both sides must be > 0")
-    elif kind == "circle":
-        out.update(center=r.vec("center"), radius=r.num("radius", positive=True))
-    else:
-        pts = d["points"]
-        if not isinstance(pts, list) or len(pts) < 3:
-            raise ScenarioError(f"{where}.points: a polygon needs at least 3 [x, y] points")
-        out["points"] = tuple(_Reader({"p": p}, f"{where}.points", {"p"}).vec("p") for p in pts)
-    return out
+    try:
+        return shapes.check_obstacle(d, f"obstacle[{k}]")
+    except shapes.ShapeError as e:
+        raise ScenarioError(str(e)) from None
 
 
-def _walls(d: Any) -> list[dict]:
+def _arena(d: Any) -> tuple:
     r = _Reader(d, "arena", {"size", "center", "thickness"})
-    w, h = r.vec("size") or (0, 0)
+    if "size" not in d:
+        raise ScenarioError("arena.size: missing ([width, height] in m)")
+    w, h = r.vec("size", 2, None, "[width, height]")
     if not (w > 0 and h > 0):
-        raise ScenarioError("arena.size: expected [width, height] > 0")
-    cx, cy = r.vec("center", 2, (0.0, 0.0))
-    th = r.num("thickness", 0.1, positive=True)
+        raise ScenarioError(f"arena.size: both sides must be > 0, got {[w, h]}")
+    return (w, h), r.vec("center", 2, (0.0, 0.0)), r.num("thickness", 0.1, positive=True)
+
+
+def _walls(size, center, th) -> list[dict]:
+    (w, h), (cx, cy) = size, center
     walls = [((cx, cy + (h + th) / 2), (w + 2 * th, th)), ((cx, cy - (h + th) / 2), (w + 2 * th, th)),
              ((cx + (w + th) / 2, cy), (th, h)), ((cx - (w + th) / 2, cy), (th, h))]
     return [{"kind": "rect", "center": c, "size": s, "angle": 0.0, "velocity": (0.0, 0.0)}
             for c, s in walls]
 
 
+_ACTIONS = ("kill", "stop", "resume", "remove", "formation", "target")
+
+
 def _event(d: Any, k: int, robots: set[int], nteams: int) -> Event:
     where = f"event[{k}]"
-    r = _Reader(d, where, {"t", "kill", "stop", "resume", "remove", "formation", "team",
-                           "target"})
+    r = _Reader(d, where, {"t", "team", *_ACTIONS})
     if "t" not in d:
         raise ScenarioError(f"{where}.t: missing (the simulated time of the event)")
-    acts = [a for a in ("kill", "stop", "resume", "remove", "formation", "target") if a in d]
+    acts = [a for a in _ACTIONS if a in d]
     if len(acts) != 1:
-        raise ScenarioError(f"{where}: exactly one of kill, stop, resume, remove, formation, "
-                            "target")
+        raise ScenarioError(f"{where}: exactly one of {', '.join(_ACTIONS)}, got "
+                            f"{', '.join(acts) or 'none'}")
     ids = {a: r.integer(a) for a in ("kill", "stop", "resume", "remove")}
     for a, i in ids.items():
         if i is not None and i not in robots:
             raise ScenarioError(f"{where}.{a}: robot {i} is not in any team")
+    if "team" in d and acts[0] not in ("formation", "target"):
+        raise ScenarioError(f"{where}.team: only for a formation or target event (robot "
+                            "events name the robot)")
     team = r.integer("team", 1)
     if not 1 <= team <= nteams:
-        raise ScenarioError(f"{where}.team: there are {nteams} teams, got {team}")
+        raise ScenarioError(f"{where}.team: expected 1 to {nteams} (the [[team]] tables), "
+                            f"got {team}")
     form = d.get("formation")
     if form is not None and not isinstance(form, str | list):
-        raise ScenarioError(f"{where}.formation: a name or rows, got {form!r}")
+        raise ScenarioError(f"{where}.formation: a name or rows, got {_short(form)}")
     return Event(r.num("t", lo=0.0), ids["kill"], ids["stop"], ids["resume"], form, team,
-                 r.vec("target"), ids["remove"])
+                 r.vec("target"), ids["remove"], k)
 
 
-def _check_params(p: Any) -> None:
+def _radio(d: Any) -> Radio:
+    r = _Reader(d, "radio", {"loss", "delay", "jitter"})
+    loss = r.num("loss", 0.0, lo=0.0, hi=1.0)
+    delay, jitter = r.num("delay", 0.0, lo=0.0), r.num("jitter", 0.0, lo=0.0)
+    if delay + jitter > MAX_RADIO_DELAY:
+        raise ScenarioError(f"radio.delay: delay + jitter at most {MAX_RADIO_DELAY:g} s, "
+                            f"got {delay + jitter:g}")
+    return Radio(loss, delay, jitter)
+
+
+def _drift(r: _Reader) -> tuple[float, float]:
+    scale_err, bias = r.vec("odometry_drift", 2, (0.0, 0.0), "[scale error, rad per m]")
+    if not -1 < scale_err < 1:
+        raise ScenarioError(f"odometry_drift: the scale error must be in (-1, 1), got {scale_err:g}")
+    return scale_err, bias
+
+
+# the range of each behaviour parameter (agents/params.py); one not listed: any finite number
+_POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delta", "alpha_obs",
+             "alpha_col", "alpha_lin", "alpha_obl", "mu", "k_v", "t2c_obs", "v_cruise", "v_max",
+             "lambda_tar", "leader_timeout")
+_NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max")
+
+
+def _params(p: Any) -> dict:
     from dataclasses import fields
 
     from agents.params import Params  # noqa: PLC0415 - only its field names, for validation
 
     if not isinstance(p, dict):
-        raise ScenarioError("params: expected a table")
-    known = {f.name: f.type for f in fields(Params)}
+        raise ScenarioError(f"params: expected a table, got {_short(p)}")
+    known = {f.name for f in fields(Params)}
     for k, v in p.items():
+        name = f"params.{k}"
         if k not in known:
-            raise ScenarioError(f"params.{k}: unknown parameter (known: {', '.join(sorted(known))})")
+            raise ScenarioError(f"{name}: unknown parameter (known: {', '.join(sorted(known))})")
         if k == "line_rule":
             if v not in ("paper", "invariant"):
-                raise ScenarioError(f"params.line_rule: expected paper or invariant, got {v!r}")
-        elif isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ScenarioError(f"params.{k}: expected a number, got {v!r}")
+                raise ScenarioError(f"{name}: expected paper or invariant, got {_short(v)}")
+        elif k == "v_reverse_max" and v == math.inf:
+            pass  # no limit, as the paper's eq. (4)
+        elif k == "gamma":
+            if not 0 < _number(v, name) < math.pi:
+                raise ScenarioError(f"{name}: must be in (0, pi) rad, got {v!r}")
+        else:
+            _number(v, name, lo=0.0 if k in _NON_NEGATIVE else None, positive=k in _POSITIVE)
+    return dict(p)
 
 
 def default(n: int = 6, formation: str = "hexagon", duration: float | None = None,
@@ -414,3 +518,157 @@ def default(n: int = 6, formation: str = "hexagon", duration: float | None = Non
         data["duration"] = duration
     data.update({k: v for k, v in overrides.items() if v is not None})
     return from_dict(data, name=f"{formation}-{n}")
+
+
+# --- what depends on several fields ----------------------------------------------------------
+
+
+def _check_events(s: Scenario, events: tuple[Event, ...]) -> None:
+    """Events against the run, in time order as the supervisor applies them: within the
+    duration, never naming a robot an earlier event killed, formations that the supervisor
+    can put on the team then (its robots still alive)."""
+    by_number = sorted(events, key=lambda e: (e.t, e.number))
+    design = [t.formation for t in s.teams]
+    dead: dict[int, Event] = {}
+    for e in by_number:
+        where = f"event[{e.number}]"
+        if s.duration is not None and e.t > s.duration:
+            raise ScenarioError(f"{where}.t: {e.t:g} s is after the end of the run "
+                                f"(duration {s.duration:g} s)")
+        rid = getattr(e, e.action) if e.action in ("kill", "stop", "resume", "remove") else None
+        if rid is not None:
+            if rid in dead:
+                was = dead[rid]
+                raise ScenarioError(f"{where}.{e.action}: robot {rid} is gone by then "
+                                    f"(event[{was.number}], {was.action} at t = {was.t:g} s)")
+            if e.action in ("kill", "remove"):
+                dead[rid] = e
+        elif e.action == "formation":
+            design[e.team - 1] = _event_formation(e, design, set(dead), f"{where}.formation")
+
+
+def _event_formation(e: Event, design: list, dead: set[int], where: str) -> fm.Formation:
+    """The formation the supervisor would make of the event's spec (Supervisor.set_formation)."""
+    k, spec = e.team - 1, e.formation
+    team_ids = sorted(design[k].rows)
+    alive = sorted(set(team_ids) - dead) or team_ids
+    try:
+        if isinstance(spec, str) and spec in fm.PRESETS:
+            f = fm.preset(spec)
+            if not set(f.rows) <= set(team_ids):
+                if len(f.rows) > len(alive):
+                    raise ScenarioError(f"{where}: {spec!r} needs {len(f.rows)} robots, team "
+                                        f"{e.team} has {len(alive)} then")
+                f = f.renumbered(alive[:len(f.rows)])
+        elif isinstance(spec, str) and spec.partition("-")[0] in fm.GENERATORS:
+            f = fm.resolve(spec, None if "-" in spec else alive)
+            if "-" in spec and len(f.rows) <= len(alive):
+                f = f.renumbered(alive[:len(f.rows)])
+        elif isinstance(spec, str):
+            f = load_spec(spec)
+        else:
+            f = fm.from_rows(spec)
+    except fm.FormationError as err:
+        raise ScenarioError(f"{where}: {_unprefixed(err)}") from None
+    others = {r for j, d in enumerate(design) if j != k for r in d.rows}
+    if set(f.rows) & others:
+        raise ScenarioError(f"{where}: robot {min(set(f.rows) & others)} is in another team")
+    if set(f.rows) - set(team_ids):
+        raise ScenarioError(f"{where}: robot {min(set(f.rows) - set(team_ids))} is not in "
+                            f"team {e.team}")
+    return f
+
+
+def check_whole(s: Scenario) -> None:
+    """What no single field tells: the robots' bodies at the start (drawn with the seed for
+    a random layout) clear of every obstacle, as moving ones are at t = 0, inside the arena
+    and clear of each other; each target (of a team or an event) a place a body can reach,
+    clear of the obstacles that do not move and inside the arena."""
+    rad = BODIES[s.robot].radius
+    poses = s.initial_poses()
+    names = s.obstacle_names()
+    solids = list(zip(s.obstacles, names, strict=True))
+    if s.arena:
+        solids = solids[:-4]  # the walls: `_inside_arena` says it better
+    for k, t in enumerate(s.teams, 1):
+        how = f" (random layout, seed {s.seed})" if t.start.layout == "random" else ""
+        for rid in t.robots:
+            x, y = poses[rid][:2]
+            if not _inside_arena(s, x, y, rad):
+                raise ScenarioError(f"team[{k}].start: robot {rid} at ({x:.2f}, {y:.2f}) is "
+                                    f"not inside the arena{_arena_text(s)}{how}")
+            for o, name in solids:
+                if shapes.disc_gap(o, (x, y), rad) < -_TOUCH:
+                    raise ScenarioError(f"{name}: overlaps robot {rid} at its start "
+                                        f"({x:.2f}, {y:.2f}), team[{k}].start{how}")
+    _check_apart(s, poses)
+    still = [(o, n) for o, n in solids if o["velocity"] == (0.0, 0.0)]
+    goals = [(f"team[{k}].target", t.target) for k, t in enumerate(s.teams, 1)]
+    goals += [(f"event[{e.number}].target", e.target) for e in s.events]
+    for where, p in goals:
+        if p is None:
+            continue
+        if not _inside_arena(s, p[0], p[1], rad):
+            raise ScenarioError(f"{where}: ({p[0]:g}, {p[1]:g}) is not inside the arena"
+                                f"{_arena_text(s)} for a {BODIES[s.robot].diameter:g} m body")
+        for o, name in still:
+            if shapes.disc_gap(o, p, rad) < -_TOUCH:
+                raise ScenarioError(f"{where}: a robot at ({p[0]:g}, {p[1]:g}) would overlap "
+                                    f"{name}")
+
+
+def _inside_arena(s: Scenario, x: float, y: float, rad: float) -> bool:
+    if not s.arena:
+        return True
+    (w, h), (cx, cy), _ = s.arena
+    return abs(x - cx) <= w / 2 - rad + _TOUCH and abs(y - cy) <= h / 2 - rad + _TOUCH
+
+
+def _arena_text(s: Scenario) -> str:
+    (w, h), (cx, cy), _ = s.arena
+    return f" ({w:g} x {h:g} m at ({cx:g}, {cy:g}))"
+
+
+def _check_apart(s: Scenario, poses: dict) -> None:
+    """No two bodies overlap at the start; the error names what placed the second one."""
+    body = BODIES[s.robot]
+    ids = s.robots
+    p = np.array([poses[i][:2] for i in ids], float)
+    d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
+    close = np.triu(d < body.diameter - _TOUCH, k=1)
+    if not close.any():
+        return
+    a, b = (ids[int(v)] for v in np.argwhere(close)[0])
+    ka, kb = s.team_of(a) + 1, s.team_of(b) + 1
+    apart = (f"{float(d[ids.index(a), ids.index(b)]):.3f} m apart, a {body.name} body is "
+             f"{body.diameter:g} m wide")
+    if ka != kb:
+        raise ScenarioError(f"team[{kb}].start: robot {b} overlaps robot {a} of team[{ka}] at "
+                            f"the start ({apart})")
+    start = s.teams[kb - 1].start
+    field_ = {"line": "spacing", "column": "spacing", "random": "spacing",
+              "poses": f"poses[{s.teams[kb - 1].robots.index(b) + 1}]"}[start.layout]
+    raise ScenarioError(f"team[{kb}].start.{field_}: robots {a} and {b} overlap at the start "
+                        f"({apart})")
+
+
+def override(s: Scenario, **changes) -> Scenario:
+    """`s` with command-line values put in (clock, seed, sensing, dt, robot, duration),
+    each checked as in a file and named as its option, then `check_whole` again: another
+    seed draws other random starts, another platform has another body."""
+    known = {"clock", "seed", "sensing", "dt", "robot", "duration"}
+    extra = sorted(set(changes) - known)
+    if extra:
+        raise ScenarioError(f"--{extra[0]}: not a scenario option")
+    r = _Reader({f"--{k}": v for k, v in changes.items()}, "", {f"--{k}" for k in known})
+    checked = {
+        "clock": lambda: r.choice("--clock", ["lockstep", "realtime"], None),
+        "sensing": lambda: r.choice("--sensing", ["radio", "vision"], None),
+        "seed": lambda: r.integer("--seed", lo=0, hi=MAX_SEED),
+        "dt": lambda: r.num("--dt", positive=True, hi=MAX_DT),
+        "robot": lambda: r.choice("--robot", list(BODIES), None),
+        "duration": lambda: r.num("--duration", positive=True),
+    }
+    out = dataclasses.replace(s, **{k: checked[k]() for k in changes})
+    check_whole(out)
+    return out

@@ -94,6 +94,23 @@ def build_parser() -> argparse.ArgumentParser:
     fset.add_argument("--team", type=int, default=1, help="team number (default 1)")
     _connect(fset)
 
+    scn = sub.add_parser("scenario", help="validate scenario files without running them")
+    ssub = scn.add_subparsers(dest="action", metavar="ACTION", required=True)
+    chk = ssub.add_parser(
+        "check", help="validate scenario files and summarise them",
+        description="Load each scenario as `swarm up --scenario` would, every field checked "
+                    "(obstacles, start poses and their bodies, targets, events, radio, "
+                    "params), without starting any process. Prints a summary of each valid "
+                    "file (teams, formations and robots, obstacles, events, duration, clock) "
+                    "on stdout, or one line naming the bad field on stderr. Exit 0 if all "
+                    "are valid, 2 if any is not.")
+    chk.add_argument("files", nargs="+", metavar="FILE", help="scenario TOML file(s)")
+    chk.add_argument("--json", action="store_true",
+                     help="the summary as JSON (a list when several files are given)")
+    chk.add_argument("--seed", type=int,
+                     help="check with this seed instead of the file's (random starts differ)")
+    chk.add_argument("--robot", help="check with this platform's body instead of the file's")
+
     for name, what in (("kill", "make robot ID fail as a crashed process does"),
                        ("stop", "make robot ID halt but stay alive"),
                        ("resume", "let a stopped robot ID move again")):
@@ -174,6 +191,7 @@ COMMANDS = {
     "robot": "agents.robot:main",
     "supervisor": "swarm.supervisor:main",
     "formation": "swarm.formation_cli:main",
+    "scenario": "swarm.scenario_cli:main",
     "kill": "swarm.control:main",
     "stop": "swarm.control:main",
     "resume": "swarm.control:main",

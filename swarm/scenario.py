@@ -104,6 +104,7 @@ class Scenario:
     # [arena] as read: ((width, height), centre, wall thickness); its four walls are the
     # last four of `obstacles`
     arena: tuple[tuple[float, float], tuple[float, float], float] | None = None
+    source: str | None = None  # the file it was loaded from, to name in later errors
 
     @property
     def robots(self) -> list[int]:
@@ -294,7 +295,7 @@ def load(path: str | Path) -> Scenario:
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML ({e})") from None
     try:
-        return from_dict(data, name=path.stem)
+        return dataclasses.replace(from_dict(data, name=path.stem), source=str(path))
     except ScenarioError as e:
         raise ScenarioError(f"{path}: {e}") from None
 
@@ -670,5 +671,8 @@ def override(s: Scenario, **changes) -> Scenario:
         "duration": lambda: r.num("--duration", positive=True),
     }
     out = dataclasses.replace(s, **{k: checked[k]() for k in changes})
-    check_whole(out)
+    try:
+        check_whole(out)
+    except ScenarioError as e:
+        raise ScenarioError(f"{s.source}: {e}" if s.source else str(e)) from None
     return out

@@ -116,9 +116,9 @@ def _short(x: Any) -> str:
 def polygon_fault(points) -> str | None:
     """Why the closed polygon through `points` is not simple, or None if it is.
 
-    The reasons, first found first: fewer than 3 points, a point repeated, no area (all
-    points on one line), two neighbouring edges folding back on each other, two edges that
-    cross, or two that touch (including collinear overlap).
+    The reasons, in the order they are looked for: fewer than 3 points, a point repeated,
+    all points on one line, two edges that cross or touch (collinear overlap included), two
+    neighbouring edges folding back on each other, no area.
     """
     pts = np.asarray(points, float).reshape(-1, 2)
     n = len(pts)
@@ -128,19 +128,23 @@ def polygon_fault(points) -> str | None:
     i, j = np.nonzero(np.triu(same, k=1))
     if len(i):
         return f"points {i[0] + 1} and {j[0] + 1} are the same"
-    ext = float(np.ptp(pts, axis=0).max())
-    if abs(signed_area(pts)) <= 1e-12 * ext * ext:
+    far = pts[np.argmax(np.sum((pts - pts[0]) ** 2, axis=1))] - pts[0]
+    rel = pts - pts[0]
+    ext2 = float(np.sum(far * far))
+    if np.all(np.abs(far[0] * rel[:, 1] - far[1] * rel[:, 0]) <= 1e-12 * ext2):
         return "no area: its points lie on one line"
+    hit = first_crossing(pts)
+    if hit:
+        a, b, how = hit
+        return f"edges {a} and {b} {how}"
     e = np.roll(pts, -1, axis=0) - pts  # edge k from point k to point k + 1
     en = np.roll(e, -1, axis=0)
     fold = (e[:, 0] * en[:, 1] - e[:, 1] * en[:, 0] == 0) & (np.sum(e * en, axis=1) < 0)
     if fold.any():
         k = int(np.argmax(fold))
         return f"edges {k + 1} and {(k + 1) % n + 1} fold back on each other"
-    hit = first_crossing(pts)
-    if hit:
-        a, b, how = hit
-        return f"edges {a} and {b} {how}"
+    if abs(signed_area(pts)) <= 1e-12 * ext2:
+        return "no area"
     return None
 
 

@@ -258,7 +258,7 @@ def _number(x: Any, name: str, lo=None, positive=False, hi=None) -> float:
     if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
         raise ScenarioError(f"{name}: expected a number, got {_short(x)}")
     if abs(x) > MAX_COORD:
-        raise ScenarioError(f"{name}: at most {MAX_COORD:g} in size, got {x!r}")
+        raise ScenarioError(f"{name}: at most {MAX_COORD:g} in magnitude, got {x!r}")
     if positive and not x > 0:
         raise ScenarioError(f"{name}: must be > 0, got {x!r}")
     if lo is not None and x < lo:

@@ -95,7 +95,7 @@ def number(x: Any, label: str, limit: float = MAX_COORD) -> float:
     if isinstance(x, bool) or not isinstance(x, Real) or not math.isfinite(float(x)):
         raise ShapeError(f"{label}: expected a finite number, got {x!r}")
     if abs(x) > limit:
-        raise ShapeError(f"{label}: at most {limit:g} in size, got {x!r}")
+        raise ShapeError(f"{label}: at most {limit:g} in magnitude, got {x!r}")
     return float(x)
 
 

@@ -76,7 +76,7 @@ BAD = [
     ("rect of no size", BASE + '[[obstacle]]\nkind = "rect"\ncenter = [5, 0]\nsize = [1, 0]\n',
      "obstacle[1].size: both sides must be > 0"),
     ("infinite centre", BASE + circle("[inf, 0.0]"), "obstacle[1].center: expected a finite"),
-    ("huge centre", BASE + circle("[1e7, 0.0]"), "obstacle[1].center: at most 1e+06"),
+    ("huge centre", BASE + circle("[1e7, 0.0]"), "obstacle[1].center: at most 1e+06 in magnitude"),
     ("bad angle", BASE + '[[obstacle]]\nkind = "rect"\ncenter = [5, 0]\nsize = [1, 1]\n'
                          'angle = "north"\n', "obstacle[1].angle: expected a finite number"),
     ("field of another kind", BASE + '[[obstacle]]\nkind = "rect"\ncenter = [5, 0]\n'
@@ -112,10 +112,10 @@ BAD = [
     ("event target in an obstacle", BASE + circle("[4.0, 4.0]", "1.0")
      + "[[event]]\nt = 5.0\ntarget = [4.5, 4.0]\n",
      "event[1].target: a robot at (4.5, 4) would overlap obstacle[1]"),
-    ("start outside the arena", BASE + "[arena]\nsize = [1.5, 4.0]\n",
-     "team[1].target: (10, 0) is not inside the arena (1.5 x 4 m at (0, 0))"),
+    ("arena walls of no thickness", BASE + "[arena]\nsize = [30, 30]\nthickness = 0.0\n",
+     "arena.thickness: must be > 0"),
     ("target outside the arena", base(target="target = [3.0, 0.0]") + "[arena]\nsize = [4, 4]\n",
-     "team[1].target: (3, 0) is not inside the arena"),
+     "team[1].target: (3, 0) is not inside the arena (4 x 4 m at (0, 0)) for a 0.3 m body"),
     ("robot outside the arena", base(target="target = [0.5, 0.0]") + "[arena]\nsize = [4, 1]\n",
      "team[1].start: robot 1 at (0.00, 1.00) is not inside the arena"),
     ("arena of no size", BASE + "[arena]\nsize = [0, 4]\n", "arena.size: both sides must be > 0"),

@@ -28,6 +28,7 @@ from swarm import messages as m
 from swarm import scenario as sc
 from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
+from swarm.formation_intake import FormationIntake
 from swarm.topics import Topics
 
 log = logging.getLogger("swarm.robot")
@@ -49,6 +50,33 @@ def bus_options(scenario: sc.Scenario) -> dict:
     return {"timestamping": scenario.clock == "lockstep", "extra": session_extra(scenario.clock)}
 
 
+TICKS_AHEAD = 5000  # a sensor tick this far past the last one is no world's
+POSE_AHEAD = 250  # ticks a leader's broadcast may be ahead of our own sensors (a lagging follower)
+
+
+def sensors_fault(s: m.Sensors, body, scenario: sc.Scenario, last_tick: int | None) -> str | None:
+    """Why a sensor message cannot be the world's (None if it can): rays of another body,
+    another dt, odometry beyond what the wheels can do in dt, a tick gone back or far ahead.
+    `last_tick` is the last one acted on, None after a silence (a new world starts at 0)."""
+    if len(s.ir) != len(body.sensor_angles):
+        return f"{len(s.ir)} IR ranges, the body has {len(body.sensor_angles)}"
+    if any(not 0.0 <= r <= 2 * body.range_max for r in s.ir):
+        return "an IR range outside the sensor's"
+    lo, hi = scenario.dt_jitter or (scenario.dt, scenario.dt)
+    if not 0.5 * lo <= s.dt <= 2.0 * hi:
+        return f"dt {s.dt:g} s, the run's is {scenario.dt:g} s"
+    ds, dphi = s.odom
+    # wheels saturate at max_speed; contacts and odometry noise stay well inside the margin
+    if abs(ds) > 3 * body.max_speed * s.dt + 0.05:
+        return f"odometry {ds:g} m in one tick"
+    if abs(dphi) > 6 * body.max_speed / body.wheel_base * s.dt + 0.05:
+        return f"odometry {dphi:g} rad in one tick"
+    if s.tick < 0 or (last_tick is not None
+                      and not last_tick < s.tick <= last_tick + TICKS_AHEAD):
+        return f"tick {s.tick} after tick {last_tick}"
+    return None
+
+
 class Robot:
     def __init__(self, rid: int, scenario: sc.Scenario, bus: Bus, topics: Topics):
         self.id, self.sc, self.bus, self.t = rid, scenario, bus, topics
@@ -57,7 +85,9 @@ class Robot:
         self.rc = RobotCycle(rid, scenario)
         self.decoder = Decoder(f"robot {rid}")
         self.cond = threading.Condition()
-        self.formations: dict[int, m.FormationMsg] = {}
+        # the S it follows: only the live supervisor's, valid for this scenario
+        self.intake = FormationIntake(self.decoder, scenario.robots)
+        self.asked_s = 0.0  # when we last asked a live supervisor for its S
         # robot -> tick -> its broadcast (cycle thread); realtime also keeps arrival times
         self.poses: dict[int, dict[int, m.Pose]] = {}
         self.arrived: dict[tuple[int, int], float] = {}
@@ -73,13 +103,13 @@ class Robot:
 
     # --- zenoh callbacks (zenoh's threads) -------------------------------------------------
     def on_formation(self, key, payload, attachment):
-        msg = self.decoder.decode(m.FormationMsg, key, payload)
-        if msg is not None:
-            with self.cond:
-                if not self.formations or msg.version > max(self.formations):
-                    self.formations[msg.version] = msg
-                    for v in sorted(self.formations)[:-16]:
-                        del self.formations[v]
+        with self.cond:
+            if self.intake.offer(key, payload) is not None:
+                self.cond.notify_all()
+
+    def on_supervisor(self, key, alive):
+        with self.cond:
+            if self.intake.token(key, alive) is not None:
                 self.cond.notify_all()
 
     def on_control(self, key, payload, attachment):
@@ -102,12 +132,9 @@ class Robot:
     # --- the cycle -------------------------------------------------------------------------
     def formation_for(self, fver: int | None) -> m.FormationMsg | None:
         """The S in force: in lockstep the version the world names, waited for if need be."""
-        if not self.formations:
-            return None
         if fver is None:
-            return self.formations[max(self.formations)]
-        ok = [v for v in self.formations if v <= fver]
-        return self.formations[max(ok)] if ok else None
+            return self.intake.newest()
+        return self.intake.at_most(fver)
 
     def _latest(self, leader: int, newest_tick: int | None) -> m.Pose | None:
         """The newest broadcast of the leader that the radio let through: in lockstep by
@@ -131,10 +158,15 @@ class Robot:
         """Drain the leader's ring: each broadcast decoded (strictly) and kept by tick, so
         that a bad sample never reaches the cycle and cannot push a good one out."""
         rx = self.leader_rx
+        now_tick = self.last_sensors[1] if self.last_sensors is not None else 0
         while rx is not None and (msg := rx.try_recv()) is not None:
             rid = self.t.robot_id_of(msg.key)
             p = self.decoder.decode(m.Pose, msg.key, msg.payload) if rid != self.id else None
             if p is None or rid is None:
+                continue
+            if not 0 <= p.tick <= now_tick + POSE_AHEAD:
+                # no leader is that far ahead of us: kept, it would push the real ones out
+                self.decoder.drop(msg.key, f"broadcast of tick {p.tick} at our tick {now_tick}")
                 continue
             q = self.poses.setdefault(rid, {})
             q[p.tick] = p
@@ -179,7 +211,7 @@ class Robot:
             # lockstep: the very version the world names, not an older one we happen to
             # hold, else the run would depend on which of the two came first
             deadline = time.monotonic() + LEADER_WAIT
-            while (fver is not None and (not self.formations or max(self.formations) < fver)
+            while (fver is not None and (self.intake.newest_version() or 0) < fver
                    and not self.stopping.is_set()):
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -231,6 +263,22 @@ class Robot:
                                               history=self.window if history else 0)
         self.leader = leader
 
+    def _sensors(self, msg, pending: m.Sensors | None) -> m.Sensors | None:
+        """A sensor sample decoded and plausible for this body and run, else None (counted):
+        anyone on a plain bus can publish on our key, and one absurd odometry increment
+        would be in our dead reckoning for good, one far-future tick would shut out the
+        world's (its command would be refused, and our broadcast with it)."""
+        s = self.decoder.decode(m.Sensors, msg.key, msg.payload)
+        if s is None:
+            return None
+        last = pending.tick if pending is not None else (
+            self.last_sensors[1] if self.last_sensors is not None else None)
+        why = sensors_fault(s, self.rc.body, self.sc, None if self.halted else last)
+        if why is not None:
+            self.decoder.drop(msg.key, f"implausible sensors: {why}")
+            return None
+        return s
+
     def _cycles(self, rx) -> None:
         """The cycle thread: every sensor message in lockstep; in realtime the newest only."""
         try:
@@ -238,12 +286,12 @@ class Robot:
                 msg = rx.recv()
                 if msg is None:
                     return  # the bus closed
-                s = self.decoder.decode(m.Sensors, msg.key, msg.payload)
+                s = self._sensors(msg, None)
                 if not self.lockstep:
                     # act on the newest reading only, but integrate the encoders of every
                     # one: odometry comes as increments, and one skipped is drift for good
                     while (newer := rx.try_recv()) is not None:
-                        s_new = self.decoder.decode(m.Sensors, newer.key, newer.payload)
+                        s_new = self._sensors(newer, s)
                         if s_new is not None:
                             if s is not None:
                                 self.rc.dr.update(*s.odom)
@@ -266,6 +314,8 @@ class Robot:
             self.pub_pose = bus.publisher(t.pose(self.id), block=block,
                                           cache=self.window if self.lockstep else 0)
         self.pub_state = bus.publisher(t.state(self.id), block=block)
+        # the supervisor's token names its epoch: first, so that its S is taken on arrival
+        bus.watch_liveliness(t.alive_role("supervisor"), self.on_supervisor)
         bus.subscribe(t.formation, self.on_formation)
         bus.subscribe(t.control(self.id), self.on_control)
         if not self.lockstep:
@@ -280,11 +330,14 @@ class Robot:
         rx = bus.channel(t.sensors(self.id), keep="newest", size=4096 if self.lockstep else 256)
         self._fetch_formation()
         if self.lockstep:  # the world waits for our token: first know whom we follow
-            with self.cond:
-                deadline = time.monotonic() + START_WAIT
-                while (not self.formations and not self.stopping.is_set()
-                       and time.monotonic() < deadline):
+            deadline = time.monotonic() + START_WAIT
+            self.asked_s = time.monotonic()
+            while not self.stopping.is_set() and time.monotonic() < deadline:
+                with self.cond:
+                    if self.intake.newest() is not None:
+                        break
                     self.cond.wait(0.1)
+                self._ask_new_supervisor()
         with self.cond:
             form = self.formation_for(None)
         found = form.row_of(self.id) if form is not None else None
@@ -295,13 +348,32 @@ class Robot:
         worker.start()
         while not self.stopping.wait(0.05):  # a timed wait lets signal handlers run
             self.watchdog()
+            self._ask_new_supervisor()
         with self.cond:
             self.cond.notify_all()
         bus.close()  # ends the cycle thread's wait for sensors
         worker.join(5.0)
+        self.closing_stats()
         if self.failure is not None:
             raise self.failure
         return 0
+
+    def _ask_new_supervisor(self) -> None:
+        """A live supervisor we hold no S of (its S went out before we heard its token, or
+        was pushed out by junk): ask it, once a second at most."""
+        now = time.monotonic()
+        with self.cond:
+            ask = self.intake.wants_query() and now - self.asked_s >= 1.0
+        if ask:
+            self.asked_s = now
+            self._fetch_formation()
+
+    def closing_stats(self) -> None:
+        """What was dropped, on stderr (the launcher's terminal), if anything was."""
+        bad = self.decoder.bad
+        if bad:
+            log.warning("robot %d: dropped %d bad samples: %s", self.id, sum(bad.values()),
+                        ", ".join(f"{k}: {n}" for k, n in sorted(bad.items())))
 
     def _fetch_formation(self) -> None:
         """Late starters ask the supervisor for the S in force instead of waiting for the next."""

@@ -29,6 +29,10 @@ class Decoder:
             self._reject(key, f"{e.__class__.__name__}: {e}")
         return None
 
+    def drop(self, key: str, why: str) -> None:
+        """Count and log a sample that decoded but is refused (e.g. an invalid S)."""
+        self._reject(key, why)
+
     def _reject(self, key: str, why: str) -> None:
         self.bad[key] += 1
         now = time.monotonic()

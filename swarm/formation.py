@@ -168,6 +168,41 @@ def from_rows(rows, robots=None, name="custom") -> Formation:
     return Formation(out, name)
 
 
+MAX_VERSION = 2**53 - 1  # S versions above this are refused: room to override any below it
+MAX_EPOCH = 2**63 - 1
+
+
+def check_msg(msg, robots=None) -> list[Formation]:
+    """An S received from the bus (a FormationMsg), held to the rules of `swarm formation
+    set`: in each team one lead robot, every leader in the team, no cycle, l > 0 and finite
+    numbers; no robot in two teams, and with `robots` (the scenario's ids) no other robot.
+    Returns each team's Formation; raises FormationError with a one-line reason."""
+    if not 0 < msg.version <= MAX_VERSION:
+        raise FormationError(f"version: {msg.version} is out of range (1..{MAX_VERSION})")
+    if msg.epoch is not None and not 0 < msg.epoch <= MAX_EPOCH:
+        raise FormationError(f"epoch: {msg.epoch} is out of range (1..{MAX_EPOCH})")
+    known = None if robots is None else set(robots)
+    seen: set[int] = set()
+    out = []
+    for k, team in enumerate(msg.teams, 1):
+        rows = team["rows"]
+        try:
+            f = Formation({i: Row(*r) for i, r in rows.items()}, team.get("name") or "custom")
+        except FormationError as e:
+            raise FormationError(f"team {k}: {e}") from None
+        if team["lead"] != f.lead:
+            raise FormationError(f"team {k}: lead {team['lead']} is not its lead robot {f.lead}")
+        stray = set(rows) - known if known is not None else set()
+        if stray:
+            raise FormationError(f"team {k}: robot {min(stray)} is not in the swarm")
+        twice = set(rows) & seen
+        if twice:
+            raise FormationError(f"team {k}: robot {min(twice)} is in another team")
+        seen |= set(rows)
+        out.append(f)
+    return out
+
+
 # --- presets: the paper's matrices in metres (Sects. 4.2, 5.1, 5.2) --------------------------
 
 _P = PI

@@ -26,7 +26,9 @@ from swarm import formation as fm
 from swarm import messages as m
 from swarm import scenario as sc
 from swarm.bus import Bus, BusError
+from swarm.decoding import Decoder
 from swarm.errors import InputError
+from swarm.formation_intake import FormationIntake
 from swarm.topics import Topics
 
 PY = sys.executable
@@ -88,6 +90,9 @@ class Launcher:
         self.truth: m.Truth | None = None
         self.truth_raw: bytes | None = None  # the newest truth sample, decoded when shown
         self.formation: m.FormationMsg | None = None
+        # the S shown is the one the robots follow (the same rule), silently: they log drops
+        self.intake = FormationIntake(Decoder("swarm up", log_every=math.inf), scenario.robots)
+        self.s_lock = threading.Lock()
         self.stats: dict | None = None
         self.first_tick_wall: float | None = None
         self.lost: list[int] = []
@@ -210,12 +215,14 @@ class Launcher:
         return self.truth
 
     def on_formation(self, key, payload, attachment):
-        try:
-            f = m.FormationMsg.from_wire(payload)
-        except m.DecodeError:
-            return
-        if self.formation is None or f.version > self.formation.version:
-            self.formation = f
+        with self.s_lock:
+            if self.intake.offer(key, payload) is not None:
+                self.formation = self.intake.newest()
+
+    def on_supervisor(self, key, alive):
+        with self.s_lock:
+            if self.intake.token(key, alive) is not None:
+                self.formation = self.intake.newest()
 
     def on_event(self, key, payload, attachment):
         try:
@@ -261,6 +268,7 @@ class Launcher:
         last = 0.0
         with Bus(self.endpoint, **self.login("monitor")) as bus:
             bus.subscribe(self.topics.truth, self.on_truth)
+            bus.watch_liveliness(self.topics.alive_role("supervisor"), self.on_supervisor)
             bus.subscribe(self.topics.formation, self.on_formation)
             bus.subscribe(self.topics.event, self.on_event)
             while not self.stopping.wait(0.2):

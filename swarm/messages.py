@@ -450,9 +450,20 @@ class FormationMsg(Message):
 
     version: int
     teams: tuple[dict, ...]  # {"lead": id, "target": (x, y)|None, "rows": {id: (L, dpsi, l)}, "name"}
+    epoch: int | None = None  # the start id of the supervisor that issued it; omitted when None
 
-    SPEC: ClassVar = {"version": _int, "teams": _list_of(_team)}
+    SPEC: ClassVar = {"version": _int, "teams": _list_of(_team), "epoch": _optional(_int)}
+    OPTIONAL: ClassVar = frozenset({"epoch"})
     MAPS: ClassVar = frozenset({"teams"})
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        if self.epoch is None:
+            del d["epoch"]
+        return d
+
+    def to_wire(self) -> bytes:
+        return pack(self.to_dict())
 
     def row_of(self, rid: int) -> tuple[dict, tuple[int, float, float]] | None:
         for team in self.teams:

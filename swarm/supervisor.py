@@ -12,6 +12,7 @@ from __future__ import annotations
 import collections
 import logging
 import math
+import secrets
 import signal
 import sys
 import threading
@@ -28,6 +29,7 @@ from swarm.topics import Topics
 
 log = logging.getLogger("swarm.supervisor")
 RECHECK = 1.0  # s between two presence re-checks
+FOREIGN_EVENTS = 20  # foreign_formation events a second at most (a flood is counted in them)
 
 
 class Supervisor:
@@ -52,6 +54,16 @@ class Supervisor:
         self.next_event = 0
         self.stopping = threading.Event()
         self.msg: m.FormationMsg | None = None
+        # this supervisor's start id, on every S it issues and in its liveliness token:
+        # robots and the world follow the live supervisor's epoch (swarm/formation_intake.py)
+        self.epoch = new_epoch()
+        self.token = None
+        self.issued: collections.OrderedDict[int, bytes] = collections.OrderedDict()
+        self.own: frozenset[bytes] = frozenset()
+        self.foreign: collections.deque = collections.deque()  # S samples heard, to check
+        self.foreign_ready = threading.Event()
+        self.foreign_seen = 0  # valid S heard that we did not issue
+        self.foreign_events: collections.deque = collections.deque()  # their times, 1 s back
         self.run_over = False
         # every sample, with the time it came, for the writer thread (see on_sample)
         self.inbox: collections.deque = collections.deque()
@@ -64,11 +76,98 @@ class Supervisor:
             self.version += 1
             teams = tuple({"lead": f.lead, "target": self.targets[k], "rows": f.to_wire_rows(),
                            "name": f.name} for k, f in enumerate(self.teams) if f is not None)
-            self.msg = m.FormationMsg(self.version, teams)
-            self.bus.put(self.t.formation, self.msg.to_wire(), block=True)
+            self.msg = m.FormationMsg(self.version, teams, self.epoch)
+            wire = self.msg.to_wire()
+            self.issued[self.version] = wire
+            while len(self.issued) > 64:
+                self.issued.popitem(last=False)
+            self.own = frozenset(self.issued.values())  # one assignment: read without the lock
+            self.bus.put(self.t.formation, wire, block=True)
             self.event("formation", None, version=self.version, why=why,
-                       leads=",".join(str(f.lead) for f in self.teams if f is not None))
+                       leads=",".join(str(f.lead) for f in self.teams if f is not None),
+                       epoch=self.epoch)
             return self.msg
+
+    # --- foreign S: anyone on a plain bus can publish on the formation key ---------------
+    def on_formation_sample(self, payload: bytes) -> None:
+        """zenoh's callback: our own S (the very bytes we issued) pass; any other goes to
+        the guard thread, which must not hold up zenoh's."""
+        if payload in self.own:
+            return
+        self.foreign.append(payload)
+        self.foreign_ready.set()
+
+    def _guard_loop(self) -> None:
+        while not self.stopping.is_set():
+            if not self.foreign_ready.wait(0.2):
+                continue
+            self.foreign_ready.clear()
+            try:
+                self.check_foreign()
+            except Exception as e:  # noqa: BLE001 - one bad sample must not end the guard
+                log.error("supervisor: checking a foreign S failed: %s: %s", type(e).__name__, e)
+
+    def check_foreign(self) -> None:
+        """Every S heard that we did not issue, drained at once: an invalid one is dropped
+        and counted (no process takes it); a valid one is recorded as a foreign_formation
+        event and overridden by our own S, republished above the highest version heard."""
+        key = self.t.formation
+        top = None
+        while self.foreign:
+            msg = self.decoder.decode(m.FormationMsg, key, self.foreign.popleft())
+            if msg is None:
+                continue
+            try:
+                fm.check_msg(msg, self.sc.robots)
+            except fm.FormationError as e:
+                self.decoder.drop(key, f"invalid S version {msg.version}: {e}")
+                continue
+            with self.lock:
+                if msg.epoch == self.epoch and self.issued.get(msg.version) == msg.to_wire():
+                    continue  # ours after all (re-encoded the same)
+            self.foreign_seen += 1
+            self._foreign_event(msg)
+            if top is None or msg.version > top.version:
+                top = msg
+        if top is not None:
+            self.override(top)
+
+    def _foreign_event(self, msg: m.FormationMsg) -> None:
+        now = time.monotonic()
+        while self.foreign_events and now - self.foreign_events[0] > 1.0:
+            self.foreign_events.popleft()
+        if len(self.foreign_events) >= FOREIGN_EVENTS:
+            return  # a flood: counted in `seen` of the next one recorded
+        self.foreign_events.append(now)
+        teams = "; ".join(f"lead {t['lead']}: " + ",".join(
+            f"{i}->{r[0]}" for i, r in sorted(t["rows"].items())) for t in msg.teams)
+        self.event("foreign_formation", None, version=msg.version,
+                   epoch=-1 if msg.epoch is None else msg.epoch,
+                   ours=msg.epoch == self.epoch, teams=teams[:200],
+                   own_version=self.version, seen=self.foreign_seen)
+
+    def override(self, foreign: m.FormationMsg) -> None:
+        """Our S again, above the foreign one, so that whoever took it (it carried our epoch)
+        or reads the highest version (a recording) comes back to ours. At the top of the
+        range we start a new epoch instead: robots then follow our new token."""
+        with self.lock:
+            if self.msg is None:
+                return
+            if foreign.version >= fm.MAX_VERSION:
+                if foreign.epoch == self.epoch:
+                    self.rekey()
+            else:
+                self.version = max(self.version, foreign.version)
+            self.publish(f"foreign S version {foreign.version} overridden")
+
+    def rekey(self) -> None:
+        """A new epoch and token: an S of ours at the top version can be overridden no more."""
+        self.epoch = new_epoch()
+        log.warning("supervisor: foreign S at the top version in our epoch; new epoch %d",
+                    self.epoch)
+        if self.token is not None:
+            self.token.undeclare()
+        self.token = self.bus.token(self.t.alive("supervisor", self.epoch))
 
     def event(self, kind: str, robot: int | None = None, **info) -> None:
         self.bus.put(self.t.event, m.Event(self.sim_t, kind, robot, info).to_wire(), block=True)
@@ -170,7 +269,9 @@ class Supervisor:
         silent, or we heard nothing more). Nothing is dropped: the queue is drained whole."""
         self.inbox.append((time.time_ns(), key, payload))
         self.inbox_ready.set()
-        if key == self.t.truth:
+        if key == self.t.formation:
+            self.on_formation_sample(payload)
+        elif key == self.t.truth:
             # the poses a re-plan starts from, taken here and not by the writer: a lockstep
             # event's query follows the truth of the tick before it on the same link, so its
             # re-plan always sees that truth and the run repeats exactly (the writer could lag
@@ -373,20 +474,26 @@ class Supervisor:
         # without a recording it needs only the truth (poses, sim time) and the events:
         # hearing every sample of every robot only to drop it cost a realtime run at N = 24
         # a sixth of a core here, and the router as much again to send them
-        for key in ([t.everything] if self.rec is not None else [t.truth, t.event]):
+        for key in ([t.everything] if self.rec is not None else [t.truth, t.event, t.formation]):
             bus.subscribe(key, self.on_sample)
+        threading.Thread(target=self._guard_loop, name="guard", daemon=True).start()
         bus.queryable(t.query_formation, self.on_query_formation)
         bus.queryable(t.query_control, self.on_control)
         bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
         bus.watch_liveliness(t.alive_role("world"), self.on_world_liveliness)
+        # the token first: robots and the world take our S once they know our epoch
+        self.token = bus.token(t.alive("supervisor", self.epoch))
         self.publish("start")
-        bus.token(t.alive("supervisor", 0))
         # swarm.replan imports scipy (half a second): not on the way to the first tick, but
         # ready before a robot fails (a re-plan must follow a loss within 100 ms)
         threading.Thread(target=_import_replan, name="import-replan", daemon=True).start()
         while not self.stopping.wait(RECHECK):
             self.recheck()
         return 0
+
+
+def new_epoch() -> int:
+    return secrets.randbits(63) or 1
 
 
 def _import_replan() -> None:

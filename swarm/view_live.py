@@ -10,6 +10,7 @@ router the view keeps retrying, and says so on the page.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -17,6 +18,8 @@ from collections import deque
 from swarm import messages as m
 from swarm import view_model as vm
 from swarm.bus import Bus, BusError
+from swarm.decoding import Decoder
+from swarm.formation_intake import FormationIntake
 from swarm.topics import Topics
 
 log = logging.getLogger("swarm.view")
@@ -45,7 +48,9 @@ class Live:
         self.info: m.WorldInfo | None = None
         self.formation: m.FormationMsg | None = None
         self.teams: list = []
-        self.from_sub = False
+        # the S shown is the one robots follow (the same rule; any robot ids: the view does
+        # not know the scenario, and the world's info is no more to be trusted than S)
+        self.intake = FormationIntake(Decoder("view", log_every=math.inf))
         self.alive: dict[int, bool] = {}
         self.halted: set[int] = set()
         self.modes: dict[int, tuple[str, int]] = {}
@@ -104,13 +109,21 @@ class Live:
             self.hub.publish("world", vm.world_msg(info))
 
     def on_formation(self, key, payload, attachment, queried: bool = False) -> None:
-        f = self._decode(m.FormationMsg, payload)
+        with self.lock:
+            before = self.intake.decoder.total_bad
+            f = self.intake.offer(key, payload)
+            self.bad += self.intake.decoder.total_bad - before
+        self._show(f)
+
+    def on_supervisor(self, key, alive) -> None:
+        with self.lock:
+            f = self.intake.token(key, alive)
+        self._show(f)
+
+    def _show(self, f: m.FormationMsg | None) -> None:
         if f is None:
             return
         with self.lock:
-            if queried and self.from_sub:
-                return  # the subscription already brought a newer one
-            self.from_sub = self.from_sub or not queried
             self.formation, self.teams = f, vm.teams_of(f)
             msg = vm.formation_msg(f)
         self.hub.publish("formation", msg)
@@ -150,6 +163,7 @@ class Live:
             t = self.t
             bus.subscribe(t.truth, self.on_truth)
             bus.subscribe(t.world_info, self.on_info)
+            bus.watch_liveliness(t.alive_role("supervisor"), self.on_supervisor)
             bus.subscribe(t.formation, self.on_formation)
             bus.subscribe(t.event, self.on_event)
             bus.subscribe(f"{t.prefix}/robot/*/sensors", self.on_robot)

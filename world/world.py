@@ -22,6 +22,7 @@ import numpy as np
 from swarm import messages as m
 from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
+from swarm.formation_intake import FormationIntake
 from swarm.scenario import Scenario
 from swarm.topics import Topics
 from world.sim import WorldSim
@@ -51,7 +52,10 @@ class World:
         self.dead: set[int] = set()  # killed: stays in the world, where it stopped, an obstacle
         self.silent: set[int] = set()  # lockstep: failed to answer a tick; not waited for
         self.halted: set[int] = set()  # `swarm stop`: motors failed, process alive
-        self.formations: dict[int, m.FormationMsg] = {}
+        # the S in force: only the live supervisor's, valid for this scenario (the same rule
+        # as the robots', so that the version named in the sensors is one they hold)
+        self.intake = FormationIntake(self.decoder, scenario.robots)
+        self.asked_s = 0.0
         self.supervisor_up = threading.Event()
         self.stopping = threading.Event()
         # sensor -> command latency of every command (the newest, bounded), and when each
@@ -72,6 +76,10 @@ class World:
         msg = self.decoder.decode(m.Cmd, key, payload)
         if msg is None or k is None:
             return
+        if not 0 <= msg.tick <= self.sim.tick:
+            # no robot answers a tick not yet sent: kept, it would shut out its real commands
+            self.decoder.drop(key, f"command for tick {msg.tick} at tick {self.sim.tick}")
+            return
         now = time.monotonic()
         with self.cond:
             if msg.tick >= self.cmd_tick[k]:
@@ -91,10 +99,8 @@ class World:
                     self.cond.notify_all()
 
     def on_formation(self, key, payload, attachment):
-        msg = self.decoder.decode(m.FormationMsg, key, payload)
-        if msg is not None:
-            with self.cond:
-                self.formations[msg.version] = msg
+        with self.cond:
+            if self.intake.offer(key, payload) is not None:
                 self.cond.notify_all()
 
     def on_control(self, key, payload, attachment):
@@ -120,14 +126,18 @@ class World:
                 self.cond.notify_all()
 
     def on_supervisor(self, key, alive):
-        if alive:
+        with self.cond:
+            self.intake.token(key, alive)
+            up = bool(self.intake.live)
+            self.cond.notify_all()
+        if up:
             self.supervisor_up.set()
         else:
             self.supervisor_up.clear()
 
     # --- helpers -----------------------------------------------------------------------------
     def formation(self) -> m.FormationMsg | None:
-        return self.formations[max(self.formations)] if self.formations else None
+        return self.intake.newest()
 
     def waiting_for(self) -> set[int]:
         return (self.alive - self.dead - self.silent) & set(self.sim.index)
@@ -148,10 +158,10 @@ class World:
         asked = -1.0
         while not self.stopping.is_set() and time.monotonic() < deadline:
             with self.cond:
-                ready = self.formations and self.supervisor_up.is_set()
+                ready = self.intake.newest() is not None and self.supervisor_up.is_set()
                 if ready and (not self.lockstep or self.alive >= set(self.sim.index)):
                     return
-                have_s = bool(self.formations)
+                have_s = self.intake.newest() is not None
                 if have_s or not self.supervisor_up.is_set() or time.monotonic() - asked < 0.5:
                     self.cond.wait(0.1)
                     continue
@@ -161,6 +171,17 @@ class World:
         if not self.stopping.is_set():
             missing = sorted(set(self.sim.index) - self.alive)
             log.warning("world: starting without robots %s after %.0f s", missing, START_WAIT)
+
+    def ask_new_supervisor(self) -> None:
+        """A live supervisor we hold no S of (its S came before its token, or junk pushed
+        it out): ask it, once a second at most, on a thread of its own (a realtime tick
+        does not wait for a query)."""
+        now = time.monotonic()
+        with self.cond:
+            ask = self.intake.wants_query() and now - self.asked_s >= 1.0
+        if ask:
+            self.asked_s = now
+            threading.Thread(target=self.fetch_formation, name="ask-s", daemon=True).start()
 
     def fetch_formation(self) -> None:
         try:
@@ -193,7 +214,7 @@ class World:
                 try:
                     f = m.FormationMsg.from_dict(reply["formation"])
                     with self.cond:
-                        self.formations[f.version] = f
+                        self.intake.offer_msg(self.t.query_control, f)
                 except m.DecodeError as e:
                     log.error("world: bad formation in the supervisor's reply: %s", e)
             if ev.action in ("kill", "remove"):
@@ -293,6 +314,8 @@ class World:
             self.step()
             if self.sim.tick % 250 == 0:
                 self.publish_info()
+            if self.sim.tick % 50 == 0:
+                self.ask_new_supervisor()
         wall = time.monotonic() - wall0
         self.finish(wall)
         return 0

@@ -115,12 +115,63 @@ FUZZER = r'''
 import sys, time, msgpack, numpy as np
 from swarm.bus import Bus
 ep, n, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+rate = float(sys.argv[4]) if len(sys.argv) > 4 else 3000.0  # samples a second
 rng = np.random.default_rng(seed)
-keys = [f"swarm/robot/{i}/{k}" for i in range(1, 7) for k in ("sensors", "cmd", "pose", "control", "state")]
+fams = ("sensors", "cmd", "pose", "control", "state")
+keys = [f"swarm/robot/{i}/{k}" for i in range(1, 7) for k in fams]
 keys += ["swarm/formation", "swarm/event", "swarm/world/truth", "swarm/world/info"]
 nan, inf = float("nan"), float("inf")
-def payload(k):
-    kind = k % 6
+BIG = 10**12
+def team(rows, lead=1):
+    return {"lead": lead, "target": [30.0, 0.0], "rows": rows, "name": "junk"}
+COLUMN = {str(i): [i - 1, 0.0, 1.5] for i in range(1, 7)}
+COLUMN["1"] = [0, 0.0, 0.2]
+# samples that decode as the key's message but that no process of the swarm may act on
+VALID_BUT_WRONG = {
+    "formation": [
+        # the one that bricked a swarm: no lead robot, robot 1 following itself at -1 m
+        {"v": 1, "version": 1000000000, "teams": [{"lead": 5, "rows": {"1": [1, 0, -1]}}]},
+        {"v": 1, "version": 10**9, "teams": [team(COLUMN)]},  # well formed, no issuer
+        {"v": 1, "version": 2**53 - 1, "epoch": 12345, "teams": [team(COLUMN)]},  # foreign epoch
+        {"v": 1, "version": 10**9, "epoch": 2**62 + 7, "teams": [team(COLUMN)]},
+        {"v": 1, "version": 10**9, "teams": [team({"7": [0, 0, 0.2], "8": [7, 0, 1.5]}, 7)]},
+        {"v": 1, "version": 10**9, "teams": [team({"1": [0, 0, 0.2], "2": [3, 0, 1.5],
+                                                   "3": [2, 0, 1.5]})]},  # a cycle
+        {"v": 1, "version": 10**9, "teams": [team({"1": [0, 0, 0.2], "2": [1, 0, -1.5]})]},
+        {"v": 1, "version": 10**9, "teams": [team({"1": [0, 0, 0.2], "2": [1, 0, 1.5]}),
+                                            team({"2": [0, 0, 0.2]}, 2)]},  # two teams
+        {"v": 1, "version": 2**64 - 1, "epoch": 1, "teams": []},  # version out of range
+    ],
+    "sensors": [
+        {"v": 1, "tick": 5, "t": 0.1, "dt": 0.02, "ir": [0.1] * 5, "odom": [0.0, 0.0]},
+        {"v": 1, "tick": BIG, "t": 1e9, "dt": 0.02, "ir": [0.6] * 9, "odom": [0.0, 0.0]},
+        {"v": 1, "tick": -3, "t": 0.1, "dt": 0.02, "ir": [0.6] * 9, "odom": [0.0, 0.0]},
+        {"v": 1, "tick": BIG, "t": 0.1, "dt": 0.02, "ir": [0.6] * 9, "odom": [50.0, 3.0]},
+        {"v": 1, "tick": BIG, "t": 0.1, "dt": 5.0, "ir": [0.6] * 9, "odom": [0.0, 0.0]},
+        {"v": 1, "tick": BIG, "t": 0.1, "dt": 0.02, "ir": [9.0] * 9, "odom": [0.0, 0.0]},
+    ],
+    "cmd": [{"v": 1, "tick": BIG, "speed": 1.0, "omega": 5.0},
+            {"v": 1, "tick": -1, "speed": 1.0, "omega": 5.0}],
+    "pose": [{"v": 1, "tick": BIG, "t": 1e9, "x": 1e6, "y": -1e6, "phi": 0.0, "speed": 9.0},
+             {"v": 1, "tick": -2, "t": 0.0, "x": 1e6, "y": -1e6, "phi": 0.0, "speed": 9.0}],
+    "state": [{"v": 1, "tick": BIG, "t": 1e9, "phi": 0.0, "speed": 0.0, "omega": 0.0,
+               "mode": "junk", "leader": 99, "obstacle": False, "u_obs": 0.0, "v_des": 0.0,
+               "attractors": [], "repellers": []}],
+    "control": [{"v": 1, "order": "explode"}, {"v": 1, "order": ""}],
+    "event": [{"v": 1, "t": 1e9, "kind": "junk", "robot": 999, "why": "fuzz"}],
+    "truth": [{"v": 1, "tick": -1, "t": -0.02, "robots": {"999": [0.0, 0.0, 0.0, 0.0]}},
+              {"v": 1, "tick": BIG, "t": 1e9, "robots": {"1": [1e6, 0.0, 0.0, 0.0]}}],
+    "info": [{"v": 1, "t": 0.0, "robot": "nonsense", "diameter": 5.0, "sensing": "radio",
+              "clock": "lockstep", "dt": 0.02, "robots": [999], "obstacles": []}],
+}
+WRONG = {k: [msgpack.packb(d) for d in v] for k, v in VALID_BUT_WRONG.items()}
+def family(key):
+    return key.rsplit("/", 1)[-1]
+def payload(key, k):
+    if k % 2:  # every other sample decodes, and is wrong
+        choices = WRONG[family(key)]
+        return choices[(k // 2) % len(choices)]
+    kind = (k // 2) % 6
     if kind == 0:
         return rng.bytes(int(rng.integers(0, 64)))
     if kind == 1:
@@ -135,16 +186,16 @@ def payload(k):
     return msgpack.packb([None, True, {"v": 1}])
 sent = 0
 with Bus(ep) as bus:
-    pubs = [bus.publisher(k) for k in keys]
+    pubs = [(k, bus.publisher(k)) for k in keys]
     t0 = time.monotonic()
     while sent < n:
-        for p in pubs:
-            p.put(payload(sent))
+        for j, (key, p) in enumerate(pubs):
+            p.put(payload(key, sent // len(pubs) + j))
             sent += 1
-        time.sleep(0.008)  # about 3 000 a second, so that the flood lasts the run
+        time.sleep(max(0.0, t0 + sent / rate - time.monotonic()))
     for k in range(200):
         try:
-            bus.query("swarm/q/control", payload(k), timeout=0.5)
+            bus.query("swarm/q/control", payload("swarm/event", 2 * k), timeout=0.5)
         except Exception:
             pass
 print(f"sent {sent} bad samples in {time.monotonic() - t0:.1f} s", flush=True)
@@ -211,3 +262,47 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
     if first is not None:
         print(f"first differing tick {first}; events {why[0]}; stderr {why[1]}")
     assert a == b, (f"first differing tick {first}", why)  # lockstep: bad samples change nothing
+
+
+@pytest.mark.e2e
+@pytest.mark.timing
+def test_realtime_swarm_shrugs_off_junk_that_decodes(spawn, free_port, tmp_path):
+    """Realtime, where robots take the newest S they hold (not the version the world
+    names): 15 s of junk at 1000 samples a second on every key, half of it well formed but
+    wrong (an S with no lead robot, S with huge versions, no epoch or a foreign one,
+    far-future ticks, impossible odometry). Every process lives to the end, the hexagon
+    forms, and the drops are counted: by the world (its closing stats), by each robot (its
+    closing line), and the supervisor records each valid foreign S it overrode."""
+    from tools.recording import load
+    from tools.s_integrity import analyse
+
+    rec = tmp_path / "rt.mcap"
+    ep = f"tcp/127.0.0.1:{free_port}"
+    child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
+               "--duration", "30", "--seed", "4", "--record", str(rec))
+    deadline = time.monotonic() + 30
+    while not swarm_pids(f"world --connect {ep}") and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)  # the run is under way: the junk meets robots that hold an S
+    fz = subprocess.run([sys.executable, "-c", FUZZER, ep, "15000", "2", "1000"],
+                        capture_output=True, text=True, timeout=120)
+    assert fz.returncode == 0, fz.stderr[-500:]
+    print(fz.stdout.strip())
+    assert child.wait(timeout=120) == 0, child.err[-10:]
+    r = analyse(rec)
+    run = load(rec, with_states=False)
+    lost = [(e.kind, e.robot) for e, _ in run.live_events() if e.kind in ("robot_lost", "world_lost")]
+    drops = [x for x in child.err if "dropped" in x and "bad samples:" in x]
+    print(f"error over the last 10 s {r['error_last_s']:.3f} m; world dropped "
+          f"{r['world_bad_samples']}; {r['foreign_formation_events']} foreign S overridden; "
+          f"states off the supervisor's S {r['states_off_supervisor_s']}")
+    print("\n".join(drops))
+    assert not lost, lost  # no process died
+    assert r["truth_ticks"] >= 1400  # realtime may drop one under congestion
+    assert r["error_last_s"] < 0.15, (r, child.err[-10:])
+    assert r["world_bad_samples"] > 0
+    assert r["foreign_formation_events"] > 0 and r["override_ms"]["not_overridden"] == 0
+    for rid in range(1, 7):  # each robot lived to its closing line, and counted the junk
+        line = next((x for x in drops if f"robot {rid}: dropped" in x), "")
+        assert "swarm/formation:" in line and f"swarm/robot/{rid}/sensors:" in line, drops
+        assert "swarm/formation (not the live supervisor's)" in line, line

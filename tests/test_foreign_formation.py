@@ -1,0 +1,101 @@
+"""A well-formed S from an outside client (issue 15): on a plain bus the supervisor
+overrides each one at once and the swarm keeps its hexagon; on a `--secure` bus the
+router's access-control list keeps it from reaching anyone."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from tests.test_e2e import swarm_pids, up
+from tools.s_integrity import analyse
+
+pytestmark = [pytest.mark.e2e, pytest.mark.timing]
+
+# a column S with a huge version, published `n` times `gap` s apart; with "copy" it carries
+# the live supervisor's epoch, read off the S it publishes (the worst a plain bus allows)
+FOREIGN = r'''
+import sys, time
+from swarm import formation as fm, messages as m
+from swarm.bus import Bus
+ep, n, gap, mode = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+col = fm.generate("column", 6)
+heard = []
+def on_s(k, p, a):
+    try:
+        heard.append(m.FormationMsg.from_wire(p))
+    except m.DecodeError:
+        pass
+with Bus(ep) as bus:
+    bus.subscribe("swarm/formation", on_s)
+    for reply in bus.query("swarm/q/formation", timeout=2.0):
+        if reply:
+            on_s(None, reply, None)
+    for k in range(n):
+        own = [f.epoch for f in heard if f.epoch is not None]
+        epoch = own[-1] if mode == "copy" and own and k % 2 else None
+        msg = m.FormationMsg(10**6 + k, ({"lead": 1, "target": (30.0, 0.0),
+                                         "rows": col.to_wire_rows(), "name": "column-6"},), epoch)
+        bus.put("swarm/formation", msg.to_wire(), block=True)
+        print(f"sent S version {msg.version} epoch {epoch}", flush=True)
+        time.sleep(gap)
+'''
+
+
+def start(spawn, port, rec, *flags):
+    ep = f"tcp/127.0.0.1:{port}"
+    child = up(spawn, port, *flags, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
+               "--duration", "30", "--seed", "4", "--record", str(rec))
+    deadline = time.monotonic() + 30
+    while not swarm_pids(f"world --connect {ep}") and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return ep, child
+
+
+def test_foreign_s_is_overridden_each_time_on_a_plain_bus(spawn, free_port, tmp_path):
+    rec = tmp_path / "plain.mcap"
+    ep, child = start(spawn, free_port, rec)
+    time.sleep(3.0)
+    out = subprocess.run([sys.executable, "-c", FOREIGN, ep, "10", "1.0", "copy"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-500:]
+    assert child.wait(timeout=90) == 0, child.err[-10:]
+    r = analyse(rec)
+    print(f"foreign S {r['foreign_s']}, events {r['foreign_formation_events']}, override "
+          f"{r['override_ms']} ms, states off the supervisor's S {r['states_off_supervisor_s']}, "
+          f"error over the last 10 s {r['error_last_s']:.3f} m")
+    assert r["foreign_s"] == r["foreign_valid"] == 10
+    assert r["foreign_formation_events"] == 10
+    assert r["override_ms"]["not_overridden"] == 0
+    assert r["highest_is_supervisors"], r
+    assert r["error_last_s"] < 0.15, r
+
+
+def test_foreign_s_never_reaches_a_robot_on_a_secure_bus(spawn, free_port, tmp_path):
+    rec = tmp_path / "secure.mcap"
+    ep, child = start(spawn, free_port, rec, "--secure")
+    time.sleep(3.0)
+    line = next(x for x in child.err if "SWARM_CREDENTIALS=" in x)
+    control = line.split("SWARM_CREDENTIALS=", 1)[1].strip()
+    sent = []
+    # a logged-in stranger (the CLI's identity), and a robot's: neither may publish S
+    for cred in (control, os.path.join(os.path.dirname(control), "robot-2.cred")):
+        env = {**os.environ, "SWARM_CREDENTIALS": cred}
+        out = subprocess.run([sys.executable, "-c", FOREIGN, ep, "5", "0.5", "copy"],
+                             capture_output=True, text=True, timeout=60, env=env)
+        assert out.returncode == 0, out.stderr[-500:]
+        sent.append(out.stdout.count("sent S"))
+    assert child.wait(timeout=90) == 0, child.err[-10:]
+    r = analyse(rec)
+    print(f"sent {sum(sent)} foreign S; the supervisor's recording holds {r['foreign_s']}, "
+          f"robots logged {sum('not the live supervisor' in x for x in child.err)} drops; "
+          f"error over the last 10 s {r['error_last_s']:.3f} m")
+    assert sent == [5, 5]
+    # the supervisor hears everything on the bus: what it never recorded, no robot heard
+    assert r["foreign_s"] == 0 and r["foreign_formation_events"] == 0
+    assert not any("swarm/formation" in x and "dropped" in x for x in child.err)
+    assert r["error_last_s"] < 0.15, r

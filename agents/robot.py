@@ -52,13 +52,13 @@ def bus_options(scenario: sc.Scenario) -> dict:
 
 
 TICKS_AHEAD = 5000  # a sensor tick this far past the last one is no world's
+FOLLOWS = 50  # realtime: ticks within which a sample confirms an unexpected tick before it
 POSE_AHEAD = 250  # ticks a leader's broadcast may be ahead of our own sensors (a lagging follower)
 
 
-def sensors_fault(s: m.Sensors, body, scenario: sc.Scenario, last_tick: int | None) -> str | None:
+def sensors_fault(s: m.Sensors, body, scenario: sc.Scenario) -> str | None:
     """Why a sensor message cannot be the world's (None if it can): rays of another body,
-    another dt, odometry beyond what the wheels can do in dt, a tick gone back or far ahead.
-    `last_tick` is the last one acted on, None after a silence (a new world starts at 0)."""
+    another dt, odometry beyond what the wheels can do in dt."""
     if len(s.ir) != len(body.sensor_angles):
         return f"{len(s.ir)} IR ranges, the body has {len(body.sensor_angles)}"
     if any(not 0.0 <= r <= 2 * body.range_max for r in s.ir):
@@ -72,9 +72,6 @@ def sensors_fault(s: m.Sensors, body, scenario: sc.Scenario, last_tick: int | No
         return f"odometry {ds:g} m in one tick"
     if abs(dphi) > 6 * body.max_speed / body.wheel_base * s.dt + 0.05:
         return f"odometry {dphi:g} rad in one tick"
-    if s.tick < 0 or (last_tick is not None
-                      and not last_tick < s.tick <= last_tick + TICKS_AHEAD):
-        return f"tick {s.tick} after tick {last_tick}"
     return None
 
 
@@ -99,6 +96,8 @@ class Robot:
         self.leader_rx = None  # the ring the leader's broadcasts come in
         self.failure: BaseException | None = None
         self.last_sensors: tuple[float, int] | None = None  # (monotonic time, tick) of the newest
+        self.sensor_tick: int | None = None  # the newest tick taken (acted on or integrated)
+        self.tick_candidate: int | None = None  # realtime: an unexpected tick, if the next follows
         self.halted = False  # the watchdog has stopped us; the next sensor message resumes
         self.world_over = False  # the world has said the run is over: silence is expected
 
@@ -266,7 +265,7 @@ class Robot:
                                               history=self.window if history else 0)
         self.leader = leader
 
-    def _sensors(self, msg, pending: m.Sensors | None) -> m.Sensors | None:
+    def _sensors(self, msg) -> m.Sensors | None:
         """A sensor sample decoded and plausible for this body and run, else None (counted):
         anyone on a plain bus can publish on our key, and one absurd odometry increment
         would be in our dead reckoning for good, one far-future tick would shut out the
@@ -274,13 +273,30 @@ class Robot:
         s = self.decoder.decode(m.Sensors, msg.key, msg.payload)
         if s is None:
             return None
-        last = pending.tick if pending is not None else (
-            self.last_sensors[1] if self.last_sensors is not None else None)
-        why = sensors_fault(s, self.rc.body, self.sc, None if self.halted else last)
+        why = sensors_fault(s, self.rc.body, self.sc) or self._tick_fault(s.tick)
         if why is not None:
             self.decoder.drop(msg.key, f"implausible sensors: {why}")
             return None
+        self.sensor_tick = s.tick
         return s
+
+    def _tick_fault(self, tick: int) -> str | None:
+        """Why this tick cannot be the world's next. Ticks go up, a little at a time. In
+        lockstep the world waits for us from its first tick, so the first we see is near 0;
+        in realtime (we may join a running world, or a new one may start at 0) a tick off
+        that course is taken once the next sample follows it: junk repeating one tick, or
+        scattering them, never does."""
+        last = self.sensor_tick
+        if last is not None and last < tick <= last + TICKS_AHEAD:
+            return None
+        if self.lockstep:
+            if last is None and 0 <= tick <= TICKS_AHEAD:
+                return None
+            return f"tick {tick} after tick {last}"
+        c, self.tick_candidate = self.tick_candidate, tick
+        if c is not None and c < tick <= c + FOLLOWS:
+            return None
+        return f"tick {tick} after tick {last} (taken if the next follows it)"
 
     def _cycles(self, rx) -> None:
         """The cycle thread: every sensor message in lockstep; in realtime the newest only."""
@@ -289,12 +305,12 @@ class Robot:
                 msg = rx.recv()
                 if msg is None:
                     return  # the bus closed
-                s = self._sensors(msg, None)
+                s = self._sensors(msg)
                 if not self.lockstep:
                     # act on the newest reading only, but integrate the encoders of every
                     # one: odometry comes as increments, and one skipped is drift for good
                     while (newer := rx.try_recv()) is not None:
-                        s_new = self._sensors(newer, s)
+                        s_new = self._sensors(newer)
                         if s_new is not None:
                             if s is not None:
                                 self.rc.dr.update(*s.odom)

@@ -29,6 +29,7 @@ from swarm.topics import Topics
 
 log = logging.getLogger("swarm.supervisor")
 RECHECK = 1.0  # s between two presence re-checks
+TRUTH_AHEAD = 5000  # ticks a truth sample may be ahead of the last one
 FOREIGN_EVENTS = 20  # foreign_formation events a second at most (a flood is counted in them)
 
 
@@ -50,6 +51,9 @@ class Supervisor:
         self.lost_at: dict[int, float] = {}
         self.killed: set[int] = set()  # killed by us, and no new token seen since
         self.poses: dict[int, tuple] = {}
+        self.robot_ids = frozenset(scenario.robots)
+        self.truth_tick: int | None = None  # the last truth taken
+        self.truth_candidate: int | None = None  # one off course, taken if the next follows
         self.sim_t = 0.0
         self.next_event = 0
         self.stopping = threading.Event()
@@ -278,10 +282,30 @@ class Supervisor:
             # a tick). No lock: one assignment, and a re-plan holding the lock may be
             # publishing, which must not wait on this thread
             msg = self.decoder.decode(m.Truth, key, payload)
-            if msg is not None:
+            if msg is not None and self.truth_fits(msg):
                 self.poses, self.sim_t = msg.robots, msg.t
+                self.truth_tick = msg.tick
+            elif msg is not None:
+                self.decoder.drop(key, f"truth of tick {msg.tick} after tick {self.truth_tick}")
         elif key == self.t.event and b"world_stats" in payload:
             self.run_over = True  # robots are being shut down, not failing: no re-plans
+
+    def truth_fits(self, msg: m.Truth) -> bool:
+        """Whether a truth sample can be the world's: robots of the scenario, and a tick a
+        little after the last one. Junk with a far-future time would run the scenario's
+        events at once, and shut out the world's. The first tick, or one off that course
+        (we joined a running world, or a new one started at 0), is taken once the next
+        sample follows it; in lockstep a first tick near 0 at once (a kill at the start
+        re-plans from it)."""
+        if not set(msg.robots) <= self.robot_ids or msg.tick < 0:
+            return False
+        last, tick = self.truth_tick, msg.tick
+        if last is not None and last < tick <= last + TRUTH_AHEAD:
+            return True
+        if last is None and self.sc.clock == "lockstep" and tick <= TRUTH_AHEAD:
+            return True
+        c, self.truth_candidate = self.truth_candidate, tick
+        return c is not None and c < tick <= c + 50
 
     def _handle(self, now_ns: int, key: str, payload: bytes) -> None:
         if self.rec is not None:
@@ -518,6 +542,11 @@ def main(args) -> int:
             signal.signal(signal.SIGINT, lambda *_: sup.stopping.set())
             code = sup.run()
         sup.finish()  # the bus is closed: record what is still queued
+        if sup.decoder.bad or sup.foreign_seen:
+            log.warning("supervisor: dropped %d bad samples (%s); overrode %d foreign S",
+                        sup.decoder.total_bad, ", ".join(
+                            f"{k}: {n}" for k, n in sorted(sup.decoder.bad.items())),
+                        sup.foreign_seen)
         return code
     except BusError as e:
         print(f"swarm supervisor: {e}", file=sys.stderr)

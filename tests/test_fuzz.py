@@ -10,7 +10,6 @@ import sys
 import time
 
 import msgpack
-import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,7 +18,8 @@ from agents.cycle import STATE_EVERY
 from swarm import messages as m
 from swarm.decoding import Decoder
 from tests.test_e2e import swarm_pids, up
-from tools.recording import error_series, load, samples
+from tools.recording import load
+from tools.s_integrity import analyse, world_truth
 
 TYPES = [m.Sensors, m.Cmd, m.Pose, m.State, m.Truth, m.WorldInfo, m.FormationMsg, m.Event,
          m.Control]
@@ -231,14 +231,7 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
         port2 = s.getsockname()[1]
     run(port2, fuzzed, True)
     def truths(path):  # the recorder keeps the fuzzer's samples too: only the world's count
-        out = []
-        for s in samples(path, ["swarm/world/truth"]):
-            try:
-                m.Truth.from_wire(s.data)
-                out.append(s.data)
-            except m.DecodeError:
-                pass
-        return out
+        return [raw for _, _, raw in world_truth(path, raw=True)]
 
     a, b = truths(clean), truths(fuzzed)
     # every process lived to the end: the world ran every tick, every robot answered
@@ -246,18 +239,21 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
     assert len(b) == len(a) == 3000
     run_f = load(fuzzed)
     for rid in range(1, 7):  # a state at least every STATE_EVERY ticks, from first to last
-        ticks = sorted({s.tick for s in run_f.states[rid]})
+        ticks = sorted({s.tick for s in run_f.states[rid] if 0 <= s.tick < 3000})  # not junk
         assert ticks[0] == 0 and ticks[-1] >= 3000 - STATE_EVERY, rid
         assert max(b - a for a, b in zip(ticks, ticks[1:], strict=False)) <= STATE_EVERY, rid
     stats = next(e for e in run_f.events if e.kind == "world_stats")
     print(f"world dropped {stats.info.get('bad_samples')} bad samples")
     assert stats.info.get("bad_samples", 0) > 0
-    ta, ea = map(np.array, error_series(load(clean, with_states=False)))
-    tb, eb = map(np.array, error_series(run_f))
-    print(f"final error clean {ea[-1]:.4f} m, fuzzed {eb[-1]:.4f} m")
-    why = ([(e.kind, e.robot, round(e.t, 2)) for e in run_f.events if e.kind != "formation"],
+    # errors against the supervisor's own S (the recording holds the junk S too)
+    ra, rb = analyse(clean), analyse(fuzzed)
+    print(f"error over the last 10 s: clean {ra['error_last_s']:.4f} m, fuzzed "
+          f"{rb['error_last_s']:.4f} m; {rb['foreign_formation_events']} foreign S overridden")
+    why = ([(e.kind, e.robot, round(e.t, 2)) for e in run_f.events
+            if e.kind not in ("formation", "foreign_formation", "junk")],
            [x for x in logs[-1] if "dropped bad sample" not in x][-8:])
-    assert abs(eb[-1] - ea[-1]) <= 0.1 * ea[-1] + 1e-9, why
+    assert abs(rb["error_last_s"] - ra["error_last_s"]) <= 0.1 * ra["error_last_s"] + 1e-9, why
+    assert rb["foreign_formation_events"] > 0
     first = next((k for k, (x, y) in enumerate(zip(a, b, strict=False)) if x != y), None)
     if first is not None:
         print(f"first differing tick {first}; events {why[0]}; stderr {why[1]}")
@@ -273,9 +269,6 @@ def test_realtime_swarm_shrugs_off_junk_that_decodes(spawn, free_port, tmp_path)
     far-future ticks, impossible odometry). Every process lives to the end, the hexagon
     forms, and the drops are counted: by the world (its closing stats), by each robot (its
     closing line), and the supervisor records each valid foreign S it overrode."""
-    from tools.recording import load
-    from tools.s_integrity import analyse
-
     rec = tmp_path / "rt.mcap"
     ep = f"tcp/127.0.0.1:{free_port}"
     child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",

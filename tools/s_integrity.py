@@ -23,10 +23,10 @@ AHEAD = 1000  # ticks: a truth or state further ahead of the last truth is junk
 GRACE_S = 0.2  # a state sent before an own S reached its robot may still name the old leader
 
 
-def world_truth(path) -> list[tuple[int, m.Truth]]:
-    """(log time, truth) of the world's ticks: decodable, and each a little after the last
-    (junk on the truth key, decodable or not, is left out)."""
-    out: list[tuple[int, m.Truth]] = []
+def world_truth(path, raw: bool = False) -> list[tuple]:
+    """(log time, truth) of the world's ticks, with `raw` also the payload: decodable, and
+    each a little after the last (junk on the truth key, decodable or not, is left out)."""
+    out: list[tuple] = []
     for s in samples(path, ["swarm/world/truth"]):
         try:
             tr = m.Truth.from_wire(s.data)
@@ -34,7 +34,7 @@ def world_truth(path) -> list[tuple[int, m.Truth]]:
             continue
         last = out[-1][1].tick if out else -1
         if last < tr.tick <= last + AHEAD:  # realtime may drop one under congestion
-            out.append((s.log_time, tr))
+            out.append((s.log_time, tr, s.data) if raw else (s.log_time, tr))
     return out
 
 

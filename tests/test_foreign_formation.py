@@ -99,3 +99,58 @@ def test_foreign_s_never_reaches_a_robot_on_a_secure_bus(spawn, free_port, tmp_p
     assert r["foreign_s"] == 0 and r["foreign_formation_events"] == 0
     assert not any("swarm/formation" in x and "dropped" in x for x in child.err)
     assert r["error_last_s"] < 0.15, r
+
+
+def test_a_restarted_supervisor_takes_over_and_a_foreign_epoch_does_not(router, spawn):
+    """Supervisor 1 dies; while none runs, a valid S of an epoch no supervisor holds comes,
+    at the top version: robots keep their S. Supervisor 2 (a new epoch, numbering on from
+    the version in force) is followed at once, and its `formation set` too."""
+    import signal
+
+    from swarm import formation as fm
+    from swarm import messages as m
+    from swarm.bus import Bus
+
+    sc = ["--n", "3", "--formation", "triangle", "--clock", "realtime", "--duration", "120"]
+    ep = ["--connect", router]
+
+    def swarm(*args):
+        return [sys.executable, "-m", "swarm.cli", *args]
+
+    leaders: dict[int, int] = {}
+    with Bus(router) as bus:
+        bus.subscribe("swarm/robot/*/state", lambda k, p, a: leaders.__setitem__(
+            int(k.split("/")[-2]), m.State.from_wire(p).leader))
+        spawn(swarm("world", *ep, *sc))
+        for i in (1, 2, 3):
+            spawn(swarm("robot", "--id", str(i), *ep, *sc))
+        sup1 = spawn(swarm("supervisor", *ep, *sc))
+
+        def wait(want: dict, what: str, timeout: float = 30.0):
+            deadline = time.monotonic() + timeout
+            while time.monotonic() < deadline and leaders != want:
+                time.sleep(0.1)
+            assert leaders == want, (what, leaders)
+
+        wait({1: 0, 2: 1, 3: 1}, "triangle under supervisor 1")
+        os.kill(sup1.pid, signal.SIGKILL)
+        sup1.wait(10)
+        other = fm.generate("column", 3).renumbered([3, 1, 2])  # robot 3 leads, 1 follows it
+        junk = m.FormationMsg(fm.MAX_VERSION, ({"lead": 3, "target": (30.0, 0.0),
+                                                "rows": other.to_wire_rows(), "name": "x"},),
+                              epoch=4242)
+        for _ in range(3):
+            bus.put("swarm/formation", junk.to_wire(), block=True)
+            time.sleep(0.3)
+        time.sleep(1.0)
+        assert leaders == {1: 0, 2: 1, 3: 1}, leaders  # the foreign epoch was not taken
+        spawn(swarm("supervisor", *ep, *sc))
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            st = subprocess.run(swarm("formation", "set", "column", *ep), capture_output=True,
+                                text=True, timeout=30)
+            if st.returncode == 0:
+                break
+            time.sleep(0.5)
+        assert st.returncode == 0, st.stderr
+        wait({1: 0, 2: 1, 3: 2}, "column from supervisor 2")

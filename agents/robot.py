@@ -273,9 +273,11 @@ class Robot:
         s = self.decoder.decode(m.Sensors, msg.key, msg.payload)
         if s is None:
             return None
+        first = self.sensor_tick is None
         why = sensors_fault(s, self.rc.body, self.sc) or self._tick_fault(s.tick)
         if why is not None:
-            self.decoder.drop(msg.key, f"implausible sensors: {why}")
+            if not (first and self.tick_candidate == s.tick):  # the first waits for the next
+                self.decoder.drop(msg.key, f"implausible sensors: {why}")
             return None
         self.sensor_tick = s.tick
         return s

@@ -285,7 +285,7 @@ class Supervisor:
             if msg is not None and self.truth_fits(msg):
                 self.poses, self.sim_t = msg.robots, msg.t
                 self.truth_tick = msg.tick
-            elif msg is not None:
+            elif msg is not None and self.truth_tick is not None:  # not the first one
                 self.decoder.drop(key, f"truth of tick {msg.tick} after tick {self.truth_tick}")
         elif key == self.t.event and b"world_stats" in payload:
             self.run_over = True  # robots are being shut down, not failing: no re-plans

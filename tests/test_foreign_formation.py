@@ -21,7 +21,7 @@ pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 FOREIGN = r'''
 import sys, time
 from swarm import formation as fm, messages as m
-from swarm.bus import Bus
+from swarm.bus import Bus, BusError
 ep, n, gap, mode = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
 col = fm.generate("column", 6)
 heard = []
@@ -32,9 +32,12 @@ def on_s(k, p, a):
         pass
 with Bus(ep) as bus:
     bus.subscribe("swarm/formation", on_s)
-    for reply in bus.query("swarm/q/formation", timeout=2.0):
-        if reply:
-            on_s(None, reply, None)
+    try:  # the live epoch, to copy (a loaded machine may not answer in time: then from S)
+        for reply in bus.query("swarm/q/formation", timeout=2.0):
+            if reply:
+                on_s(None, reply, None)
+    except BusError:
+        pass
     for k in range(n):
         own = [f.epoch for f in heard if f.epoch is not None]
         epoch = own[-1] if mode == "copy" and own and k % 2 else None

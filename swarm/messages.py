@@ -1,153 +1,77 @@
-"""Wire types of the swarm: frozen dataclasses with symmetric to_wire/from_wire (msgpack).
+"""Wire types of the swarm: one msgspec Struct per message, which is at once its Python type,
+its strict msgpack decoder, its encoder and the JSON Schema of its MCAP channel.
 
-Every payload is a msgpack map with a schema version under `v`. Decoding is strict: a
-payload that does not match its schema raises `DecodeError` (the receiver counts and drops
-it; it never crashes a process). Limits on sizes keep a hostile sample from costing memory.
+Every payload is a msgpack map with the schema version under `v` (the Struct's tag, so it is
+packed first and a decoder takes no other value). Decoding is strict: a payload that does not
+match its schema raises `DecodeError` naming the field (the receiver counts and drops it; it
+never crashes a process). Unknown fields are refused, sizes are bounded so that a hostile
+sample cannot cost memory, and floats must be finite: the bounds +-DBL_MAX on every float are
+what msgspec checks for free, and NaN fails every comparison.
+
+Fields are annotated as they are on the wire. Two kinds of field are handed to Python in a
+friendlier form: maps keyed by robot id (Truth.robots, a team's rows) have int keys in Python
+and decimal strings on the wire, and WorldInfo.obstacles and FormationMsg.teams are dicts (as
+the code that reads them has always had them), checked against their Structs on the way in.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar
+import sys
+from typing import Annotated, Any, ClassVar
 
 import msgpack
+import msgspec
+from msgspec import Meta, Struct
+from msgspec.structs import force_setattr
 
 SCHEMA_VERSION = 1
 MAX_PAYLOAD = 1 << 20  # bytes; no message of ours comes near this
 MAX_ARRAY = 4096  # IR rays, robots, obstacles, attractors: all far below
+MAX_STR = 256  # names, modes, kinds; a formation file's path may be longer (MAX_PATH)
+MAX_PATH = 4096
 
 
 class DecodeError(ValueError):
     """A payload that does not match its schema."""
 
 
-# --- field checkers: each takes the raw value and returns the typed value or raises -------
+# --- field types ---------------------------------------------------------------------------
+
+_BIG = sys.float_info.max
+Finite = Annotated[float, Meta(ge=-_BIG, le=_BIG)]
+Str = Annotated[str, Meta(max_length=MAX_STR)]
+Pair = tuple[Finite, Finite]
+Floats = Annotated[tuple[Finite, ...], Meta(max_length=MAX_ARRAY)]
+# the digits are checked where the keys become ints (_id_keys): a pattern would be re-run per
+# key and cost a Truth of 6 robots more than the rest of its decoding
+RobotKey = Annotated[str, Meta(min_length=1, max_length=9, extra_json_schema={
+    "pattern": "^[0-9]{1,9}$", "description": "a robot id, as a decimal string"})]
+Row = tuple[int, Finite, Finite]  # (leader, dpsi, l); leader 0 for the lead robot
+Scalar = None | bool | int | Finite | Str
+ScalarMap = Annotated[dict[Str, Scalar], Meta(max_length=MAX_ARRAY)]
 
 
-def _int(x: Any) -> int:
-    if isinstance(x, bool) or not isinstance(x, int):
-        raise DecodeError(f"expected an integer, got {type(x).__name__}")
-    return x
-
-
-def _float(x: Any) -> float:
-    if isinstance(x, bool) or not isinstance(x, int | float):
-        raise DecodeError(f"expected a number, got {type(x).__name__}")
-    x = float(x)
-    if not math.isfinite(x):
-        raise DecodeError("expected a finite number")
-    return x
-
-
-def _str(x: Any) -> str:
-    if not isinstance(x, str) or len(x) > 256:
-        raise DecodeError("expected a short string")
-    return x
-
-
-def _bool(x: Any) -> bool:
-    if not isinstance(x, bool):
-        raise DecodeError("expected a boolean")
-    return x
-
-
-def _floats(x: Any) -> tuple[float, ...]:
-    if not isinstance(x, list | tuple) or len(x) > MAX_ARRAY:
-        raise DecodeError("expected a list of numbers")
-    return tuple(_float(e) for e in x)
-
-
-def _pair(x: Any) -> tuple[float, float]:
-    t = _floats(x)
-    if len(t) != 2:
-        raise DecodeError("expected two numbers")
-    return t  # type: ignore[return-value]
-
-
-def _optional(check):
-    def f(x: Any):
-        return None if x is None else check(x)
-
-    return f
-
-
-def _map_of(key_check, value_check):
-    def f(x: Any) -> dict:
-        if not isinstance(x, dict) or len(x) > MAX_ARRAY:
-            raise DecodeError("expected a map")
-        return {key_check(k): value_check(v) for k, v in x.items()}
-
-    return f
-
-
-def _id_key(k: Any) -> int:
-    if not isinstance(k, str) or not k.isdigit() or len(k) > 9:
-        raise DecodeError("expected a robot id as a decimal string key")
-    return int(k)
-
-
-def _list_of(check):
-    def f(x: Any) -> tuple:
-        if not isinstance(x, list | tuple) or len(x) > MAX_ARRAY:
-            raise DecodeError("expected a list")
-        return tuple(check(e) for e in x)
-
-    return f
-
-
-def _scalar(x: Any):
-    if x is None or isinstance(x, bool | int | str):
-        return x if not isinstance(x, str) else _str(x)
-    return _float(x)
-
-
-_ANY_SCALAR_MAP = _map_of(_str, _scalar)
-
-
-def _floats_sized(n: int):
-    def f(x: Any):
-        t = _floats(x)
-        if len(t) != n:
-            raise DecodeError(f"expected {n} numbers")
-        return t
-
-    return f
-
-
-# --- base ----------------------------------------------------------------------------------
-
-
-def pack(obj: dict) -> bytes:
-    return msgpack.packb(obj, use_bin_type=True)
+# --- packing -------------------------------------------------------------------------------
 
 
 def _item(x: Any) -> Any:
-    """msgpack's fallback for what it cannot pack itself: numpy scalars become Python ones
-    (what `_plain` does), anything else is an error as before."""
+    """What the encoder cannot pack itself: numpy scalars become Python ones (np.float64 is a
+    float already; np.float32, np.int64, np.bool_ are not); anything else is an error."""
     if hasattr(x, "item") and callable(x.item):
         return x.item()
     raise TypeError(f"cannot serialize {type(x).__name__}")
 
 
-def _finite(x: Any) -> bool:
-    """A float that is finite, as the fast decoders accept it (inf - inf and nan are nan)."""
-    return type(x) is float and x - x == 0.0
+_ENC = msgspec.msgpack.Encoder(enc_hook=_item)
 
 
-def _finite_list(x: Any, n: int | None = None) -> bool:
-    """A list of exact floats (of length n), all finite: the sum of finite floats is finite
-    unless it overflows, and then the strict path decides."""
-    if type(x) is not list or len(x) > MAX_ARRAY or (n is not None and len(x) != n):
-        return False
-    for e in x:
-        if type(e) is not float:
-            return False
-    s = sum(x)
-    return s - s == 0.0
+def pack(obj: Any) -> bytes:
+    """A plain map (control requests and replies), packed as msgpack."""
+    return msgpack.packb(obj, use_bin_type=True, default=_item)
 
 
 def unpack(payload: bytes) -> Any:
+    """A plain map, bounded as the Structs are: for replies and a quick look at a payload."""
     if len(payload) > MAX_PAYLOAD:
         raise DecodeError("payload too large")
     try:
@@ -157,86 +81,12 @@ def unpack(payload: bytes) -> Any:
             strict_map_key=False,
             max_array_len=MAX_ARRAY,
             max_map_len=MAX_ARRAY,
-            max_str_len=4096,
+            max_str_len=MAX_PATH,
             max_bin_len=0,
             max_ext_len=0,
         )
     except Exception as e:  # msgpack raises several unrelated types
         raise DecodeError(f"not msgpack: {e.__class__.__name__}") from None
-
-
-class Message:
-    """Base of every wire type. Subclasses are frozen dataclasses with a SPEC of checkers."""
-
-    SPEC: ClassVar[dict[str, Any]]
-    OPTIONAL: ClassVar[frozenset[str]] = frozenset()
-    # fields that hold maps (whose keys go on the wire as strings): to_wire takes them
-    # through _plain, or, for KEYED ones (a flat map of scalars or tuples), turns only
-    # their keys; every other field is packed as it is, with the same bytes
-    MAPS: ClassVar[frozenset[str]] = frozenset()
-    KEYED: ClassVar[frozenset[str]] = frozenset()
-
-    def to_dict(self) -> dict:
-        d = {"v": SCHEMA_VERSION}
-        for f in fields(self):  # type: ignore[arg-type]
-            d[f.name] = _plain(getattr(self, f.name))
-        return d
-
-    def to_wire(self) -> bytes:
-        """The same bytes as pack(to_dict()), for less: tuples and numpy scalars go to
-        msgpack as they are (a tuple packs as a list does; `_item` turns the scalars)."""
-        cls = type(self)
-        names = cls.__dict__.get("_names")
-        if names is None:
-            names = tuple(f.name for f in fields(cls))  # type: ignore[arg-type]
-            cls._names = names
-        d = {"v": SCHEMA_VERSION}
-        maps, keyed = cls.MAPS, cls.KEYED
-        for name in names:
-            x = getattr(self, name)
-            if name in keyed:
-                x = {str(k): v for k, v in x.items()}
-            elif name in maps:
-                x = _plain(x)
-            d[name] = x
-        return msgpack.packb(d, use_bin_type=True, default=_item)
-
-    @classmethod
-    def from_dict(cls, d: Any):
-        if not isinstance(d, dict):
-            raise DecodeError(f"{cls.__name__}: expected a map")
-        if d.get("v") != SCHEMA_VERSION:
-            raise DecodeError(f"{cls.__name__}: schema version {d.get('v')!r}, want {SCHEMA_VERSION}")
-        extra = set(d) - set(cls.SPEC) - {"v"}
-        if extra:
-            raise DecodeError(f"{cls.__name__}: unknown field {sorted(map(str, extra))[0]!r}")
-        kw = {}
-        for name, check in cls.SPEC.items():
-            if name not in d:
-                if name in cls.OPTIONAL:
-                    continue
-                raise DecodeError(f"{cls.__name__}: missing field {name!r}")
-            try:
-                kw[name] = check(d[name])
-            except DecodeError as e:
-                raise DecodeError(f"{cls.__name__}.{name}: {e}") from None
-        return cls(**kw)
-
-    @classmethod
-    def from_wire(cls, payload: bytes):
-        d = unpack(bytes(payload))
-        if type(d) is dict and d.get("v") == SCHEMA_VERSION:
-            msg = cls._fast(d)
-            if msg is not None:
-                return msg
-        return cls.from_dict(d)
-
-    @classmethod
-    def _fast(cls, d: dict):
-        """The message if `d` is plainly well formed (exact types, finite floats, known
-        fields), else None: then the strict `from_dict` decides, and explains. Whatever the
-        fast path accepts, from_dict accepts too, with the same result."""
-        return None
 
 
 def _plain(x: Any) -> Any:
@@ -249,210 +99,249 @@ def _plain(x: Any) -> Any:
     return x
 
 
+_FINITE = (f"Expected `float` >= {-_BIG!r}", f"Expected `float` <= {_BIG!r}")
+
+
+def _explain(what: str, e: Exception) -> str:
+    """msgspec's message, led by the field it is about: 'Cmd.speed: expected a finite number'."""
+    if isinstance(e, RecursionError):
+        return f"{what}: nested too deep"
+    text, _, where = str(e).partition(" - at ")
+    for bound in _FINITE:
+        text = text.replace(bound, "Expected a finite number")
+    if not where:
+        return f"{what}: {text}"
+    return f"{where.replace('`', '').replace('$', what)}: {text}"
+
+
+def _decode(decoder: msgspec.msgpack.Decoder, payload: Any, what: str) -> Any:
+    if len(payload) > MAX_PAYLOAD:
+        raise DecodeError(f"{what}: payload too large")
+    try:
+        return decoder.decode(payload)
+    except (msgspec.DecodeError, RecursionError) as e:  # RecursionError: skipping a deep value
+        raise DecodeError(_explain(what, e)) from None
+
+
+# --- base ----------------------------------------------------------------------------------
+
+
+class _NoVersion(Struct, frozen=True, tag_field="v", tag=0):
+    """Decoded alongside each message only so that `v` is required: msgspec takes a missing tag
+    for the right one when it decodes a single Struct, and insists on it in a union."""
+
+
+class Message(Struct, frozen=True, forbid_unknown_fields=True, tag_field="v", tag=SCHEMA_VERSION):
+    """Base of every wire type."""
+
+    _decoders: ClassVar[dict[type, msgspec.msgpack.Decoder]] = {}
+
+    def to_wire(self) -> bytes:
+        return _ENC.encode(self)
+
+    def to_dict(self) -> dict:
+        """The wire form as plain Python: pack(to_dict()) gives the bytes to_wire gives."""
+        d = {"v": SCHEMA_VERSION}
+        for name in self.__struct_fields__:
+            d[name] = _plain(getattr(self, name))
+        return d
+
+    @classmethod
+    def _decoder(cls) -> msgspec.msgpack.Decoder:
+        dec = Message._decoders.get(cls)
+        if dec is None:
+            dec = Message._decoders[cls] = msgspec.msgpack.Decoder(cls | _NoVersion)
+        return dec
+
+    @classmethod
+    def from_wire(cls, payload: bytes):
+        msg = _decode(cls._decoder(), payload, cls.__name__)
+        if type(msg) is not cls:
+            raise DecodeError(f"{cls.__name__}.v: schema version 0, want {SCHEMA_VERSION}")
+        return msg._python()
+
+    @classmethod
+    def from_dict(cls, d: Any):
+        """The message from its wire form as plain Python (to_dict's output), as strictly as
+        from_wire: it is packed and decoded."""
+        try:
+            payload = msgpack.packb(d, use_bin_type=True)
+        except Exception as e:  # an object msgpack cannot pack is no wire form either
+            raise DecodeError(f"{cls.__name__}: not a plain map ({e.__class__.__name__})") from None
+        return cls.from_wire(payload)
+
+    def _python(self):
+        """The decoded message in the form the rest of the code uses (see the module's doc)."""
+        return self
+
+
+def _id_keys(d: dict, where: str) -> dict:
+    """A map keyed by robot ids in decimal strings, keyed by the ids."""
+    out = {}
+    for k, v in d.items():
+        if not (k.isascii() and k.isdigit()):
+            raise DecodeError(f"{where}: a robot id key is a decimal string, got {k!r}")
+        out[int(k)] = v
+    return out
+
+
 # --- the messages --------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
 class Sensors(Message):
     """World -> robot: what its sensors read at tick `tick` (time `t`)."""
 
     tick: int
-    t: float
-    dt: float
-    ir: tuple[float, ...]  # metres; the platform's range where nothing is seen
-    odom: tuple[float, float]  # (distance travelled, heading change) since the last tick
-    vision: tuple[float, float] | None = None  # (distance, bearing in the robot frame) of its leader
+    t: Finite
+    dt: Finite
+    ir: Floats  # metres; the platform's range where nothing is seen
+    odom: Pair  # (distance travelled, heading change) since the last tick
+    vision: Pair | None = None  # (distance, bearing in the robot frame) of its leader
     fver: int | None = None  # lockstep: the version of S in force at this tick
     halt: bool = False  # the robot's motors have failed (`swarm stop`): it cannot move
 
-    SPEC: ClassVar = {
-        "tick": _int, "t": _float, "dt": _float, "ir": _floats, "odom": _pair,
-        "vision": _optional(_pair), "fver": _optional(_int), "halt": _bool,
-    }
-    OPTIONAL: ClassVar = frozenset({"vision", "fver", "halt"})
 
-    @classmethod
-    def _fast(cls, d: dict):
-        tick, t, dt, ir, odom = d.get("tick"), d.get("t"), d.get("dt"), d.get("ir"), d.get("odom")
-        vision, fver, halt = d.get("vision"), d.get("fver"), d.get("halt", False)
-        if not (type(tick) is int and _finite(t) and _finite(dt) and _finite_list(ir)
-                and _finite_list(odom, 2) and type(halt) is bool
-                and (vision is None or _finite_list(vision, 2))
-                and (fver is None or type(fver) is int) and _SENSORS_KEYS.issuperset(d)):
-            return None
-        return cls(tick, t, dt, tuple(ir), tuple(odom), None if vision is None else tuple(vision),
-                   fver, halt)
-
-
-@dataclass(frozen=True)
 class Cmd(Message):
     """Robot -> world: path velocity and turning rate for tick `tick`."""
 
     tick: int
-    speed: float  # m/s
-    omega: float  # rad/s
-
-    SPEC: ClassVar = {"tick": _int, "speed": _float, "omega": _float}
-
-    @classmethod
-    def _fast(cls, d: dict):
-        tick, speed, omega = d.get("tick"), d.get("speed"), d.get("omega")
-        if type(tick) is int and _finite(speed) and _finite(omega) and len(d) == 4:
-            return cls(tick, speed, omega)
-        return None
+    speed: Finite  # m/s
+    omega: Finite  # rad/s
 
 
-@dataclass(frozen=True)
 class Pose(Message):
     """Robot -> its followers: its own pose estimate (the radio broadcast)."""
 
     tick: int
-    t: float
-    x: float
-    y: float
-    phi: float
-    speed: float
-
-    SPEC: ClassVar = {"tick": _int, "t": _float, "x": _float, "y": _float, "phi": _float,
-                      "speed": _float}
-
-    @classmethod
-    def _fast(cls, d: dict):
-        g = d.get
-        tick, t, x, y, phi, speed = g("tick"), g("t"), g("x"), g("y"), g("phi"), g("speed")
-        if (type(tick) is int and _finite(t) and _finite(x) and _finite(y) and _finite(phi)
-                and _finite(speed) and len(d) == 7):
-            return cls(tick, t, x, y, phi, speed)
-        return None
+    t: Finite
+    x: Finite
+    y: Finite
+    phi: Finite
+    speed: Finite
 
 
-@dataclass(frozen=True)
 class State(Message):
     """Robot -> recorder: its behaviour variables at tick `tick`."""
 
     tick: int
-    t: float
-    phi: float  # heading (own estimate; in vision mode a private integration)
-    speed: float
-    omega: float
-    mode: str  # "lead", "column", "oblique", "line", "wander", "stopped", "idle"
+    t: Finite
+    phi: Finite  # heading (own estimate; in vision mode a private integration)
+    speed: Finite
+    omega: Finite
+    mode: Str  # "lead", "column", "oblique", "line", "wander", "stopped", "idle"
     leader: int  # 0 for the lead robot
     obstacle: bool  # gamma_obs: heading inside a repulsion range, eq. (24) in force
-    u_obs: float  # obstacle potential (25) at the current heading
-    v_des: float  # the attractor of the path velocity in force
-    attractors: tuple[float, ...]  # stable fixed points of the heading dynamics (rad)
-    repellers: tuple[float, ...]
-    psi: float | None = None  # direction of its leader (or target)
-    l: float | None = None  # distance to its leader (or target)
-
-    SPEC: ClassVar = {
-        "tick": _int, "t": _float, "phi": _float, "speed": _float, "omega": _float,
-        "mode": _str, "leader": _int, "obstacle": _bool, "u_obs": _float, "v_des": _float,
-        "attractors": _floats, "repellers": _floats, "psi": _optional(_float),
-        "l": _optional(_float),
-    }
-    OPTIONAL: ClassVar = frozenset({"psi", "l"})
+    u_obs: Finite  # obstacle potential (25) at the current heading
+    v_des: Finite  # the attractor of the path velocity in force
+    attractors: Floats  # stable fixed points of the heading dynamics (rad)
+    repellers: Floats
+    psi: Finite | None = None  # direction of its leader (or target)
+    l: Finite | None = None  # distance to its leader (or target)
 
 
-@dataclass(frozen=True)
 class Truth(Message):
     """World -> recorder: true state at tick `tick`: robots {id: (x, y, phi, v)}, obstacle centres."""
 
     tick: int
-    t: float
-    robots: dict[int, tuple[float, float, float, float]]
-    obstacles: tuple[tuple[float, float], ...] = ()
+    t: Finite
+    robots: Annotated[dict[RobotKey, tuple[Finite, Finite, Finite, Finite]], Meta(max_length=MAX_ARRAY)]
+    obstacles: Annotated[tuple[Pair, ...], Meta(max_length=MAX_ARRAY)] = ()
 
-    SPEC: ClassVar = {
-        "tick": _int, "t": _float, "robots": _map_of(_id_key, _floats_sized(4)),
-        "obstacles": _list_of(_pair),
-    }
-    OPTIONAL: ClassVar = frozenset({"obstacles"})
-    KEYED: ClassVar = frozenset({"robots"})
+    def to_wire(self) -> bytes:
+        return _ENC.encode(msgspec.structs.replace(
+            self, robots={str(k): v for k, v in self.robots.items()}))
 
-    @classmethod
-    def _fast(cls, d: dict):
-        tick, t, robots, obstacles = d.get("tick"), d.get("t"), d.get("robots"), d.get("obstacles", [])
-        if not (type(tick) is int and _finite(t) and type(robots) is dict and len(robots) <= MAX_ARRAY
-                and type(obstacles) is list and len(obstacles) <= MAX_ARRAY and len(d) <= 5
-                and _TRUTH_KEYS.issuperset(d)):
-            return None
-        out = {}
-        for k, v in robots.items():
-            if not (type(k) is str and k.isdigit() and len(k) <= 9 and _finite_list(v, 4)):
-                return None
-            out[int(k)] = tuple(v)
-        for o in obstacles:
-            if not _finite_list(o, 2):
-                return None
-        return cls(tick, t, out, tuple(tuple(o) for o in obstacles))
+    def _python(self):
+        force_setattr(self, "robots", _id_keys(self.robots, "Truth.robots"))
+        return self
 
 
-def _obstacle(x: Any) -> dict:
-    d = _map_of(_str, lambda v: v)(x)
-    kind = _str(d.get("kind"))
-    out: dict[str, Any] = {"kind": kind}
-    if kind == "circle":
-        out["center"], out["radius"] = _pair(d.get("center")), _float(d.get("radius"))
-    elif kind == "rect":
-        out["center"], out["size"] = _pair(d.get("center")), _pair(d.get("size"))
-        out["angle"] = _float(d.get("angle", 0.0))
-    elif kind == "polygon":
-        out["points"] = _list_of(_pair)(d.get("points"))
-    else:
-        raise DecodeError(f"unknown obstacle kind {kind!r}")
-    out["velocity"] = _pair(d.get("velocity", (0.0, 0.0)))
-    return out
+# an obstacle of WorldInfo, by its "kind" (world/obstacles.py checks the geometry further)
+class _Shape(Struct, frozen=True, forbid_unknown_fields=True, tag_field="kind"):
+    pass
 
 
-@dataclass(frozen=True)
+class Circle(_Shape, tag="circle"):
+    """A disc."""
+
+    center: Pair
+    radius: Finite
+    velocity: Pair = (0.0, 0.0)
+
+
+class Rect(_Shape, tag="rect"):
+    """A rectangle of `size` (width, height) turned by `angle` about its centre."""
+
+    center: Pair
+    size: Pair
+    angle: Finite = 0.0
+    velocity: Pair = (0.0, 0.0)
+
+
+class Polygon(_Shape, tag="polygon"):
+    """A simple polygon, its vertices in order."""
+
+    points: Annotated[tuple[Pair, ...], Meta(max_length=MAX_ARRAY)]
+    velocity: Pair = (0.0, 0.0)
+
+
+def _shape_dict(s: _Shape) -> dict:
+    d = {"kind": s.__struct_config__.tag}
+    for name in s.__struct_fields__:
+        d[name] = getattr(s, name)
+    return d
+
+
 class WorldInfo(Message):
     """World -> all, on start and on change: the static description of the arena."""
 
-    t: float
-    robot: str  # platform name ("paper-sim", "khepera", "gusmao")
-    diameter: float
-    sensing: str  # "radio" or "vision"
-    clock: str
-    dt: float
-    robots: tuple[int, ...]
-    obstacles: tuple[dict, ...]  # {"kind", "center", "size"|"radius"|"points", "velocity"}
+    t: Finite
+    robot: Str  # platform name ("paper-sim", "khepera", "gusmao")
+    diameter: Finite
+    sensing: Str  # "radio" or "vision"
+    clock: Str
+    dt: Finite
+    robots: Annotated[tuple[int, ...], Meta(max_length=MAX_ARRAY)]
+    # dicts in Python: {"kind", "center", "size"|"radius"|"points", "angle" (rect), "velocity"}
+    obstacles: Annotated[tuple[Circle | Rect | Polygon, ...], Meta(max_length=MAX_ARRAY)]
 
-    SPEC: ClassVar = {
-        "t": _float, "robot": _str, "diameter": _float, "sensing": _str, "clock": _str,
-        "dt": _float, "robots": _list_of(_int), "obstacles": _list_of(_obstacle),
-    }
-    MAPS: ClassVar = frozenset({"obstacles"})
-
-
-def _row(x: Any) -> tuple[int, float, float]:
-    if not isinstance(x, list | tuple) or len(x) != 3:
-        raise DecodeError("a row is [leader, dpsi, l]")
-    return (_int(x[0]), _float(x[1]), _float(x[2]))
+    def _python(self):
+        force_setattr(self, "obstacles", tuple(_shape_dict(s) for s in self.obstacles))
+        return self
 
 
-def _team(x: Any) -> dict:
-    d = _map_of(_str, lambda v: v)(x)
-    extra = set(d) - {"lead", "target", "rows", "name"}
-    if extra:
-        raise DecodeError(f"unknown team field {sorted(extra)[0]!r}")
-    return {
-        "lead": _int(d.get("lead")),
-        "target": _optional(_pair)(d.get("target")),
-        "rows": _map_of(_id_key, _row)(d.get("rows")),
-        "name": _optional(_str)(d.get("name")),
-    }
+class Team(Struct, frozen=True, forbid_unknown_fields=True, kw_only=True):
+    """One team of a FormationMsg: its lead robot, the lead's target, and its rows of S."""
+
+    lead: int
+    target: Pair | None = None
+    rows: Annotated[dict[RobotKey, Row], Meta(max_length=MAX_ARRAY)]  # {id: (leader, dpsi, l)}
+    name: Str | None = None
 
 
-@dataclass(frozen=True)
 class FormationMsg(Message):
     """Supervisor -> all: the formation matrix in force, versioned; robots ignore older ones."""
 
     version: int
-    teams: tuple[dict, ...]  # {"lead": id, "target": (x, y)|None, "rows": {id: (L, dpsi, l)}, "name"}
+    # dicts in Python: {"lead": id, "target": (x, y)|None, "rows": {id: (L, dpsi, l)}, "name"},
+    # packed as they are given (the supervisor's bytes stay as they were)
+    teams: Annotated[tuple[Team, ...], Meta(max_length=MAX_ARRAY)]
+    epoch: int | None = None  # the start id of the supervisor that issued it; not sent when None
 
-    SPEC: ClassVar = {"version": _int, "teams": _list_of(_team)}
-    MAPS: ClassVar = frozenset({"teams"})
+    def to_dict(self) -> dict:
+        d = {"v": SCHEMA_VERSION, "version": self.version, "teams": _plain(self.teams)}
+        if self.epoch is not None:
+            d["epoch"] = self.epoch
+        return d
+
+    def to_wire(self) -> bytes:
+        return _ENC.encode(self.to_dict())
+
+    def _python(self):
+        force_setattr(self, "teams", tuple(
+            {"lead": t.lead, "target": t.target, "rows": _id_keys(t.rows, f"FormationMsg.teams[{i}].rows"),
+             "name": t.name} for i, t in enumerate(self.teams)))
+        return self
 
     def row_of(self, rid: int) -> tuple[dict, tuple[int, float, float]] | None:
         for team in self.teams:
@@ -461,63 +350,158 @@ class FormationMsg(Message):
         return None
 
 
-@dataclass(frozen=True)
 class Event(Message):
-    """Any -> recorder: something happened (robot up/lost, S changed, collision, error)."""
+    """Any -> recorder: something happened (robot up/lost, S changed, collision, error).
+    On the wire `info` is flattened into the map: any other field is a detail (a scalar)."""
 
-    t: float
-    kind: str
+    t: Finite
+    kind: Str
     robot: int | None = None
-    info: dict = field(default_factory=dict)  # scalar details, flattened on the wire
+    info: ScalarMap = msgspec.field(default_factory=dict)
 
-    SPEC: ClassVar = {"t": _float, "kind": _str, "robot": _optional(_int)}
-    OPTIONAL: ClassVar = frozenset({"robot"})
-
-    def to_wire(self) -> bytes:
-        return pack(self.to_dict())
+    _KNOWN: ClassVar[tuple[str, ...]] = ("v", "t", "kind", "robot")
 
     def to_dict(self) -> dict:
         d = {"v": SCHEMA_VERSION, "t": self.t, "kind": self.kind, "robot": self.robot}
         d.update({k: _plain(v) for k, v in self.info.items() if k not in d})
         return d
 
+    def to_wire(self) -> bytes:
+        return _ENC.encode(self.to_dict())
+
     @classmethod
-    def from_dict(cls, d: Any):
-        if not isinstance(d, dict):
-            raise DecodeError("Event: expected a map")
-        if d.get("v") != SCHEMA_VERSION:
-            raise DecodeError(f"Event: schema version {d.get('v')!r}, want {SCHEMA_VERSION}")
-        for name in ("t", "kind"):
-            if name not in d:
-                raise DecodeError(f"Event: missing field {name!r}")
+    def from_wire(cls, payload: bytes):
+        # the whole map as bounded scalars, then its known fields against the Struct
         try:
-            rest = _ANY_SCALAR_MAP({k: v for k, v in d.items() if k not in ("v", "t", "kind", "robot")})
-            return cls(t=_float(d["t"]), kind=_str(d["kind"]),
-                       robot=_optional(_int)(d.get("robot")), info=rest)
+            d = _decode(_EVENT_MAP, payload, "Event")
         except DecodeError as e:
-            raise DecodeError(f"Event: {e}") from None
+            raise DecodeError(_event_field(payload) or str(e)) from None
+        head = {k: d.pop(k) for k in cls._KNOWN if k in d}
+        try:
+            msg = msgspec.convert(head, cls | _NoVersion)
+        except msgspec.ValidationError as e:
+            raise DecodeError(_explain("Event", e)) from None
+        if type(msg) is not cls:
+            raise DecodeError(f"Event.v: schema version 0, want {SCHEMA_VERSION}")
+        force_setattr(msg, "info", d)
+        return msg
 
 
-@dataclass(frozen=True)
+_EVENT_MAP = msgspec.msgpack.Decoder(ScalarMap)
+_SCALAR = msgspec.msgpack.Decoder(Scalar)
+
+
+def _event_field(payload: bytes) -> str | None:
+    """Which detail of a bad Event is bad (msgspec names a map's values only as `[...]`)."""
+    try:
+        d = msgpack.unpackb(payload, raw=False, strict_map_key=False, max_array_len=MAX_ARRAY,
+                            max_map_len=MAX_ARRAY, max_str_len=MAX_PATH, max_bin_len=MAX_STR,
+                            max_ext_len=0)
+    except Exception:  # noqa: BLE001 - not msgpack at all: msgspec's message says so
+        return None
+    if not isinstance(d, dict):
+        return None
+    for k, v in d.items():
+        if not isinstance(k, str) or len(k) > MAX_STR:
+            return f"Event: a detail's name must be a short string, got {str(k)[:40]!r}"
+        try:
+            _SCALAR.decode(msgpack.packb(v, use_bin_type=True))
+        except (msgspec.DecodeError, ValueError, TypeError) as e:
+            return _explain(f"Event.{k}", e)
+    return None
+
+
 class Control(Message):
     """Supervisor -> robot: "stop" (halt, stay alive), "resume", "exit" (crash on purpose), or
     "remove" (for the world: take the robot's body out of the arena; sent before "exit")."""
 
-    order: str
-
-    SPEC: ClassVar = {"order": _str}
+    order: Str
 
 
-_SENSORS_KEYS = frozenset({"v", *Sensors.SPEC})
-_TRUTH_KEYS = frozenset({"v", *Truth.SPEC})
+# --- control-plane requests (the CLI, the world and the live view -> the supervisor) ---------
+# Plain maps tagged by "op", without a schema version (as they always were). Ids are strict
+# integers: true, 2.9 and "3" are refused, naming the field.
 
 
-# The schema of each key family, for the recorder (JSON Schema per channel) and the fuzzers.
-def json_schema(cls: type[Message]) -> dict:
-    return {
-        "title": cls.__name__,
-        "type": "object",
-        "description": (cls.__doc__ or "").strip().splitlines()[0],
-        "properties": {"v": {"const": SCHEMA_VERSION}, **{n: {} for n in cls.SPEC}},
-        "required": ["v", *[n for n in cls.SPEC if n not in cls.OPTIONAL]],
-    }
+class Request(Struct, frozen=True, forbid_unknown_fields=True, tag_field="op"):
+    """Base of the supervisor's control requests."""
+
+    def to_wire(self) -> bytes:
+        return _ENC.encode(self)
+
+
+class Kill(Request, tag="kill", omit_defaults=True):
+    """Make robot `id` fail as a crashed process does; with `remove` its body leaves the arena."""
+
+    id: int
+    remove: bool = False
+
+
+class Stop(Request, tag="stop"):
+    """Halt robot `id` (its motors fail), alive."""
+
+    id: int
+
+
+class Resume(Request, tag="resume"):
+    """Let a stopped robot `id` move again."""
+
+    id: int
+
+
+class SetFormation(Request, tag="formation"):
+    """Put team `team` into a formation: a preset or generator name, a TOML file the
+    supervisor can read, or rows [[leader, dpsi, l], ...] for robots 1..n."""
+
+    spec: Annotated[str, Meta(min_length=1, max_length=MAX_PATH)] | Annotated[
+        tuple[Row, ...], Meta(min_length=1, max_length=MAX_ARRAY)]
+    team: int = 1
+
+
+class Status(Request, tag="status"):
+    """The swarm's status: S version, formation errors, each robot's row and errors."""
+
+
+class RunEvent(Request, tag="event"):
+    """Carry out scenario event `index` (the lockstep world asks when it is due)."""
+
+    index: Annotated[int, Meta(ge=0)]
+
+
+REQUESTS = (Kill, Stop, Resume, SetFormation, Status, RunEvent)
+_REQUEST = msgspec.msgpack.Decoder(Kill | Stop | Resume | SetFormation | Status | RunEvent)
+
+
+def decode_request(payload: bytes) -> Request:
+    """A control request, or DecodeError naming the bad field ('request.id: Expected `int`...')."""
+    return _decode(_REQUEST, payload, "request")
+
+
+# --- JSON Schemas, for the recorder (one per channel) and the fuzzers -------------------------
+
+
+def _inline(node: Any, defs: dict) -> Any:
+    """The schema with every $ref replaced by its definition (none of ours is recursive), so
+    that each channel's schema stands alone, and without OpenAPI's `discriminator` (not JSON
+    Schema: a strict validator refuses it; the tag's `enum` in each branch says the same)."""
+    if isinstance(node, dict):
+        ref = node.get("$ref")
+        if ref is not None:
+            return _inline(defs[ref.rsplit("/", 1)[-1]], defs)
+        return {k: _inline(v, defs) for k, v in node.items() if k != "discriminator"}
+    if isinstance(node, list):
+        return [_inline(e, defs) for e in node]
+    return node
+
+
+def json_schema(cls: type) -> dict:
+    """The JSON Schema of a wire type, from its Struct: every field typed and bounded."""
+    (top,), defs = msgspec.json.schema_components([cls])
+    out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **_inline(top, defs)}
+    out["description"] = (cls.__doc__ or "").strip().splitlines()[0]
+    if cls is Event:  # the details are flattened into the map
+        props = out["properties"]
+        del props["info"]
+        out["additionalProperties"] = _inline(msgspec.json.schema(Scalar), {})
+        out["description"] += " Any other field is a detail: a scalar."
+    return out

@@ -60,7 +60,7 @@ def test_mutated_messages_only_raise_decode_error(cls, data):
         msg = cls.from_dict(d)
     except m.DecodeError:
         return
-    for f in getattr(msg, "__dataclass_fields__", {}):  # whatever passed is well typed
+    for f in msg.__struct_fields__:  # whatever passed is well typed
         x = getattr(msg, f)
         if isinstance(x, float):
             assert math.isfinite(x)

@@ -15,11 +15,11 @@ from swarm.formation_cli import load_spec
 from swarm.topics import Topics
 
 
-def request(args, req: dict, timeout: float = 5.0) -> dict:
+def request(args, req: m.Request, timeout: float = 5.0) -> dict:
     """One control request; InputError (exit 2) if the supervisor refuses it."""
     try:
         with Bus(args.connect, connect_timeout=3.0) as bus:
-            replies = bus.query(Topics(args.prefix).query_control, m.pack(req), timeout=timeout)
+            replies = bus.query(Topics(args.prefix).query_control, req.to_wire(), timeout=timeout)
     except BusError as e:
         raise SystemExit(_fail(f"{e} (is a swarm running? see swarm up)")) from None
     if not replies:
@@ -44,14 +44,14 @@ def formation_set(args) -> int:
         spec = [[r.leader, r.dpsi, r.l] for r in f.rows.values()]
         if list(f.rows) != list(range(1, len(f.rows) + 1)):
             raise InputError(f"{args.spec}: give robots in the file only as 1..n for now")
-    reply = request(args, {"op": "formation", "spec": spec, "team": args.team})
+    reply = request(args, m.SetFormation(spec, args.team))
     print(reply.get("did", "done"))
     return 0
 
 
 def main(args) -> int:
     if args.command == "status":
-        st = request(args, {"op": "status"})
+        st = request(args, m.Status())
         if args.json:
             print(json.dumps(st))
             return 0
@@ -68,9 +68,10 @@ def main(args) -> int:
                   f"{'-' if row[0] is None else row[0]:>6} {math.degrees(row[1]):>9.1f} "
                   f"{row[2]:>6.2f} {de:>11} {be:>16}")
         return 0
-    req = {"op": args.command, "id": args.id}
-    if getattr(args, "remove", False):
-        req["remove"] = True
+    if args.command == "kill":
+        req = m.Kill(args.id, remove=bool(getattr(args, "remove", False)))
+    else:
+        req = {"stop": m.Stop, "resume": m.Resume}[args.command](args.id)
     reply = request(args, req)
     print(reply.get("did", "done"))
     return 0

@@ -314,22 +314,24 @@ class Supervisor:
 
     def on_control(self, payload: bytes) -> bytes:
         try:
-            req = m.unpack(payload)
-            if not isinstance(req, dict):
-                raise m.DecodeError("a control request is a map")
-            op = req.get("op")
-            if op == "event":
-                reply = self.apply_event(int(req["index"]))
-            elif op == "formation":
-                reply = self.set_formation(req["spec"], int(req.get("team", 1)), "command")
-            elif op == "kill":
-                reply = self.kill(int(req["id"]), remove=bool(req.get("remove", False)))
-            elif op in ("stop", "resume"):
-                reply = self.order(int(req["id"]), op)
-            elif op == "status":
-                reply = self.status()
-            else:
-                raise m.DecodeError(f"unknown op {op!r}")
+            match m.decode_request(payload):  # strict: an id of true, 2.9 or "3" is refused
+                case m.RunEvent(index=i):
+                    if i >= len(self.sc.events):
+                        raise m.DecodeError(f"request.index: no scenario event {i}")
+                    reply = self.apply_event(i)
+                case m.SetFormation(spec=spec, team=team):
+                    rows = spec if isinstance(spec, str) else [list(r) for r in spec]
+                    reply = self.set_formation(rows, team, "command")
+                case m.Kill(id=rid, remove=remove):
+                    reply = self.kill(rid, remove=remove)
+                case m.Stop(id=rid):
+                    reply = self.order(rid, "stop")
+                case m.Resume(id=rid):
+                    reply = self.order(rid, "resume")
+                case m.Status():
+                    reply = self.status()
+                case other:  # a request type added to messages and not served here
+                    raise m.DecodeError(f"request: {type(other).__name__} is not served")
         except (fm.FormationError, m.DecodeError, KeyError, ValueError, TypeError) as e:
             reply = {"ok": False, "error": str(e)}
         return m.pack(reply)

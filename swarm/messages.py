@@ -103,7 +103,7 @@ _FINITE = (f"Expected `float` >= {-_BIG!r}", f"Expected `float` <= {_BIG!r}")
 
 
 def _explain(what: str, e: Exception) -> str:
-    """msgspec's message, led by the field it is about: 'Cmd.speed: expected a finite number'."""
+    """msgspec's message, led by the field it is about: 'Cmd.speed: Expected a finite number'."""
     if isinstance(e, RecursionError):
         return f"{what}: nested too deep"
     text, _, where = str(e).partition(" - at ")
@@ -119,7 +119,9 @@ def _decode(decoder: msgspec.msgpack.Decoder, payload: Any, what: str) -> Any:
         raise DecodeError(f"{what}: payload too large")
     try:
         return decoder.decode(payload)
-    except (msgspec.DecodeError, RecursionError) as e:  # RecursionError: skipping a deep value
+    # besides its own: RecursionError skipping a deep value, UnicodeDecodeError (a ValueError)
+    # for a bad string before msgspec 0.19
+    except (msgspec.DecodeError, ValueError, RecursionError) as e:
         raise DecodeError(_explain(what, e)) from None
 
 
@@ -406,7 +408,7 @@ def _event_field(payload: bytes) -> str | None:
             return f"Event: a detail's name must be a short string, got {str(k)[:40]!r}"
         try:
             _SCALAR.decode(msgpack.packb(v, use_bin_type=True))
-        except (msgspec.DecodeError, ValueError, TypeError) as e:
+        except (msgspec.DecodeError, ValueError, TypeError, RecursionError) as e:
             return _explain(f"Event.{k}", e)
     return None
 

@@ -9,6 +9,7 @@ import dataclasses
 import math
 
 import msgpack
+import msgspec
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -156,10 +157,21 @@ GOOD = {
 }
 
 
-def _tightened(d) -> bool:
-    """Refused now, taken before, on purpose: a schema version that only equals 1 (true, 1.0)."""
-    v = d.get("v") if isinstance(d, dict) else None
-    return type(v) is not int
+SHAPE_FIELDS = {"circle": {"kind", "center", "radius", "velocity"},
+                "rect": {"kind", "center", "size", "angle", "velocity"},
+                "polygon": {"kind", "points", "velocity"}}
+
+
+def _tightened(cls, d) -> bool:
+    """Refused now, taken before, on purpose: a schema version that only equals 1 (true, 1.0),
+    or an obstacle with a field its kind does not have (the old checker dropped it)."""
+    if not isinstance(d, dict):
+        return False
+    if type(d.get("v")) is not int:
+        return True
+    obstacles = d.get("obstacles") if cls is m.WorldInfo else None
+    return isinstance(obstacles, list) and any(
+        isinstance(o, dict) and set(o) - SHAPE_FIELDS.get(o.get("kind"), set(o)) for o in obstacles)
 
 
 def _both(cls, d):
@@ -174,6 +186,8 @@ def _both(cls, d):
 
 def _mutate(data, d):
     for _ in range(data.draw(st.integers(1, 3))):  # replace, drop or add fields, or nested ones
+        if not d:
+            break
         what = data.draw(st.sampled_from(["replace", "drop", "add", "nested", "deep"]))
         key = data.draw(st.sampled_from(sorted(d)))
         if what == "replace":
@@ -201,11 +215,16 @@ def test_mutated_payloads_are_refused_at_least_as_before(cls, data):
     d = _mutate(data, dict(GOOD[cls]))
     new, old = _both(cls, d)
     assert not isinstance(new, Exception) or isinstance(new, m.DecodeError), (d, new)
+    if cls is m.FormationMsg and "epoch" in d and not isinstance(new, Exception):
+        # the one new field: taken where the rest is what the old checkers took
+        assert new.epoch == d["epoch"]
+        new = msgspec.structs.replace(new, epoch=None)
+        old = _both(cls, {k: v for k, v in d.items() if k != "epoch"})[1]
     if not isinstance(new, Exception):
         assert not isinstance(old, Exception), (d, new, old)  # nothing the old checkers refused
         assert same(new, old), (d, new, old)
     elif not isinstance(old, Exception):
-        assert _tightened(d), (d, new, old)
+        assert _tightened(cls, d), (d, new, old)
 
 
 @pytest.mark.parametrize("cls", list(GOOD), ids=lambda c: c.__name__)
@@ -255,7 +274,7 @@ def test_robot_id_keys_are_decimal_strings():
     tr = GOOD[m.Truth]
     assert m.Truth.from_dict({**tr, "robots": {"07": [0.0] * 4, "123456789": [1.0] * 4}}).robots == {
         7: (0.0,) * 4, 123456789: (1.0,) * 4}
-    for bad in ("x", "-1", "+1", " 1", "1.0", "\u0661", "\u00b2", "", "1234567890"):
+    for bad in ("x", "-1", "+1", " 1", "1.0", "\u0661", "\u00b2", "", "1234567890", "9" * 5000):
         with pytest.raises(m.DecodeError, match="Truth.robots"):
             m.Truth.from_dict({**tr, "robots": {bad: [0.0] * 4}})
     with pytest.raises(m.DecodeError):

@@ -16,6 +16,7 @@ the code that reads them has always had them), checked against their Structs on 
 
 from __future__ import annotations
 
+import functools
 import sys
 from typing import Annotated, Any, ClassVar
 
@@ -496,8 +497,10 @@ def _inline(node: Any, defs: dict) -> Any:
     return node
 
 
+@functools.cache  # msgspec takes milliseconds to build one; the recorder asks for each new key
 def json_schema(cls: type) -> dict:
-    """The JSON Schema of a wire type, from its Struct: every field typed and bounded."""
+    """The JSON Schema of a wire type, from its Struct: every field typed and bounded (shared:
+    do not change it)."""
     (top,), defs = msgspec.json.schema_components([cls])
     out = {"$schema": "https://json-schema.org/draft/2020-12/schema", **_inline(top, defs)}
     out["description"] = (cls.__doc__ or "").strip().splitlines()[0]

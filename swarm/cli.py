@@ -26,6 +26,9 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, help="simulated seconds to run (default: forever)")
     p.add_argument("--dt", type=float, help="cycle time in seconds (default 0.02)")
     p.add_argument("--robot", help="platform: paper-sim, khepera, gusmao")
+    p.add_argument("--assign", choices=("auto", "fixed"),
+                   help="auto: followers take the slots nearest them, at the start and when "
+                        "stalled (default); fixed: the ids keep the rows as written")
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -150,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     rpr.add_argument("--out", metavar="DIR", default="reproduction", help="output folder")
     rpr.add_argument("--only", nargs="+", metavar="NAME", help="only these experiments")
     rpr.add_argument("--quick", action="store_true", help="3 s of each, one seed (a smoke test)")
+    rpr.add_argument("--seeds", type=int, metavar="K",
+                     help="K seeds of every experiment: the scenario's seed and the K - 1 after "
+                          "it (default: each experiment's own seeds)")
     rpr.add_argument("--jobs", type=int, default=2, metavar="J",
                      help="runs at a time (default 2: a run's start-up, report and figures "
                           "leave the cores idle; results do not depend on it)")

@@ -349,3 +349,42 @@ def formation_error(f: Formation, poses: dict[int, tuple]) -> float:
     """Eq. (36): mean of the followers' position errors (nan if there are none)."""
     e = position_errors(f, poses)
     return float(sum(e.values()) / len(e)) if e else float("nan")
+
+
+# --- "good formation", robot by robot ------------------------------------------------------
+
+GOOD = 0.10  # a follower is in place within this fraction of its own row's distance l_i
+
+
+def row_slot(row: Row, leader_pose) -> tuple[float, float]:
+    """Where a follower's row puts it, from its leader's pose (x, y, phi): l_i behind-and-
+    beside the leader at dpsi_i, in the leader's frame."""
+    x, y, phi = leader_pose[0], leader_pose[1], leader_pose[2]
+    sx, sy = -row.l * math.cos(row.dpsi), row.l * math.sin(row.dpsi)
+    c, s = math.cos(phi), math.sin(phi)
+    return (x + c * sx - s * sy, y + s * sx + c * sy)
+
+
+def row_errors(f: Formation, poses: dict[int, tuple]) -> dict[int, float]:
+    """Each present follower's distance from the slot its row gives it, placed by its own
+    leader's true pose (the leader present too)."""
+    out = {}
+    for i, r in f.rows.items():
+        if r.leader != 0 and i in poses and r.leader in poses:
+            sx, sy = row_slot(r, poses[r.leader])
+            out[i] = math.hypot(poses[i][0] - sx, poses[i][1] - sy)
+    return out
+
+
+def row_margins(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> dict[int, float]:
+    """Each present follower's error as a fraction of its allowance `good * l_i` (< 1: in
+    place)."""
+    return {i: e / (good * f.rows[i].l) for i, e in row_errors(f, poses).items()}
+
+
+def team_good(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool:
+    """Good formation at this instant: every follower of the team has a pose and is within
+    `good` of its own row's distance of its slot (False for a team with no follower)."""
+    followers = [i for i, r in f.rows.items() if r.leader != 0]
+    m = row_margins(f, poses, good)
+    return bool(followers) and len(m) == len(followers) and max(m.values()) < 1.0

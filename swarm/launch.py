@@ -45,7 +45,7 @@ def scenario_from_args(args) -> sc.Scenario:
             raise InputError(f"--n: between 1 and 500 robots, got {n}")
         s = sc.default(n, getattr(args, "formation", None) or "hexagon",
                        getattr(args, "duration", None))
-    changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot")
+    changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot", "assign")
                if getattr(args, k, None) is not None}
     if getattr(args, "duration", None) is not None:
         changes["duration"] = args.duration
@@ -101,7 +101,7 @@ class Launcher:
             out += ["--scenario", str(Path(a.scenario).resolve())]
         else:
             out += ["--n", str(a.n or 6), "--formation", a.formation or "hexagon"]
-        for flag in ("clock", "seed", "sensing", "duration", "dt", "robot"):
+        for flag in ("clock", "seed", "sensing", "duration", "dt", "robot", "assign"):
             if getattr(a, flag) is not None:
                 out += [f"--{flag}", str(getattr(a, flag))]
         return out

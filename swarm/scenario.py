@@ -92,6 +92,9 @@ class Scenario:
     params: dict = field(default_factory=dict)
     odometry_drift: tuple[float, float] = (0.0, 0.0)  # (scale error, heading bias rad/m)
     name: str = "scenario"
+    # "auto": the supervisor matches followers to slots by where they stand (swarm/assign.py);
+    # "fixed": the ids keep the rows as written
+    assign: str = "auto"
 
     @property
     def robots(self) -> list[int]:
@@ -164,7 +167,7 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float) -> dict[int, tup
 # --- loading --------------------------------------------------------------------------------
 
 _TOP = {"duration", "dt", "dt_jitter", "clock", "sensing", "seed", "robot", "team", "obstacle",
-        "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name"}
+        "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name", "assign"}
 
 
 class _Reader:
@@ -274,7 +277,7 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
         on_failure=r.choice("on_failure", ["keep", "reassign", "reshape"], "reassign"),
         radio=Radio(loss, delay, jitter),
         params=dict(params), odometry_drift=r.vec("odometry_drift", 2, (0.0, 0.0)),
-        name=str(data.get("name", name)),
+        name=str(data.get("name", name)), assign=r.choice("assign", ["auto", "fixed"], "auto"),
     )
 
 

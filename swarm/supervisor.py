@@ -57,6 +57,8 @@ class Supervisor:
         self.inbox: collections.deque = collections.deque()
         self.inbox_ready = threading.Event()
         self.writer: threading.Thread | None = None
+        self.stall_watch = None  # swarm.assign.StallWatch once a check runs (assign = auto)
+        self.next_stall = 0.0  # realtime: sim time of the next stall check
 
     # --- S -----------------------------------------------------------------------------------
     def publish(self, why: str) -> m.FormationMsg:
@@ -101,6 +103,7 @@ class Supervisor:
                     new = replan.reassign(cur, design.slots(), active)
                 else:
                     new = replan.reshape(cur, active, self.poses)
+                new = self.assign_replanned(k, new)
                 self.teams[k] = new
                 changed = True
             if changed:
@@ -187,6 +190,7 @@ class Supervisor:
             self.rec.write(key, payload, log_time_ns=now_ns)
         if key == self.t.truth and self.sc.clock == "realtime":
             self.run_due_events()
+            self.realtime_stall_check()
 
     def drain(self) -> None:
         """Handle every queued sample, in the order they came."""
@@ -328,11 +332,72 @@ class Supervisor:
                 reply = self.order(int(req["id"]), op)
             elif op == "status":
                 reply = self.status()
+            elif op == "stall":
+                reply = self.stall_check(int(req["tick"]))
             else:
                 raise m.DecodeError(f"unknown op {op!r}")
         except (fm.FormationError, m.DecodeError, KeyError, ValueError, TypeError) as e:
             reply = {"ok": False, "error": str(e)}
         return m.pack(reply)
+
+    # --- slot assignment (swarm/assign.py) ---------------------------------------------------
+    def assign_start(self) -> None:
+        """`assign = "auto"`: followers take the slots nearest where the scenario starts them
+        (a function of the scenario, so every run of it starts alike)."""
+        if self.sc.assign != "auto":
+            return
+        from swarm import assign
+
+        for k, (f, a) in enumerate(assign.start_formations(self.sc)):
+            if a is not None:
+                self.teams[k] = self.design[k] = f
+                self.event("assignment", None, **assign.event_info(k, a, "start"))
+
+    def assign_replanned(self, k: int, new: fm.Formation | None) -> fm.Formation | None:
+        """A team planned anew (reassign, reshape): its followers matched to its slots by
+        where they stand; the design is renamed alike, for the next re-plan."""
+        if new is None or self.sc.assign != "auto":
+            return new
+        from swarm import assign
+
+        a = assign.assign_followers(new, self.poses, self.targets[k])
+        if a is None or not a.better_by(0.0):
+            return new
+        self.design[k] = assign.rename(self.design[k], a.mapping)
+        self.event("assignment", None, **assign.event_info(k, a, "re-plan"))
+        return a.formation
+
+    def stall_check(self, tick: int | None = None) -> dict:
+        """A follower held away from its slot (no progress while its team is not formed):
+        the team's followers are matched again and a new S goes out. Lockstep: the world asks
+        at fixed ticks and waits for the reply, which comes after the truth of the tick
+        before on the same link, so the check sees that truth and the run repeats."""
+        if self.sc.assign != "auto" or self.run_over:
+            return {"ok": True, "formation": None}
+        from swarm import assign
+
+        with self.lock:
+            if self.stall_watch is None:
+                self.stall_watch = assign.StallWatch()
+            swaps = self.stall_watch.check(self.sim_t, self.teams, self.poses, self.targets)
+            for k, a in swaps:
+                self.teams[k] = a.formation
+                self.design[k] = assign.rename(self.design[k], a.mapping)
+                self.event("assignment", None, **assign.event_info(k, a, "stalled"),
+                           **({} if tick is None else {"tick": tick}))
+            if not swaps:
+                return {"ok": True, "formation": None}
+            msg = self.publish("stalled follower: slots matched again")
+        return {"ok": True, "version": msg.version, "formation": msg.to_dict()}
+
+    def realtime_stall_check(self) -> None:
+        """Realtime: the same check on the truth, every STALL_EVERY of sim time."""
+        if self.sc.assign != "auto" or self.sim_t < self.next_stall - 1e-9:
+            return
+        from swarm.assign import STALL_EVERY
+
+        self.next_stall = (math.floor(self.sim_t / STALL_EVERY + 1e-9) + 1) * STALL_EVERY
+        self.stall_check()
 
     def on_query_formation(self, payload: bytes) -> bytes:
         with self.lock:
@@ -379,6 +444,7 @@ class Supervisor:
         bus.queryable(t.query_control, self.on_control)
         bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
         bus.watch_liveliness(t.alive_role("world"), self.on_world_liveliness)
+        self.assign_start()
         self.publish("start")
         bus.token(t.alive("supervisor", 0))
         # swarm.replan imports scipy (half a second): not on the way to the first tick, but

@@ -78,7 +78,7 @@ def constants() -> dict:
     """What the page needs to know once: colours, rates, buffer lengths, formation presets."""
     return {"palette": PALETTE, "fps": FPS, "trail_points": TRAIL_POINTS,
             "error_points": ERROR_POINTS, "error_period": ERROR_PERIOD, "presets": presets(),
-            "good": 0.10}
+            "good": fm.GOOD}
 
 
 def formation_msg(msg: m.FormationMsg | None) -> dict | None:
@@ -133,7 +133,10 @@ def frame(tr: m.Truth, teams: list[fm.Formation | None], ir: dict[int, tuple],
                     slots += [rid, r3(sx), r3(sy)]
     out = {"tick": tr.tick, "t": r3(tr.t), "r": flat, "ir": rays,
            "ob": [r3(c) for xy in tr.obstacles for c in xy], "sl": slots,
-           "e": team_errors(teams, tr.robots)}
+           "e": team_errors(teams, tr.robots),
+           # good formation, team by team: every follower within 10 % of its own row's
+           # distance of its slot (the strip chart's line at 10 % of the median is a guide)
+           "g": [int(fm.team_good(f, tr.robots)) if f is not None else None for f in teams]}
     if trail:
         out["tr"] = trail
     return out

@@ -163,3 +163,48 @@ def test_cli_list_names_presets():
     assert r.returncode == 0
     for name in fm.PRESETS:
         assert name in r.stdout
+
+
+# --- good formation, robot by robot (formation.row_errors, team_good) ---------------------
+
+
+def test_row_slot_from_the_leaders_pose():
+    # a column row 1.5 m behind a leader heading +y: the slot is 1.5 m below it
+    sx, sy = fm.row_slot(fm.Row(1, 0.0, 1.5), (2.0, 3.0, math.pi / 2))
+    assert (sx, sy) == pytest.approx((2.0, 1.5))
+    # a line row on the left (dpsi = pi/2) of a leader heading +x
+    assert fm.row_slot(fm.Row(1, math.pi / 2, 1.5), (0.0, 0.0, 0.0)) == pytest.approx((0.0, 1.5))
+
+
+def test_each_follower_is_judged_on_its_own_distance():
+    # S_hex2: robots 2, 3 at 1.5 m, 4, 5 at 2.77 m, 6 at 3.62 m, all following robot 1
+    f = fm.preset("hex2")
+    lead = (0.0, 0.0, 0.0)
+    slots = {i: fm.row_slot(r, lead) for i, r in f.rows.items() if r.leader}
+    poses = {1: lead, **{i: (x, y, 0.0) for i, (x, y) in slots.items()}}
+    assert fm.row_errors(f, poses) == pytest.approx({i: 0.0 for i in slots}, abs=1e-12)
+    assert fm.team_good(f, poses)
+    # robot 6 0.3 m off: within its 10 % (0.362 m), good
+    x, y = slots[6]
+    assert fm.team_good(f, {**poses, 6: (x - 0.3, y, 0.0)})
+    # robot 2 0.2 m off: beyond its 10 % (0.15 m), not good, though the mean error is 0.04 m,
+    # well under 10 % of the median distance (0.277 m), the former rule
+    x, y = slots[2]
+    off = {**poses, 2: (x, y + 0.2, 0.0)}
+    assert fm.row_errors(f, off)[2] == pytest.approx(0.2)
+    assert fm.row_margins(f, off)[2] == pytest.approx(0.2 / 0.15)
+    assert not fm.team_good(f, off)
+    assert fm.formation_error(f, off) == pytest.approx(0.04) and 0.04 < 0.1 * f.spacing()
+
+
+def test_the_slot_follows_the_leader_not_the_lead():
+    # S_hex1: robot 4 follows robot 2 in column; robot 2 turned by 0.5 rad puts robot 4's
+    # slot behind robot 2's heading, wherever the lead robot's slots say
+    f = fm.preset("hex1")
+    p2 = (-1.06, 1.06, 0.5)
+    slot4 = (p2[0] - 1.5 * math.cos(0.5), p2[1] - 1.5 * math.sin(0.5))
+    poses = {1: (0.0, 0.0, 0.0), 2: p2, 4: (*slot4, 0.5)}
+    assert fm.row_errors(f, poses)[4] == pytest.approx(0.0, abs=1e-12)
+    assert 4 in fm.row_errors(f, poses) and 3 not in fm.row_errors(f, poses)
+    assert not fm.team_good(f, poses)  # robots 3, 5, 6 have no pose: not good
+    assert not fm.team_good(fm.from_rows([[0, 0, 0.2]]), {1: (0, 0, 0)})  # no follower

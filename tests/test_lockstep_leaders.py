@@ -20,6 +20,7 @@ SCENARIO = """
 duration = 5.0
 clock = "lockstep"
 seed = 3
+assign = "fixed"  # the rows as written: the leaders below are the ones this test names
 [[team]]
 formation = "wedge"
 robots = [1, 2, 3, 4, 5]

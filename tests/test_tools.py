@@ -245,7 +245,7 @@ def test_plot_writes_the_three_figures(synth, tmp_path, capsys):
 
 def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
     """A real six-robot hexagon: the figures, and a report whose time to formation is where
-    the plotted formation error goes under the line and stays."""
+    every follower comes within 10 % of its own row's distance and stays."""
     path = tmp_path / "hex.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "6", "--formation", "hexagon",
                    "--clock", "lockstep", "--duration", "24", "--seed", "1", "--quiet",
@@ -266,12 +266,12 @@ def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
             continue
         stop = segs[i + 1]["t_start"] if i + 1 < len(segs) else math.inf
         window = (s.t >= seg["formed_at"] - 1e-9) & (s.t <= seg["formed_at"] + 1.0 + 1e-9)
-        assert (s.relative[window] < 0.1).all()  # under the plotted 10 % line for 1 s
+        assert s.good[window].all()  # every follower within 10 % of its own l_i for 1 s
         once = s.error[(s.t >= seg["formed_at"] - 1e-9) & (s.t < stop - 1e-9)]
         assert seg["mean_error"] == pytest.approx(once.mean())
         assert seg["max_error"] == pytest.approx(once.max())
-        before = s.relative[(s.t >= seg["t_start"] - 1e-9) & (s.t < seg["formed_at"] - 1e-9)]
-        assert not len(before) or before[-1] >= 0.1  # it was not good the tick before
+        before = s.good[(s.t >= seg["t_start"] - 1e-9) & (s.t < seg["formed_at"] - 1e-9)]
+        assert not len(before) or not before[-1]  # it was not good the tick before
 
 
 # --- replay --------------------------------------------------------------------------------

@@ -29,10 +29,12 @@ PING, PONG = "bench/floor/ping", "bench/floor/pong"
 
 
 def formation_msg(scenario: sc.Scenario) -> m.FormationMsg:
-    """S version 1 as the supervisor publishes it and a robot decodes it."""
+    """S version 1 as the supervisor publishes it (after the start assignment, swarm/assign.py)
+    and a robot decodes it."""
+    from swarm.assign import start_formations
+
     teams = []
-    for team in scenario.teams:
-        f = team.formation
+    for team, (f, _) in zip(scenario.teams, start_formations(scenario), strict=True):
         teams.append({"lead": f.lead, "target": team.target, "rows": f.to_wire_rows(),
                       "name": f.name})
     return m.FormationMsg.from_wire(m.FormationMsg(1, tuple(teams)).to_wire())

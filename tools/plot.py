@@ -3,7 +3,8 @@
 - trajectories.png: X-Y paths, robots drawn to scale every `--every` s, obstacles (moving
   ones where they were at those times), targets, the formation at the end (Figs. 12, 16, 21, 24).
 - errors.png: each robot's position error (34) and the formation error (36, bold) against
-  time, one panel per team, with the 10 % good-formation line (Figs. 14, 18, 25).
+  time, one panel per team, with 10 % of the median row distance as a guide and a mark where
+  the team is good (every follower within 10 % of its own row's distance; Figs. 14, 18, 25).
 - attractors_R{id}.png: a robot's heading against the attractors and repellers of its heading
   dynamics (Figs. 20, 23).
 Each robot keeps one colour in every figure (swarm.viz.robot_color); events (robot lost,
@@ -175,7 +176,7 @@ def errors(run: Run, path: Path) -> None:
                 ax.plot(s.t, e, color=robot_color(r), lw=0.9, label=f"R{r}")
         ax.plot(s.t, s.error, color="black", lw=2.4, label="formation error (36)")
         ax.plot(s.t, report.GOOD * s.spacing, color="#2ca02c", ls="--", lw=1.2,
-                label=f"{100 * report.GOOD:.0f} % of desired distance")
+                label=f"{100 * report.GOOD:.0f} % of the median distance (a guide)")
         for seg in report.segments(run, k, s):
             if seg["formed_at"] is not None:
                 ax.plot(seg["formed_at"], report.GOOD * seg["spacing"], "v", color="#2ca02c", ms=8)

@@ -238,6 +238,8 @@ class Series:
     spacing: np.ndarray  # m, desired inter-robot distance of the S in force
     version: np.ndarray  # version of the S in force
     pos: dict[int, np.ndarray]  # robot id -> position error (34), nan when not in S
+    # every follower within 10 % of its own row's distance of its slot (formation.team_good)
+    good: np.ndarray | None = None
 
     @property
     def relative(self) -> np.ndarray:
@@ -248,7 +250,7 @@ def team_series(run: Run, team: int = 0) -> Series:
     """Formation and position errors of team `team` (index into S's teams) at every tick."""
     by_time = sorted(run.in_force(), key=lambda x: x[0])
     robots = sorted({r for _, f in by_time if team < len(f.teams) for r in f.teams[team]["rows"]})
-    ts, es, sp, ver = [], [], [], []
+    ts, es, sp, ver, good = [], [], [], [], []
     pos: dict[int, list[float]] = {r: [] for r in robots}
     fi, cur, teams = 0, None, []
     for tr in run.truth:
@@ -265,10 +267,11 @@ def team_series(run: Run, team: int = 0) -> Series:
         es.append(sum(pe.values()) / len(pe) if pe else math.nan)
         sp.append(f.spacing() or math.nan)
         ver.append(cur.version)
+        good.append(fm.team_good(f, tr.robots))
         for r in robots:
             pos[r].append(pe.get(r, math.nan))
     return Series(np.array(ts), np.array(es), np.array(sp), np.array(ver, dtype=int),
-                  {r: np.array(v) for r, v in pos.items()})
+                  {r: np.array(v) for r, v in pos.items()}, np.array(good, dtype=bool))
 
 
 def team_count(run: Run) -> int:

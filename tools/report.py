@@ -3,9 +3,11 @@
 Rules, so that the numbers mean one thing:
 - A team's time line is split where its own S changes (rows, lead or target; a new version
   that leaves the team as it was does not split it). In each piece the team is *formed* at
-  the first tick from which the formation error (36) stays under GOOD (10 %) of the desired
-  distance (Formation.spacing()) for HOLD (1 s) of sim time; errors "once formed" are over
-  the rest of the piece.
+  the first tick from which every follower stays within GOOD (10 %) of its own row's distance
+  l_i of its slot, the slot placed by its leader's true pose (formation.team_good), for HOLD
+  (1 s) of sim time; errors "once formed" are over the rest of the piece. The formation error
+  (36), the mean of the followers' errors, is reported beside it, with 10 % of the median
+  row distance (`threshold`) as a guide only.
 - Clearances are surface to surface, bodies at their real size (WorldInfo diameter).
 - A failure is a robot_lost event before the world's end (later ones are the shutdown). It
   failed at its kill event if there is one, else at its last truth movement; it is detected
@@ -20,16 +22,17 @@ import math
 import numpy as np
 
 from agents.cycle import STATE_EVERY
+from swarm import formation as fm
 from tools.recording import Run, Series, check_file, load, team_count, team_series
 from world import obstacles as obs
 
-GOOD, HOLD = 0.10, 1.0
+GOOD, HOLD = fm.GOOD, 1.0
 MOVED = 1e-6  # m: a truth step shorter than this is standing still
 
 
-def formed_at(t: np.ndarray, rel: np.ndarray, start: float, stop: float) -> float | None:
-    """First tick time in [start, stop) from which rel < GOOD holds for HOLD seconds."""
-    ok = rel < GOOD  # nan compares False: an undefined error is not good
+def formed_at(t: np.ndarray, ok: np.ndarray, start: float, stop: float) -> float | None:
+    """First tick time in [start, stop) from which `ok` (the team good, tick by tick) holds
+    for HOLD seconds."""
     since = None
     for ti, good in zip(t, ok, strict=True):
         if ti < start - 1e-9 or ti >= stop - 1e-9:
@@ -68,7 +71,7 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         sel = (s.t >= seg["t_start"] - 1e-9) & (s.t < stop - 1e-9)
         spacing = float(np.nanmedian(s.spacing[sel])) if sel.any() else math.nan
         seg.update(spacing=spacing, threshold=GOOD * spacing)
-        t0 = formed_at(s.t, s.relative, seg["t_start"], stop)
+        t0 = formed_at(s.t, s.good, seg["t_start"], stop)
         seg["formed_at"] = t0
         seg["time_to_formation"] = None if t0 is None else t0 - seg["t_start"]
         after = sel & (s.t >= (t0 if t0 is not None else math.inf))
@@ -78,6 +81,13 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         seg["max_error"] = float(e.max()) if len(e) else None
         fin = s.error[sel][~np.isnan(s.error[sel])]
         seg["final_error"] = float(fin[-1]) if len(fin) else None
+        seg["good_at_end"] = bool(s.good[sel][-1]) if sel.any() else False
+        # the error once the piece is half over, formed or not (vision runs: the band it
+        # stays in)
+        half = sel & (s.t >= seg["t_start"] + (min(stop, end_t) - seg["t_start"]) / 2)
+        late = s.error[half][~np.isnan(s.error[half])]
+        seg["mean_error_late"] = float(late.mean()) if len(late) else None
+        seg["max_error_late"] = float(late.max()) if len(late) else None
     return out
 
 
@@ -138,7 +148,7 @@ def failures(run: Run, series: list[Series]) -> list[dict]:
         for k, s in enumerate(series):
             if rid in s.pos:
                 f["team"] = k + 1
-                t0 = formed_at(s.t, s.relative, failed, math.inf)
+                t0 = formed_at(s.t, s.good, failed, math.inf)
                 if t0 is not None:
                     f["recovered_at"], f["recovery_s"] = t0, t0 - failed
         out.append(f)
@@ -189,7 +199,7 @@ def analyse(path) -> dict:
         "wall_s": (run.wall[1] - run.wall[0]) / 1e9,
         "robot": run.info.robot if run.info else None,
         "diameter": run.info.diameter if run.info else None,
-        "rule": {"good": GOOD, "hold_s": HOLD},
+        "rule": {"good": GOOD, "hold_s": HOLD, "per": "follower, of its own row's distance"},
         "teams": [{"team": k + 1, "segments": segments(run, k, s)} for k, s in enumerate(series)],
         "clearance": {"robot_robot": cl["robot_robot"], "robot_obstacle": cl["robot_obstacle"]},
         "collisions": {"events": events, "overlaps": cl["overlaps"]},
@@ -219,7 +229,8 @@ def render(r: dict) -> str:
     state = "complete" if r["complete"] else f"cut off ({r['read_error']}), read to its last chunk"
     out = [f"{r['file']}: {state}; {r['sim_s']:.2f} s simulated ({r['ticks']} ticks) in "
            f"{r['wall_s']:.2f} s of recording; robots {r['robot']}, {_f(r['diameter'])} m", "",
-           f"Formation (good: error < {100 * GOOD:.0f} % of the desired distance, held {HOLD:g} s)",
+           f"Formation (good: every follower within {100 * GOOD:.0f} % of its own row's distance of "
+           f"its slot, held {HOLD:g} s; errors are the mean (36), % of the median distance)",
            f"  {'team':<5}{'S':>3}  {'formation':<12}{'from':>8}{'to':>8}{'spacing':>9}{'formed at':>11}"
            f"{'to form':>10}{'mean once formed':>20}{'max once formed':>20}"]
 

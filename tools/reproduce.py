@@ -65,10 +65,27 @@ EXPERIMENTS = [
                "a box and rejoins", (1,), ("formed_end", "no_collision")),
     Experiment("vision-column", "Figs. 41-43", "vision only, column at 1 m behind a wandering "
                "lead robot; error of tens of cm, spikes at the walls", (1,),
-               ("vision_only", "no_collision")),
-    Experiment("vision-oblique", "Figs. 44-46", "vision only, oblique at 45 deg and 1 m",
-               (1,), ("vision_only", "no_collision")),
+               ("vision_only", "vision_band", "no_collision")),
+    Experiment("vision-oblique", "Figs. 44-46", "vision only, oblique at 45 deg and 1 m; error "
+               "of tens of cm", (1,), ("vision_only", "vision_band", "no_collision")),
+    # beyond the paper: starts whose ids are not sorted to their slots, which the paper's
+    # random starts (and ours above) avoid; the supervisor matches robots to slots
+    Experiment("hexagon-random-ids", "(beyond Figs. 12-15)", "S_hexagon from random starts, "
+               "ids not sorted to their slots: formed within 40 s", (1, 2, 3),
+               ("formed_by_40", "no_collision")),
+    Experiment("hex1-random-ids", "(beyond Figs. 16-20)", "S_hex1 from random starts, ids not "
+               "sorted to their slots: formed within 40 s", (1, 2, 3),
+               ("formed_by_40", "no_collision")),
+    Experiment("hex2-random-ids", "(beyond Figs. 17, 19)", "S_hex2 from random starts, ids not "
+               "sorted to their slots: formed within 40 s", (1, 2, 3),
+               ("formed_by_40", "no_collision")),
+    Experiment("failure-near-goal", "(beyond Figs. 26-28)", "a mid-chain robot fails 3 s "
+               "before the lead robot reaches its target: the survivors re-form there", (1,),
+               ("formed_end", "no_collision")),
 ]
+# claims that compare two experiments: (experiment, the other, what the paper says)
+FASTER = {"hex1-random": ("hex2-random", "S_hex1 forms faster than S_hex2")}
+VISION_BAND = (0.10, 1.0)  # m: "tens of centimetres", the mean error over the run's second half
 
 
 def barrier_passes(rec: Path, threshold: float, behind: float = 4.5) -> dict:
@@ -138,8 +155,9 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         ro = (rep["clearance"].get("robot_obstacle") or {}).get("min")
         txt = f"{n} collisions; min clearance robot-robot {_m(rr)}, robot-obstacle {_m(ro)}"
         return n == 0, txt
-    if name in ("formed_by_20", "formed_by_19", "formed"):
-        limit = {"formed_by_20": 20.0, "formed_by_19": 19.0, "formed": None}[name]
+    if name in ("formed_by_20", "formed_by_19", "formed_by_40", "formed"):
+        limit = {"formed_by_20": 20.0, "formed_by_19": 19.0, "formed_by_40": 40.0,
+                 "formed": None}[name]
         first = [s for s in segs if s["version"] == min(x["version"] for x in segs)] if segs else []
         if name == "formed_by_19":  # the Kheperas: the S switched to at the start
             first = [s for s in segs if s.get("time_to_formation") is not None]
@@ -147,11 +165,12 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
                                  (limit is None or s["time_to_formation"] <= limit) for s in first)
         times = ", ".join(_s(s.get("time_to_formation")) for s in first)
         return ok, f"good formation after {times}" + (f" (paper: <= {limit:.0f} s)" if limit else "")
-    if name == "formed_end":
-        fin = [s.get("final_error") for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
-        lim = [s["threshold"] for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
-        ok = bool(fin) and all(f is not None and f < t for f, t in zip(fin, lim, strict=True))
-        return ok, "error at the end " + ", ".join(_m(f) for f in fin)
+    if name == "formed_end":  # every follower in place at the last tick (team_good)
+        last = [s for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
+        ok = bool(last) and all(s.get("good_at_end") for s in last)
+        return ok, "at the end " + ", ".join(
+            f"{'good' if s.get('good_at_end') else 'not good'} (error {_m(s.get('final_error'))})"
+            for s in last)
     if name == "under_through_switch":  # never above 10 % in the window after the switch
         sw, lim = rep.get("switch") or {}, segs[0]["threshold"] if segs else math.nan
         ok = sw.get("worst") is not None and sw["worst"] < lim
@@ -171,11 +190,16 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         last = max(segs, key=lambda s: s["version"])
         tt = last.get("time_to_formation")
         return tt is not None and tt <= 20.0, f"re-formed {_s(tt)} after the switch (paper: 20 s)"
-    if name == "vision_only":
+    if name == "vision_only":  # how the run was made, not what it measured
         poses = sum(n for k, n in _counts(rep).items() if k.endswith("/pose"))
+        return poses == 0, f"{poses} pose broadcasts (no radio, no dead reckoning)"
+    if name == "vision_band":  # the error stays in tens of centimetres
         s = segs[-1] if segs else {}
-        return poses == 0, (f"{poses} pose broadcasts (no radio, no dead reckoning); error "
-                            f"mean {_m(s.get('mean_error'))}, max {_m(s.get('max_error'))} once formed")
+        lo, hi = VISION_BAND
+        mean = s.get("mean_error_late")
+        ok = mean is not None and lo <= mean < hi
+        return ok, (f"error over the second half: mean {_m(mean)}, max "
+                    f"{_m(s.get('max_error_late'))} (tens of cm: a mean in {lo:g}-{hi:g} m)")
     raise KeyError(name)
 
 
@@ -224,7 +248,7 @@ def _swarm(*args: str, timeout: float) -> subprocess.CompletedProcess:
                           text=True, timeout=timeout)
 
 
-def _job(e: Experiment, seed: int, dur: float, out: Path, port: int) -> dict:
+def _job(e: Experiment, seed: int, dur: float, out: Path, port: int, first: int) -> dict:
     """One experiment and seed: the run, its report and (first seed) its figures."""
     tag = f"{e.name}-seed{seed}"
     rec = out / f"{tag}.mcap"
@@ -239,12 +263,21 @@ def _job(e: Experiment, seed: int, dur: float, out: Path, port: int) -> dict:
     if "under_through_switch" in e.checks:
         rep["switch"] = after_switch(rec)
     (out / f"{tag}.json").write_text(json.dumps(rep, indent=1))
-    if seed == e.seeds[0]:
+    if seed == first:
         _swarm("plot", str(rec), "--out", str(out / "figures" / e.name), timeout=300)
     return rep
 
 
-def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int = 2) -> Path:
+def seeds_of(e: Experiment, s: sc.Scenario, k: int | None, quick: bool) -> tuple[int, ...]:
+    """The seeds an experiment runs: with `--seeds K`, the scenario's seed and the K - 1 after
+    it (the files say seed 1: seeds 1..K); else the experiment's own list."""
+    if k is not None:
+        return tuple(s.seed + i for i in range(k))[:1 if quick else k]
+    return e.seeds[:1] if quick else e.seeds
+
+
+def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int = 2,
+        seeds: int | None = None) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     exps = [e for e in EXPERIMENTS if not only or e.name in only]
     if only and len(exps) != len(only):
@@ -252,13 +285,16 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
         raise InputError(f"--only: unknown experiment (known: {known})")
     if jobs < 1:
         raise InputError(f"--jobs: expected at least 1, got {jobs}")
+    if seeds is not None and seeds < 1:
+        raise InputError(f"--seeds: expected at least 1, got {seeds}")
     todo = []
     for e in exps:
         s = sc.load(SCENARIOS / f"{e.name}.toml")
         dur = min(s.duration or 60.0, 3.0) if quick else (s.duration or 60.0)
-        for seed in (e.seeds[:1] if quick else e.seeds):
-            todo.append((e, seed, dur))
-    total = sum(d for _, _, d in todo)
+        e_seeds = seeds_of(e, s, seeds, quick)
+        for seed in e_seeds:
+            todo.append((e, seed, dur, e_seeds[0]))
+    total = sum(j[2] for j in todo)
     done, t0 = 0.0, time.monotonic()
     reports: dict[tuple[str, int], dict] = {}
     # a lockstep run uses every core while it steps, but its start-up, report and figures
@@ -267,9 +303,9 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
     ports = _free_ports(len(todo))
     pool = ThreadPoolExecutor(max_workers=jobs)
     try:
-        futs = {pool.submit(_job, e, seed, dur, out, port): (e, seed, dur)
-                for (e, seed, dur), port in zip(sorted(todo, key=lambda j: -j[2]), ports,
-                                                strict=True)}
+        futs = {pool.submit(_job, e, seed, dur, out, port, first): (e, seed, dur)
+                for (e, seed, dur, first), port in zip(sorted(todo, key=lambda j: -j[2]), ports,
+                                                       strict=True)}
         pending, label = set(futs), f"{len(todo)} runs, {jobs} at a time"
         redrawn = False
         while pending:
@@ -288,7 +324,7 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
         # `swarm up` (Ctrl-C reaches it too), the queued ones are dropped
         pool.shutdown(wait=True, cancel_futures=True)
     print(file=sys.stderr)
-    results = {e.name: [(seed, reports[(e.name, seed)]) for ee, seed, _ in todo if ee is e]
+    results = {e.name: [(seed, reports[(e.name, seed)]) for ee, seed, _, _ in todo if ee is e]
                for e in exps}
     path = out / "REPORT.md"
     path.write_text(render(exps, results, time.monotonic() - t0, quick, out))
@@ -299,8 +335,9 @@ def render(exps, results, wall: float, quick: bool, out: Path) -> str:
     lines = ["# Reproducing Monteiro & Bicho (2010), Sect. 5", "",
              f"Every experiment in lockstep ({'quick: 3 s each' if quick else 'full length'}), "
              f"all in {wall:.0f} s of wall time. Figures from `swarm plot`, numbers from "
-             "`swarm report` (good formation: mean error under 10 % of the desired distance, "
-             "held 1 s).", "",
+             "`swarm report` (good formation: every follower within 10 % of its own row's "
+             "distance of its slot, placed by its leader's true pose, held 1 s).", "",
+             *summary(exps, results), "",
              "| experiment | paper | claim | criterion | seed | measured | verdict |",
              "|---|---|---|---|---|---|---|"]
     for e in exps:
@@ -323,7 +360,54 @@ def render(exps, results, wall: float, quick: bool, out: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
+def formed_times(runs: list[tuple[int, dict]]) -> list[float | None]:
+    """Each seed's time to formation under its first S (None: never formed)."""
+    out = []
+    for _, rep in runs:
+        segs = _segments(rep)
+        first = [x for x in segs if x["version"] == min(y["version"] for y in segs)] if segs else []
+        tt = [x.get("time_to_formation") for x in first]
+        out.append(None if not tt or any(x is None for x in tt) else max(tt))
+    return out
+
+
+def _pct(xs: list[float], q: float) -> float | None:
+    import numpy as np
+
+    return float(np.percentile(xs, q)) if xs else None
+
+
+def summary(exps, results) -> list[str]:
+    """Per experiment over its seeds: runs passing every check, time to formation (p50, p90
+    of the runs that formed) and a verdict against the paper's claim, which also holds the
+    claims that compare two experiments (FASTER)."""
+    lines = ["| experiment | claim | seeds | all checks pass | formed | time to formation "
+             "p50 / p90 | verdict |", "|---|---|---|---|---|---|---|"]
+    p50: dict[str, float | None] = {}
+    rows = []
+    for e in exps:
+        runs = results.get(e.name, [])
+        passed = sum(all(_check(c, rep)[0] for c in e.checks) for _, rep in runs)
+        times = formed_times(runs)
+        ok_t = sorted(t for t in times if t is not None)
+        p50[e.name] = _pct(ok_t, 50)
+        rows.append((e, runs, passed, ok_t, times))
+    for e, runs, passed, ok_t, times in rows:
+        verdict = ("match" if runs and passed == len(runs) else
+                   f"**differs** ({len(runs) - passed} of {len(runs)} fail a check)")
+        if e.name in FASTER and FASTER[e.name][0] in p50:
+            other, what = FASTER[e.name]
+            a, b = p50[e.name], p50[other]
+            if a is None or b is None or not a < b:
+                verdict = (f"**differs**: {what} in the paper; here p50 {_s(a)} against "
+                           f"{_s(b)} ({other})" + ("" if verdict == "match" else f"; {verdict}"))
+        lines.append(f"| {e.name} | {e.claim} | {len(runs)} | {passed} of {len(runs)} | "
+                     f"{len(ok_t)} of {len(times)} | {_s(_pct(ok_t, 50))} / {_s(_pct(ok_t, 90))} | "
+                     f"{verdict} |")
+    return lines
+
+
 def main(args) -> int:
-    path = run(Path(args.out), args.only, args.quick, args.jobs)
+    path = run(Path(args.out), args.only, args.quick, args.jobs, getattr(args, "seeds", None))
     print(f"wrote {path}")
     return 0

@@ -203,6 +203,31 @@ class World:
                     if ev.action == "remove":  # at this tick, so that the run repeats
                         self.sim.remove(rid)
 
+    def stall_check(self) -> None:
+        """Lockstep, `assign = "auto"`: every STALL_EVERY of sim time, ask the supervisor
+        whether a stalled follower calls for matching the slots again, and wait for its
+        answer (a new S or none), as for a scenario event: a check at a wall-clock moment
+        would not repeat."""
+        from swarm.assign import STALL_EVERY
+
+        every = max(1, round(STALL_EVERY / self.sc.dt))
+        if self.sc.assign != "auto" or self.sim.tick == 0 or self.sim.tick % every:
+            return
+        try:
+            replies = self.bus.query(self.t.query_control,
+                                     m.pack({"op": "stall", "tick": self.sim.tick}), timeout=10.0)
+            reply = m.unpack(replies[0])
+        except (BusError, m.DecodeError, IndexError) as e:
+            log.error("world: no stall check at tick %d: %s", self.sim.tick, e)
+            return
+        if isinstance(reply, dict) and reply.get("formation") is not None:
+            try:
+                f = m.FormationMsg.from_dict(reply["formation"])
+                with self.cond:
+                    self.formations[f.version] = f
+            except m.DecodeError as e:
+                log.error("world: bad formation in the supervisor's reply: %s", e)
+
     def publish_tick(self, pubs) -> None:
         sim = self.sim
         form = self.formation()
@@ -275,6 +300,7 @@ class World:
         while not self.stopping.is_set() and not self.done():
             if self.lockstep:
                 self.apply_events()
+                self.stall_check()
             self.publish_tick(pubs)
             if self.lockstep:
                 self.wait_commands()

@@ -1,0 +1,222 @@
+"""Who takes which row of S: assignment of robots to slots from where they stand.
+
+Pure numpy/scipy, no transport, so that the supervisor, a one-process loop or a test calls
+the very same functions.
+
+- The slots of a team are placed in the world at the lead robot's position, the shape facing
+  the team's heading: toward the team's target when it has one that is not close, else the
+  lead robot's own heading. The lead role is not assigned: the lead stays the robot S names
+  (the scenario's choice, and the robot the paper's experiments single out); only the
+  followers are matched to the followers' slots. The shape (the rows) is kept; the ids change.
+- The matching minimises the largest travel first, then the sum of travels among the
+  matchings with that largest travel (bottleneck, then sum, as CAPT does): the robot furthest
+  from any slot does not get further, and no two robots' paths cross needlessly.
+- `StallWatch`: a team that is not formed, with a follower away from its slot that has made
+  no progress for a while, gets its followers matched again (a robot held on the wrong side
+  of the team by the others' bodies stays there otherwise, a stable wrong configuration).
+  It acts only on the poses it is given, at the times it is called: called on the truth of
+  fixed ticks, it is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm import formation as fm
+
+FAR_TARGET = 1.0  # m: a target nearer the lead robot than this gives no heading
+# m: a largest travel within this of the least possible is as good (the sum decides): the
+# strict bottleneck would trade a centimetre off the longest path for metres on the others
+SLACK = 0.05
+BIG = 1e12
+
+
+def bottleneck_sum(cost: np.ndarray, slack: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, cols) of a matching of every row (robot) to a distinct column (slot), rows <=
+    columns: the smallest possible largest cost (give or take `slack`), and among those the
+    smallest sum. Ties go to the diagonal (robot k keeps slot k), so a matching that changes
+    nothing stays as it is."""
+    from scipy.optimize import linear_sum_assignment  # half a second: only when matching
+
+    cost = np.asarray(cost, dtype=float)
+    n, m = cost.shape
+    if n == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    if n > m:
+        raise ValueError(f"{n} robots for {m} slots")
+    # a hair on every off-diagonal entry: equal costs prefer keeping the slot one has
+    tie = np.ones((n, m)) * 1e-9
+    tie[np.arange(n), np.arange(n)] = 0.0
+    values = np.unique(cost)
+    lo, hi = 0, len(values) - 1  # values[hi] is always feasible (every edge allowed)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        allowed = cost <= values[mid] + 1e-12
+        r, c = linear_sum_assignment(np.where(allowed, 0.0, 1.0))
+        if allowed[r, c].all():
+            hi = mid
+        else:
+            lo = mid + 1
+    limit = values[lo] + slack + 1e-12
+    r, c = linear_sum_assignment(np.where(cost <= limit, cost + tie, BIG))
+    return r, c
+
+
+def heading_of(lead_pose, target) -> float:
+    """The direction the team's shape faces: toward a target that is not close, else the
+    lead robot's heading."""
+    if target is not None:
+        dx, dy = target[0] - lead_pose[0], target[1] - lead_pose[1]
+        if math.hypot(dx, dy) > FAR_TARGET:
+            return math.atan2(dy, dx)
+    return float(lead_pose[2])
+
+
+def placed_slots(f: fm.Formation, lead_pose, heading: float) -> dict[int, tuple[float, float]]:
+    """Every robot's slot in the world: the lead robot's position, the shape facing `heading`."""
+    return fm.world_slots(f, (lead_pose[0], lead_pose[1], heading))
+
+
+def rename(f: fm.Formation, mapping: dict[int, int]) -> fm.Formation:
+    """The same rows with robot ids renamed by `mapping` (old -> new; unnamed ids stay), in
+    id order."""
+    mm = {i: mapping.get(i, i) for i in f.rows}
+    mm[0] = 0
+    rows = {mm[i]: fm.Row(mm[r.leader], r.dpsi, r.l) for i, r in f.rows.items()}
+    return fm.Formation({i: rows[i] for i in sorted(rows)}, f.name)
+
+
+@dataclass(frozen=True)
+class Assignment:
+    formation: fm.Formation
+    mapping: dict[int, int]  # slot owner in the old S -> robot that takes its row; changes only
+    worst: float  # m, the largest travel after
+    worst_before: float  # m, ... with the ids as they were
+    total: float = 0.0  # m, the sum of travels after
+    total_before: float = 0.0  # m, ... with the ids as they were
+
+    def better_by(self, gain: float) -> bool:
+        """Whether the new matching cuts the largest travel or the sum by more than `gain`."""
+        return bool(self.mapping) and (self.worst < self.worst_before - gain or
+                                       self.total < self.total_before - gain)
+
+
+def assign_followers(f: fm.Formation, poses: dict, target=None) -> Assignment | None:
+    """Match the followers of `f` to its followers' slots by their poses (x, y, phi, ...);
+    None when the lead robot or a follower has no pose."""
+    lead = f.lead
+    followers = [i for i in f.rows if i != lead]
+    if lead not in poses or any(i not in poses for i in followers):
+        return None
+    slots = placed_slots(f, poses[lead], heading_of(poses[lead], target))
+    if not followers:
+        return Assignment(f, {}, 0.0, 0.0)
+    pos = np.array([poses[i][:2] for i in followers], dtype=float)
+    sl = np.array([slots[i] for i in followers], dtype=float)
+    cost = np.linalg.norm(pos[:, None, :] - sl[None, :, :], axis=2)
+    r, c = bottleneck_sum(cost, SLACK)
+    mapping = {followers[c[k]]: followers[r[k]] for k in range(len(r))
+               if followers[c[k]] != followers[r[k]]}
+    worst, before = float(cost[r, c].max()), float(np.diag(cost).max())
+    if before <= worst + SLACK and float(np.trace(cost)) <= float(cost[r, c].sum()) + 1e-9:
+        mapping = {}  # the ids as they are do as well
+        r = c = np.arange(len(followers))
+    return Assignment(rename(f, mapping) if mapping else f, mapping, float(cost[r, c].max()),
+                      float(np.diag(cost).max()), float(cost[r, c].sum()),
+                      float(np.trace(cost)))
+
+
+def start_assignment(scenario) -> list[Assignment | None]:
+    """Each team's assignment at the start, from the scenario's start poses: a function of
+    the scenario alone (its seed included), so every run of it starts alike."""
+    poses = scenario.initial_poses()
+    return [assign_followers(t.formation, poses, t.target) for t in scenario.teams]
+
+
+def start_formations(scenario) -> list[tuple[fm.Formation, Assignment | None]]:
+    """Each team's S at the start and the assignment that made it (None: as written, for
+    `assign = "fixed"` or when matching changes nothing)."""
+    if scenario.assign != "auto":
+        return [(t.formation, None) for t in scenario.teams]
+    out = []
+    for t, a in zip(scenario.teams, start_assignment(scenario), strict=True):
+        ok = a is not None and a.better_by(0.0)
+        out.append((a.formation, a) if ok else (t.formation, None))
+    return out
+
+
+STALL_EVERY = 0.5  # s of sim time between two stall checks
+
+
+def event_info(k: int, a: Assignment, why: str) -> dict:
+    """What the `assignment` event records (scalars only, as events carry)."""
+    return {"team": k + 1, "why": why, "mapping": mapping_text(a.mapping),
+            "worst": round(a.worst, 4), "worst_before": round(a.worst_before, 4),
+            "total": round(a.total, 4), "total_before": round(a.total_before, 4)}
+
+
+def mapping_text(mapping: dict[int, int]) -> str:
+    """'2>3,3>2': robot 3 takes the row robot 2 had, and robot 2 robot 3's."""
+    return ",".join(f"{a}>{b}" for a, b in sorted(mapping.items()))
+
+
+# --- the per-robot criterion, on leader-relative slots ------------------------------------
+
+
+def stalled(history: list[tuple[float, dict[int, float]]], now: float, window: float,
+            progress: float, limits: dict[int, float]) -> list[int]:
+    """Followers whose error is above their limit now and came down by less than `progress`
+    over the last `window` seconds (all entries of `history` are of one S)."""
+    if not history or now - history[0][0] < window - 1e-9:
+        return []
+    past = [e for t, e in history if t <= now - window + 1e-9][-1]
+    cur = history[-1][1]
+    return sorted(i for i, e in cur.items()
+                  if e > limits[i] and i in past and past[i] - e < progress)
+
+
+@dataclass
+class StallWatch:
+    """Called at fixed times with the truth of that moment: returns the teams whose
+    followers are to be matched again. State: per team the errors seen since its S last
+    changed or it was last formed."""
+
+    window: float = 4.0  # s without progress
+    progress: float = 0.1  # m: less than this coming down in the window is no progress
+    gain: float = 0.05  # m: what a new matching must cut (Assignment.better_by)
+    history: dict[int, list] = field(default_factory=dict)
+    keys: dict[int, tuple] = field(default_factory=dict)
+
+    def check(self, now: float, teams: list[fm.Formation | None], poses: dict,
+              targets: list) -> list[tuple[int, Assignment]]:
+        out = []
+        for k, f in enumerate(teams):
+            if f is None or len(f.rows) < 3:  # one follower has no one to swap with
+                continue
+            key = tuple(sorted(f.to_wire_rows().items()))
+            if self.keys.get(k) != key:  # a new S: start watching afresh
+                self.keys[k], self.history[k] = key, []
+            errs = fm.row_errors(f, poses)
+            followers = [i for i in f.rows if i != f.lead]
+            if len(errs) < len(followers):
+                self.history[k] = []
+                continue
+            limits = {i: fm.GOOD * f.rows[i].l for i in followers}
+            hist = self.history[k]
+            if all(errs[i] < limits[i] for i in followers):
+                hist.clear()
+                continue
+            hist.append((now, errs))
+            while len(hist) > 1 and hist[1][0] <= now - self.window + 1e-9:
+                hist.pop(0)
+            if not stalled(hist, now, self.window, self.progress, limits):
+                continue
+            a = assign_followers(f, poses, targets[k] if k < len(targets) else None)
+            if a is None or not a.better_by(self.gain):
+                continue
+            hist.clear()
+            out.append((k, a))
+        return out

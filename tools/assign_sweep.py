@@ -35,6 +35,17 @@ class AssignedLoop(SingleProcess):
         self.every = max(1, round(assign.STALL_EVERY / scenario.dt))
         self.last: m.Truth | None = None
         self.swaps: list[tuple[float, int, str]] = []
+        self.contacts: dict[tuple, float] = {}  # robots in contact -> first time (the
+        # world's collision events)
+        step = self.sim.step
+
+        def counted(speed, omega):
+            hit = step(speed, omega)
+            if hit:
+                self.contacts.setdefault(tuple(sorted(hit)), round(self.sim.t, 2))
+            return hit
+
+        self.sim.step = counted
 
     def tick(self) -> bytes:
         k = self.sim.tick
@@ -74,6 +85,7 @@ def run_one(scenario: sc.Scenario, stall: bool = True) -> dict:
                 since = None
     tr = loop.last
     return {"seed": scenario.seed, "formed_at": formed, "swaps": loop.swaps,
+            "contacts": [[list(k), t] for k, t in loop.contacts.items()],
             "final_error": fm.formation_error(loop.teams[0], tr.robots),
             "min_gap": worst_gap, "start": assign.mapping_text(
                 (assign.start_formations(scenario)[0][1] or assign.Assignment(f, {}, 0, 0)).mapping)}
@@ -98,7 +110,7 @@ def main(argv=None) -> int:
         print(json.dumps(r), flush=True)
     t = sorted(r["formed_at"] for r in out if r["formed_at"] is not None)
     n40 = sum(1 for x in t if x <= 40.0)
-    coll = sum(1 for r in out if r["min_gap"] < 0)
+    coll = sum(1 for r in out if r["contacts"])
     print(f"formed {len(t)}/{len(out)} (by 40 s: {n40}); p50 "
           f"{np.percentile(t, 50) if t else math.nan:.1f} s, p90 "
           f"{np.percentile(t, 90) if t else math.nan:.1f} s; runs with contact: {coll}")

@@ -2,7 +2,8 @@
 
 Rules, so that the numbers mean one thing:
 - A team's time line is split where its own S changes (rows, lead or target; a new version
-  that leaves the team as it was does not split it). In each piece the team is *formed* at
+  that leaves the team as it was does not split it, nor one that only matches its followers
+  to its slots again: `reassigned` counts those). In each piece the team is *formed* at
   the first tick from which every follower stays within GOOD (10 %) of its own row's distance
   l_i of its slot, the slot placed by its leader's true pose (formation.team_good), for HOLD
   (1 s) of sim time; errors "once formed" are over the rest of the piece. The formation error
@@ -50,6 +51,14 @@ def _team_key(team: dict) -> tuple:
     return (team["lead"], team.get("target"), tuple(sorted(team["rows"].items())))
 
 
+def _shape_key(team: dict) -> tuple:
+    """What stays when the supervisor only matches followers to slots again (swarm/assign.py):
+    lead, target, robots, and the rows up to which follower holds which."""
+    rows = team["rows"]
+    return (team["lead"], team.get("target"), tuple(sorted(rows)),
+            tuple(sorted((round(r[1], 9), round(r[2], 9), r[0] == 0) for r in rows.values())))
+
+
 def segments(run: Run, k: int, s: Series) -> list[dict]:
     """The pieces of team k's time line, one per distinct S of that team."""
     out: list[dict] = []
@@ -60,13 +69,20 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         team = f.teams[k]
         if out and _team_key(team) == out[-1]["_key"]:
             continue
+        if out and _shape_key(team) == out[-1]["_shape"]:
+            # the same team on the same slots, followers matched again: one piece, whose
+            # time to formation runs on (each tick is judged against the S in force then)
+            out[-1]["_key"] = _team_key(team)
+            out[-1]["reassigned"] += 1
+            continue
         if out:
             out[-1]["t_end"] = at
-        out.append({"_key": _team_key(team), "version": f.version, "formation": team.get("name"),
-                    "lead": team["lead"], "robots": sorted(team["rows"]), "t_start": at,
-                    "t_end": end_t})
+        out.append({"_key": _team_key(team), "_shape": _shape_key(team), "version": f.version,
+                    "formation": team.get("name"), "lead": team["lead"],
+                    "robots": sorted(team["rows"]), "t_start": at, "t_end": end_t,
+                    "reassigned": 0})
     for i, seg in enumerate(out):
-        del seg["_key"]
+        del seg["_key"], seg["_shape"]
         stop = out[i + 1]["t_start"] if i + 1 < len(out) else math.inf  # half-open pieces
         sel = (s.t >= seg["t_start"] - 1e-9) & (s.t < stop - 1e-9)
         spacing = float(np.nanmedian(s.spacing[sel])) if sel.any() else math.nan

@@ -213,6 +213,8 @@ class World:
         every = max(1, round(STALL_EVERY / self.sc.dt))
         if self.sc.assign != "auto" or self.sim.tick == 0 or self.sim.tick % every:
             return
+        if not self.supervisor_up.is_set():  # gone: no one to ask (the robots keep their S)
+            return
         try:
             replies = self.bus.query(self.t.query_control,
                                      m.pack({"op": "stall", "tick": self.sim.tick}), timeout=10.0)

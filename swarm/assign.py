@@ -31,6 +31,10 @@ FAR_TARGET = 1.0  # m: a target nearer the lead robot than this gives no heading
 # m: a largest travel within this of the least possible is as good (the sum decides): the
 # strict bottleneck would trade a centimetre off the longest path for metres on the others
 SLACK = 0.05
+# m: a matching is taken only if it cuts the largest travel or the sum by more than this.
+# Travel is not time to formation: from a line start matched to the slots, swapping two
+# robots on one side (S_hexagon's 2 and 4) cuts the sum by 0.14 m and forms 2.3 s later
+GAIN = 0.3
 BIG = 1e12
 
 
@@ -143,7 +147,7 @@ def start_formations(scenario) -> list[tuple[fm.Formation, Assignment | None]]:
         return [(t.formation, None) for t in scenario.teams]
     out = []
     for t, a in zip(scenario.teams, start_assignment(scenario), strict=True):
-        ok = a is not None and a.better_by(0.0)
+        ok = a is not None and a.better_by(GAIN)
         out.append((a.formation, a) if ok else (t.formation, None))
     return out
 
@@ -186,7 +190,7 @@ class StallWatch:
 
     window: float = 4.0  # s without progress
     progress: float = 0.1  # m: less than this coming down in the window is no progress
-    gain: float = 0.05  # m: what a new matching must cut (Assignment.better_by)
+    gain: float = GAIN  # m: what a new matching must cut (Assignment.better_by)
     history: dict[int, list] = field(default_factory=dict)
     keys: dict[int, tuple] = field(default_factory=dict)
 

@@ -361,7 +361,7 @@ class Supervisor:
         from swarm import assign
 
         a = assign.assign_followers(new, self.poses, self.targets[k])
-        if a is None or not a.better_by(0.0):
+        if a is None or not a.better_by(assign.GAIN):
             return new
         self.design[k] = assign.rename(self.design[k], a.mapping)
         self.event("assignment", None, **assign.event_info(k, a, "re-plan"))

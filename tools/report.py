@@ -90,6 +90,10 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         t0 = formed_at(s.t, s.good, seg["t_start"], stop)
         seg["formed_at"] = t0
         seg["time_to_formation"] = None if t0 is None else t0 - seg["t_start"]
+        # the paper's own rule, for comparison: the mean error (36) under 10 % of the median
+        # row distance (nan compares False: an undefined error is not good)
+        tm = formed_at(s.t, s.relative < GOOD, seg["t_start"], stop)
+        seg["time_to_formation_mean_rule"] = None if tm is None else tm - seg["t_start"]
         after = sel & (s.t >= (t0 if t0 is not None else math.inf))
         e = s.error[after]
         e = e[~np.isnan(e)]

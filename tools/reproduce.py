@@ -164,7 +164,9 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         ok = bool(first) and all(s.get("time_to_formation") is not None and
                                  (limit is None or s["time_to_formation"] <= limit) for s in first)
         times = ", ".join(_s(s.get("time_to_formation")) for s in first)
-        return ok, f"good formation after {times}" + (f" (paper: <= {limit:.0f} s)" if limit else "")
+        mean = ", ".join(_s(s.get("time_to_formation_mean_rule")) for s in first)
+        return ok, (f"good formation after {times}" + (f" (paper: <= {limit:.0f} s)" if limit else "")
+                    + f"; by the mean error (36) under 10 % of the median distance: {mean}")
     if name == "formed_end":  # every follower in place at the last tick (team_good)
         last = [s for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
         ok = bool(last) and all(s.get("good_at_end") for s in last)

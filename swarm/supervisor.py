@@ -58,6 +58,7 @@ class Supervisor:
         self.inbox_ready = threading.Event()
         self.writer: threading.Thread | None = None
         self.stall_watch = None  # swarm.assign.StallWatch once a check runs (assign = auto)
+        self.recent: dict[int, m.Truth] = {}  # the last truths by tick, for the stall check
         self.next_stall = 0.0  # realtime: sim time of the next stall check
 
     # --- S -----------------------------------------------------------------------------------
@@ -182,6 +183,7 @@ class Supervisor:
             msg = self.decoder.decode(m.Truth, key, payload)
             if msg is not None:
                 self.poses, self.sim_t = msg.robots, msg.t
+                self.note_truth(msg)
         elif key == self.t.event and b"world_stats" in payload:
             self.run_over = True  # robots are being shut down, not failing: no re-plans
 
@@ -367,6 +369,21 @@ class Supervisor:
         self.event("assignment", None, **assign.event_info(k, a, "re-plan"))
         return a.formation
 
+    def note_truth(self, msg: m.Truth) -> None:
+        """Keep the last few truths by tick (zenoh's callback thread; one assignment each)."""
+        self.recent[msg.tick] = msg
+        self.recent.pop(msg.tick - 64, None)
+
+    def truth_before(self, tick: int, wait: float = 5.0) -> m.Truth | None:
+        """The truth of tick - 1, which the world published before asking: its callback may
+        run on another of zenoh's threads than the query's, so wait for it (bounded)."""
+        deadline = time.monotonic() + wait
+        while (got := self.recent.get(tick - 1)) is None and time.monotonic() < deadline:
+            time.sleep(0.0005)
+        if got is None:
+            log.warning("supervisor: no truth of tick %d for the stall check", tick - 1)
+        return got
+
     def stall_check(self, tick: int | None = None) -> dict:
         """A follower held away from its slot (no progress while its team is not formed):
         the team's followers are matched again and a new S goes out. Lockstep: the world asks
@@ -376,10 +393,12 @@ class Supervisor:
             return {"ok": True, "formation": None}
         from swarm import assign
 
+        truth = self.truth_before(tick) if tick is not None else None
+        now, poses = (truth.t, truth.robots) if truth is not None else (self.sim_t, self.poses)
         with self.lock:
             if self.stall_watch is None:
                 self.stall_watch = assign.StallWatch()
-            swaps = self.stall_watch.check(self.sim_t, self.teams, self.poses, self.targets)
+            swaps = self.stall_watch.check(now, self.teams, poses, self.targets)
             for k, a in swaps:
                 self.teams[k] = a.formation
                 self.design[k] = assign.rename(self.design[k], a.mapping)

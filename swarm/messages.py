@@ -479,8 +479,15 @@ class RunEvent(Request, tag="event"):
     index: Annotated[int, Meta(ge=0)]
 
 
-REQUESTS = (Kill, Stop, Resume, SetFormation, Status, RunEvent)
-_REQUEST = msgspec.msgpack.Decoder(Kill | Stop | Resume | SetFormation | Status | RunEvent)
+class StallCheck(Request, tag="stall"):
+    """Look for followers held away from their slots on the truth of tick `tick` - 1, and
+    match them to slots again (the lockstep world asks at fixed ticks, so runs repeat)."""
+
+    tick: Annotated[int, Meta(ge=0)]
+
+
+REQUESTS = (Kill, Stop, Resume, SetFormation, Status, RunEvent, StallCheck)
+_REQUEST = msgspec.msgpack.Decoder(Kill | Stop | Resume | SetFormation | Status | RunEvent | StallCheck)
 
 
 def decode_request(payload: bytes) -> Request:

@@ -105,6 +105,9 @@ class Scenario:
     # last four of `obstacles`
     arena: tuple[tuple[float, float], tuple[float, float], float] | None = None
     source: str | None = None  # the file it was loaded from, to name in later errors
+    # "auto": the supervisor matches followers to slots by where they stand (swarm/assign.py);
+    # "fixed": the ids keep the rows as written
+    assign: str = "auto"
 
     @property
     def robots(self) -> list[int]:
@@ -188,7 +191,7 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float, where: str) -> d
 # `_Reader` names its errors), give `Scenario` a field, and check in `check_whole` whatever it
 # must agree with elsewhere in the file.
 _TOP = {"duration", "dt", "dt_jitter", "clock", "sensing", "seed", "robot", "team", "obstacle",
-        "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name"}
+        "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name", "assign"}
 _LAYOUT_KEYS = {  # which [team.start] keys each layout reads; any other is a mistake
     "line": {"at", "heading", "spacing", "order"},
     "column": {"at", "heading", "spacing", "order"},
@@ -335,6 +338,7 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
         on_failure=r.choice("on_failure", ["keep", "reassign", "reshape"], "reassign"),
         radio=_radio(data.get("radio", {})), params=_params(data.get("params", {})),
         odometry_drift=_drift(r), name=r.text("name", name), arena=arena,
+        assign=r.choice("assign", ["auto", "fixed"], "auto"),
     )
     _check_events(s, events)
     check_whole(s)
@@ -510,9 +514,12 @@ def _params(p: Any) -> dict:
 def default(n: int = 6, formation: str = "hexagon", duration: float | None = None,
             **overrides) -> Scenario:
     """What `swarm up --n N --formation NAME` runs: a line start matched to the slots, 1 m
-    apart, a target straight ahead beyond where the lead robot gets in the run, no obstacles."""
+    apart, a target straight ahead beyond where the lead robot gets in the run, no obstacles.
+    The start is matched to the slots by construction (order = slots), so the ids stay as
+    written (`--assign auto` matches them again by travel: for the hexagon that swaps robots 2
+    and 4 and forms later, 20.1 s against 17.8 s)."""
     reach = 0.4 * (duration or 250.0) * 1.2 + 5.0
-    data = {"team": [{"formation": formation, "robots": list(range(1, n + 1)),
+    data = {"assign": "fixed", "team": [{"formation": formation, "robots": list(range(1, n + 1)),
                       "target": [round(reach, 1), 0.0],
                       "start": {"layout": "line", "spacing": 1.0, "order": "slots"}}]}
     if duration is not None:
@@ -654,10 +661,10 @@ def _check_apart(s: Scenario, poses: dict) -> None:
 
 
 def override(s: Scenario, **changes) -> Scenario:
-    """`s` with command-line values put in (clock, seed, sensing, dt, robot, duration),
+    """`s` with command-line values put in (clock, seed, sensing, dt, robot, duration, assign),
     each checked as in a file and named as its option, then `check_whole` again: another
     seed draws other random starts, another platform has another body."""
-    known = {"clock", "seed", "sensing", "dt", "robot", "duration"}
+    known = {"clock", "seed", "sensing", "dt", "robot", "duration", "assign"}
     extra = sorted(set(changes) - known)
     if extra:
         raise ScenarioError(f"--{extra[0]}: not a scenario option")
@@ -669,6 +676,7 @@ def override(s: Scenario, **changes) -> Scenario:
         "dt": lambda: r.num("--dt", positive=True, hi=MAX_DT),
         "robot": lambda: r.choice("--robot", list(BODIES), None),
         "duration": lambda: r.num("--duration", positive=True),
+        "assign": lambda: r.choice("--assign", ["auto", "fixed"], None),
     }
     out = dataclasses.replace(s, **{k: checked[k]() for k in changes})
     try:

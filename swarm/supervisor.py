@@ -73,6 +73,9 @@ class Supervisor:
         self.inbox: collections.deque = collections.deque()
         self.inbox_ready = threading.Event()
         self.writer: threading.Thread | None = None
+        self.stall_watch = None  # swarm.assign.StallWatch once a check runs (assign = auto)
+        self.recent: dict[int, m.Truth] = {}  # the last truths by tick, for the stall check
+        self.next_stall = 0.0  # realtime: sim time of the next stall check
 
     # --- S -----------------------------------------------------------------------------------
     def publish(self, why: str) -> m.FormationMsg:
@@ -204,6 +207,7 @@ class Supervisor:
                     new = replan.reassign(cur, design.slots(), active)
                 else:
                     new = replan.reshape(cur, active, self.poses)
+                new = self.assign_replanned(k, new)
                 self.teams[k] = new
                 changed = True
             if changed:
@@ -285,6 +289,7 @@ class Supervisor:
             if msg is not None and self.truth_fits(msg):
                 self.poses, self.sim_t = msg.robots, msg.t
                 self.truth_tick = msg.tick
+                self.note_truth(msg)
             elif msg is not None and self.truth_tick is not None:  # not the first one
                 self.decoder.drop(key, f"truth of tick {msg.tick} after tick {self.truth_tick}")
         elif key == self.t.event and b"world_stats" in payload:
@@ -312,6 +317,7 @@ class Supervisor:
             self.rec.write(key, payload, log_time_ns=now_ns)
         if key == self.t.truth and self.sc.clock == "realtime":
             self.run_due_events()
+            self.realtime_stall_check()
 
     def drain(self) -> None:
         """Handle every queued sample, in the order they came."""
@@ -455,11 +461,89 @@ class Supervisor:
                     reply = self.order(rid, "resume")
                 case m.Status():
                     reply = self.status()
+                case m.StallCheck(tick=tick):
+                    reply = self.stall_check(tick)
                 case other:  # a request type added to messages and not served here
                     raise m.DecodeError(f"request: {type(other).__name__} is not served")
         except (fm.FormationError, m.DecodeError, KeyError, ValueError, TypeError) as e:
             reply = {"ok": False, "error": str(e)}
         return m.pack(reply)
+
+    # --- slot assignment (swarm/assign.py) ---------------------------------------------------
+    def assign_start(self) -> None:
+        """`assign = "auto"`: followers take the slots nearest where the scenario starts them
+        (a function of the scenario, so every run of it starts alike)."""
+        if self.sc.assign != "auto":
+            return
+        from swarm import assign
+
+        for k, (f, a) in enumerate(assign.start_formations(self.sc)):
+            if a is not None:
+                self.teams[k] = self.design[k] = f
+                self.event("assignment", None, **assign.event_info(k, a, "start"))
+
+    def assign_replanned(self, k: int, new: fm.Formation | None) -> fm.Formation | None:
+        """A team planned anew (reassign, reshape): its followers matched to its slots by
+        where they stand; the design is renamed alike, for the next re-plan."""
+        if new is None or self.sc.assign != "auto":
+            return new
+        from swarm import assign
+
+        a = assign.assign_followers(new, self.poses, self.targets[k])
+        if a is None or not a.better_by(assign.GAIN):
+            return new
+        self.design[k] = assign.rename(self.design[k], a.mapping)
+        self.event("assignment", None, **assign.event_info(k, a, "re-plan"))
+        return a.formation
+
+    def note_truth(self, msg: m.Truth) -> None:
+        """Keep the last few truths by tick (zenoh's callback thread; one assignment each)."""
+        self.recent[msg.tick] = msg
+        self.recent.pop(msg.tick - 64, None)
+
+    def truth_before(self, tick: int, wait: float = 5.0) -> m.Truth | None:
+        """The truth of tick - 1, which the world published before asking: its callback may
+        run on another of zenoh's threads than the query's, so wait for it (bounded)."""
+        deadline = time.monotonic() + wait
+        while (got := self.recent.get(tick - 1)) is None and time.monotonic() < deadline:
+            time.sleep(0.0005)
+        if got is None:
+            log.warning("supervisor: no truth of tick %d for the stall check", tick - 1)
+        return got
+
+    def stall_check(self, tick: int | None = None) -> dict:
+        """A follower held away from its slot (no progress while its team is not formed):
+        the team's followers are matched again and a new S goes out. Lockstep: the world asks
+        at fixed ticks and waits for the reply, which comes after the truth of the tick
+        before on the same link, so the check sees that truth and the run repeats."""
+        if self.sc.assign != "auto" or self.run_over:
+            return {"ok": True, "formation": None}
+        from swarm import assign
+
+        truth = self.truth_before(tick) if tick is not None else None
+        now, poses = (truth.t, truth.robots) if truth is not None else (self.sim_t, self.poses)
+        with self.lock:
+            if self.stall_watch is None:
+                self.stall_watch = assign.StallWatch()
+            swaps = self.stall_watch.check(now, self.teams, poses, self.targets)
+            for k, a in swaps:
+                self.teams[k] = a.formation
+                self.design[k] = assign.rename(self.design[k], a.mapping)
+                self.event("assignment", None, **assign.event_info(k, a, "stalled"),
+                           **({} if tick is None else {"tick": tick}))
+            if not swaps:
+                return {"ok": True, "formation": None}
+            msg = self.publish("stalled follower: slots matched again")
+        return {"ok": True, "version": msg.version, "formation": msg.to_dict()}
+
+    def realtime_stall_check(self) -> None:
+        """Realtime: the same check on the truth, every STALL_EVERY of sim time."""
+        if self.sc.assign != "auto" or self.sim_t < self.next_stall - 1e-9:
+            return
+        from swarm.assign import STALL_EVERY
+
+        self.next_stall = (math.floor(self.sim_t / STALL_EVERY + 1e-9) + 1) * STALL_EVERY
+        self.stall_check()
 
     def on_query_formation(self, payload: bytes) -> bytes:
         with self.lock:
@@ -509,6 +593,7 @@ class Supervisor:
         bus.watch_liveliness(t.alive_role("world"), self.on_world_liveliness)
         # the token first: robots and the world take our S once they know our epoch
         self.token = bus.token(t.alive("supervisor", self.epoch))
+        self.assign_start()
         self.publish("start")
         # swarm.replan imports scipy (half a second): not on the way to the first tick, but
         # ready before a robot fails (a re-plan must follow a loss within 100 ms)

@@ -28,6 +28,9 @@ class Inputs:
     leader: tuple[float, float] | None = None  # (distance l_i, direction psi_i) of its leader
     v_ref: float | None = None  # the leader's speed if known, else cruise speed is used
     target: tuple[float, float] | None = None  # lead robot: (distance, direction) of target
+    # the leader's heading in the same frame as phi (radio: its broadcast pose); with it a
+    # follower knows its slot, which the slot dynamics need when the leader stands still
+    leader_phi: float | None = None
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,9 @@ class Controller:
     rng: np.random.Generator
     v: float = 0.0  # the path-velocity state, integrated across steps
     with_fixed_points: bool = True
+    arrived: bool = False  # lead robot: within its arrival radius (left again at 3 radii)
+    settled: bool = False  # follower of a standing leader: at its slot (left again at 2 d_align)
+    _calm: float = 0.0  # weight of a settled robot's standing dynamics in this step
 
     def step(self, u: Inputs, fixed_points: bool | None = None) -> Output:
         """One cycle. `fixed_points` (default: the controller's setting) also finds the
@@ -70,12 +76,17 @@ class Controller:
             v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs), p.alpha_obs
 
         q = p.q_wander if mode == "wander" else p.q_stoch
+        # settled on its slot a robot sits at an attractor with nowhere to go: the noise, there
+        # to push it off repellers, would only turn its followers' slots round
+        q *= 1.0 - self._calm
         # f_stoch: white noise, so the heading change over dt has std sqrt(q dt) and the
         # rate std sqrt(q / dt) (PAPER-NOTES 8)
         noise = math.sqrt(q / u.dt) * float(self.rng.standard_normal()) if q > 0 else 0.0
         omega = f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0) + noise
         if mode == "stopped":
             omega, v_d = 0.0, 0.0
+        elif mode == "arrived":  # at the target: no noise turning the formation round
+            omega = 0.0
         v_d = max(v_d, -p.v_reverse_max)
         self.v = max(-min(p.v_max, p.v_reverse_max), min(p.v_max, dyn.relax(self.v, v_d, alpha, u.dt)))
         if mode == "stopped":
@@ -98,6 +109,7 @@ class Controller:
     def _formation(self, u: Inputs):
         """(mode, heading term, desired speed, alpha, psi, l) for the row in force."""
         p = self.params
+        self._calm = 0.0
         if u.row is None:
             return "stopped", _zero, 0.0, p.alpha_col, None, None
         leader, dpsi, l_d = u.row
@@ -105,22 +117,66 @@ class Controller:
             if u.target is None:
                 return "wander", _zero, p.v_cruise, p.alpha_col, None, None
             dist, psi_t = u.target
+            r = p.arrival_radius
+            self.arrived = dist <= (3 * r if self.arrived else r)
+            if self.arrived:
+                return "arrived", _zero, 0.0, p.alpha_col, psi_t, dist
             return ("lead", lambda ph: dyn.f_target(ph, psi_t, p.lambda_tar),
-                    dyn.v_lead(dist, l_d, p.v_cruise, p.t_delta), p.alpha_col, psi_t, dist)
+                    dyn.v_lead(dist, r, p.v_cruise, p.t_delta), p.alpha_col, psi_t, dist)
         if u.leader is None:  # leader silent beyond its hold time: slow down and stop
             return "lost", _zero, 0.0, p.alpha_col, None, None
         l, psi = u.leader
         v_ref = p.v_cruise if u.v_ref is None else u.v_ref
         kind = row_kind(leader, dpsi)
         if kind == "column":
-            return ("column", lambda ph: dyn.f_column(ph, psi, p.lambda_col),
-                    dyn.v_column(l, l_d, v_ref, p.t_delta), p.alpha_col, psi, l)
-        lam = p.lambda_lin if kind == "line" else p.lambda_obl
-        f = lambda ph: dyn.f_oblique(ph, psi, dpsi, l, l_d, lam, p.gamma, p.mu)  # noqa: E731
-        if kind == "line":
-            rule = dyn.v_line_paper if p.line_rule == "paper" else dyn.v_line_invariant
-            return "line", f, rule(psi, u.phi, v_ref, p.k_v), p.alpha_lin, psi, l
-        return "oblique", f, dyn.v_column(l, l_d, v_ref, p.t_delta), p.alpha_obl, psi, l
+            lam, alpha = p.lambda_col, p.alpha_col
+            f = lambda ph: dyn.f_column(ph, psi, lam)  # noqa: E731
+            v_d = dyn.v_column(l, l_d, v_ref, p.t_delta)
+        else:
+            lam = p.lambda_lin if kind == "line" else p.lambda_obl
+            f = lambda ph: dyn.f_oblique(ph, psi, dpsi, l, l_d, lam, p.gamma, p.mu)  # noqa: E731
+            if kind == "line":
+                rule = dyn.v_line_paper if p.line_rule == "paper" else dyn.v_line_invariant
+                v_d, alpha = rule(psi, u.phi, v_ref, p.k_v), p.alpha_lin
+            else:
+                v_d, alpha = dyn.v_column(l, l_d, v_ref, p.t_delta), p.alpha_obl
+        w = (dyn.standing_weight(v_ref, p.v_stand)
+             if p.standing == "slot" and u.leader_phi is not None else 0.0)
+        if w > 0:
+            f, v_d = self._standing(u, f, v_d, w, lam, dpsi, l_d)
+        return kind, f, v_d, alpha, psi, l
+
+    def _standing(self, u: Inputs, f_paper, v_paper: float, w: float, lam: float, dpsi: float,
+                  l_d: float):
+        """The slot dynamics, weighted by w against the paper's terms (beyond the paper:
+        eq. (4) leaves a follower off its bearing still for good when its leader stops)."""
+        p = self.params
+        l, psi = u.leader
+        phi_l = u.leader_phi
+        ex, ey = dyn.slot_offset(l, psi, phi_l, dpsi, l_d)
+        d, psi_s = math.hypot(ex, ey), math.atan2(ey, ex)
+        d_align = p.slot_align * l_d
+        self.settled = d < (2 * d_align if self.settled else d_align)
+        # settled: aligned with the leader and still; a unicycle cannot slide sideways onto
+        # the last centimetres, and chasing them would turn it to and fro
+        a = 0.0 if self.settled else dyn.slot_weight(d, d_align)
+        if d < p.slot_reverse * l_d and math.cos(psi_s - phi_l) < 0:
+            # near a slot behind it, the robot backs into it: heading for it would set the
+            # slot and the alignment terms against each other (opposite directions, equal
+            # weight at d_align: no heading control at all), and turning round swings the
+            # slots of its own followers round with it
+            psi_s_head = psi_s + math.pi
+        else:
+            psi_s_head = psi_s
+
+        def f(ph):
+            return (1.0 - w) * f_paper(ph) + w * dyn.f_slot(ph, psi_s_head, phi_l, a, lam)
+
+        # settled, it still closes the slot's distance along its heading (the leader's): that
+        # moves its own followers' slots along with it, but never turns them round
+        v_s = dyn.v_slot(d, psi_s, u.phi, p.v_approach, p.t_delta)
+        self._calm = w if self.settled else 0.0
+        return f, (1.0 - w) * v_paper + w * v_s
 
 
 def _zero(ph):

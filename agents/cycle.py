@@ -75,7 +75,7 @@ class RobotCycle:
     def finish(self, s: m.Sensors, team, row, p: m.Pose | None):
         """The rest of the cycle, with the leader's broadcast `p` if `needs_leader`:
         (pose broadcast or None in vision mode, state or None when none is due, command)."""
-        target = leader = v_ref = None
+        target = leader = v_ref = leader_phi = None
         phi = 0.0 if self.vision else self.dr.phi
         if row is not None and not s.halt:
             if row[0] == 0:
@@ -95,11 +95,11 @@ class RobotCycle:
                     py = p.y + p.speed * age * math.sin(p.phi)
                     leader = (math.hypot(px - self.dr.x, py - self.dr.y),
                               math.atan2(py - self.dr.y, px - self.dr.x))
-                    v_ref = p.speed
+                    v_ref, leader_phi = p.speed, p.phi
         self.fp_count += 1
         search = self.fp_count % FIXED_POINTS_EVERY == 1
-        out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target),
-                            fixed_points=search)
+        out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target,
+                                   leader_phi), fixed_points=search)
         pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
                                                out.speed)
         mode, lead = "stopped" if s.halt else out.mode, row[0] if row else -1

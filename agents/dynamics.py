@@ -162,9 +162,53 @@ def v_obstacle(d_min: float, t2c: float) -> float:
     return d_min / t2c
 
 
-def v_lead(dist: float, stop: float, v_cruise: float, t_delta: float) -> float:
-    """The lead robot cruises and slows to stop at `stop` from its target (PAPER-NOTES 5)."""
-    return min(v_cruise, max(0.0, (dist - stop) / t_delta))
+def v_lead(dist: float, radius: float, v_cruise: float, t_delta: float) -> float:
+    """The lead robot cruises, slows down on the target itself (dist / T_Delta) and stops once
+    within `radius` of it. Aiming at the target, not at the radius, brings it inside in
+    finite time: slowing to stop at the radius only approaches it exponentially."""
+    return 0.0 if dist <= radius else min(v_cruise, dist / t_delta)
+
+
+# --- standing leader: the slot dynamics (beyond the paper) ----------------------------------
+
+
+def slot_offset(l: float, psi: float, phi_leader: float, dpsi: float, l_d: float
+                ) -> tuple[float, float]:
+    """The follower's slot relative to itself: its leader at distance l, direction psi, with
+    heading phi_leader, and the slot l_d (-cos dpsi, sin dpsi) in the leader's frame (the
+    formation matrix's slot, which puts the leader at psi = phi - dpsi, distance l_d)."""
+    c, s = math.cos(phi_leader), math.sin(phi_leader)
+    ox, oy = -l_d * math.cos(dpsi), l_d * math.sin(dpsi)
+    return l * math.cos(psi) + c * ox - s * oy, l * math.sin(psi) + s * ox + c * oy
+
+
+def slot_weight(d: float, d_align: float) -> float:
+    """How much the heading is drawn to the slot rather than aligned with the leader: 0 at the
+    slot, 1/2 at d_align, towards 1 beyond; 1 everywhere when d_align = 0 (no alignment)."""
+    if d_align <= 0:
+        return 1.0
+    return d * d / (d * d + d_align * d_align)
+
+
+def f_slot(phi, psi_slot: float, phi_leader: float, a: float, lam: float):
+    """Standing heading dynamics: an attractor at the direction of the slot while far from it,
+    moving over to the leader's heading as the slot is reached (weight a, `slot_weight`);
+    the same form as the approach / divert blend of eq. (11)."""
+    return -lam * (a * _sin(phi - psi_slot) + (1.0 - a) * _sin(phi - phi_leader))
+
+
+def v_slot(d: float, psi_slot: float, phi: float, v_max: float, t_delta: float) -> float:
+    """Standing speed: the slot's distance along the heading closed in T_Delta (backwards when
+    the slot is behind), limited to v_max: zero at the slot, so nothing to jitter about."""
+    return max(-v_max, min(v_max, d * math.cos(phi - psi_slot) / t_delta))
+
+
+def standing_weight(v_ref: float, v_stand: float) -> float:
+    """1 when the leader stands still, falling linearly to 0 at a reference speed v_stand:
+    the paper's dynamics in motion, the slot dynamics at rest, blended in between."""
+    if v_stand <= 0:
+        return 0.0
+    return max(0.0, 1.0 - abs(v_ref) / v_stand)
 
 
 def relax(v: float, v_d: float, alpha: float, dt: float) -> float:

@@ -398,6 +398,12 @@ def _check_params(p: Any) -> None:
         if k == "line_rule":
             if v not in ("paper", "invariant"):
                 raise ScenarioError(f"params.line_rule: expected paper or invariant, got {v!r}")
+        elif k == "standing":
+            from agents.params import STANDING  # noqa: PLC0415
+
+            if v not in STANDING:
+                raise ScenarioError(f"params.standing: expected one of {', '.join(STANDING)}, "
+                                    f"got {v!r}")
         elif isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise ScenarioError(f"params.{k}: expected a number, got {v!r}")
 

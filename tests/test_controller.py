@@ -137,3 +137,80 @@ def test_backing_up_is_limited_on_paper_sim():
         o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5), leader=(0.5, 0.0), v_ref=0.4))
     assert o.v_des == pytest.approx(-0.4 - 1.0 / P.t_delta)  # the paper's rule
     assert o.speed < -0.9  # up to the 1 m/s limit
+
+
+def stand_by(params, start, row=(1, math.pi / 4, 1.5), seconds=40.0, dt=0.02):
+    """A follower beside a lead robot that stands still at the origin, heading 0: closed loop
+    of the controller and unicycle kinematics, its leader's pose as the radio gives it. The
+    follower's position and speed at every step."""
+    c = Controller(params, B, np.random.default_rng(7), with_fixed_points=False)
+    x, y, phi = start
+    track = []
+    for _ in range(int(seconds / dt)):
+        o = c.step(Inputs(phi, (0.6,) * 9, dt, row, leader=(math.hypot(x, y), math.atan2(-y, -x)),
+                          v_ref=0.0, leader_phi=0.0))
+        x, y = x + o.speed * math.cos(phi) * dt, y + o.speed * math.sin(phi) * dt
+        phi += o.omega * dt
+        track.append((x, y, phi, o.speed, o.v_des))
+    return np.array(track)
+
+
+def slot_error(track, row=(1, math.pi / 4, 1.5)):
+    _, dpsi, l = row
+    return np.hypot(track[:, 0] + l * math.cos(dpsi), track[:, 1] - l * math.sin(dpsi))
+
+
+def test_follower_off_its_bearing_reaches_its_slot_beside_a_standing_lead():
+    """At the right distance but off its bearing (straight behind, where the row wants 45 deg
+    to the side): the slot dynamics take it to its slot, aligned with the leader, and hold it
+    there without jitter."""
+    track = stand_by(P, (-1.5, 0.0, 0.0))
+    e = slot_error(track)
+    assert e[0] > 1.0  # 1.15 m off its slot to start with
+    assert e[-1] < 0.1 * 1.5
+    assert abs(wrap(track[-1, 2])) < 0.05  # aligned with the leader's heading
+    last = track[-250:]  # the last 5 s: still, no jitter
+    assert np.ptp(last[:, 0]) < 0.005 and np.ptp(last[:, 1]) < 0.005
+    assert np.ptp(last[:, 2]) < 0.01
+    print(f"standing lead: slot error {e[0]:.2f} m -> {e[-1]:.3f} m; under 10 % from "
+          f"t = {np.argmax(e < 0.15) * 0.02:.1f} s")
+
+
+def test_follower_ahead_of_its_slot_backs_or_turns_into_it():
+    track = stand_by(P, (-0.3, 1.6, math.pi / 2))  # ahead and beside, facing away
+    assert slot_error(track)[-1] < 0.1 * 1.5
+
+
+def test_paper_option_keeps_eq_4_as_written():
+    """Under params.standing = "paper" the same follower never moves: eq. (4) gives v = 0."""
+    from dataclasses import replace
+    track = stand_by(replace(P, standing="paper"), (-1.5, 0.0, 0.0), seconds=10.0)
+    assert np.all(track[:, 4] == 0.0)
+    assert np.hypot(track[-1, 0] + 1.5, track[-1, 1]) < 1e-9
+
+
+def test_lead_robot_stops_within_its_arrival_radius():
+    """The lead robot drives onto its target (not the row's distance short of it) and stops
+    there for good, without turning on the spot."""
+    c = Controller(P, B, np.random.default_rng(1), with_fixed_points=False)
+    x, y, phi, dt = 0.0, 0.0, 0.0, 0.02
+    tx, ty = 4.0, 1.0
+    track = []
+    for _ in range(int(30.0 / dt)):
+        o = c.step(Inputs(phi, (0.6,) * 9, dt, (0, 0.0, 1.5),
+                          target=(math.hypot(tx - x, ty - y), math.atan2(ty - y, tx - x))))
+        x, y = x + o.speed * math.cos(phi) * dt, y + o.speed * math.sin(phi) * dt
+        phi += o.omega * dt
+        track.append((math.hypot(tx - x, ty - y), o.speed, phi, o.mode))
+    d = np.array([t[0] for t in track])
+    assert d[-1] <= P.arrival_radius
+    assert track[-1][3] == "arrived" and abs(track[-1][1]) < 1e-6
+    assert np.ptp([t[2] for t in track[-500:]]) == 0.0  # no noise turns it round
+    print(f"lead robot: {d[-1] * 100:.1f} cm from its target, inside from "
+          f"t = {np.argmax(d <= P.arrival_radius) * dt:.1f} s")
+
+
+def test_paper_option_rejected_value():
+    from dataclasses import replace
+    with pytest.raises(ValueError, match="params.standing"):
+        replace(P, standing="sometimes")

@@ -80,9 +80,45 @@ def test_relax_eq_5_23():
 
 def test_v_obstacle_eq_24_and_lead_speed():
     assert dyn.v_obstacle(0.4, 4.0) == pytest.approx(0.1)
-    assert dyn.v_lead(10.0, 1.5, 0.4, 1.5) == pytest.approx(0.4)
-    assert dyn.v_lead(1.8, 1.5, 0.4, 1.5) == pytest.approx(0.2)
-    assert dyn.v_lead(1.0, 1.5, 0.4, 1.5) == 0.0
+    assert dyn.v_lead(10.0, 0.05, 0.4, 1.5) == pytest.approx(0.4)
+    # it slows down on the target itself, so that it gets inside the radius in finite time
+    assert dyn.v_lead(0.3, 0.05, 0.4, 1.5) == pytest.approx(0.2)
+    assert dyn.v_lead(0.06, 0.05, 0.4, 1.5) == pytest.approx(0.04)
+    assert dyn.v_lead(0.05, 0.05, 0.4, 1.5) == 0.0
+
+
+def test_eq_4_leaves_a_follower_of_a_standing_leader_still():
+    """With v_j = 0 and l = l_d, eq. (4) gives v = 0 whatever the bearing."""
+    assert dyn.v_column(1.5, 1.5, 0.0, 1.5) == 0.0
+
+
+def test_slot_offset_zero_at_the_slot_and_rotates_with_the_leader():
+    # leader heading 0.3, follower at its slot of row (dpsi = pi/4, l = 1.5): it sees the
+    # leader at psi = phi - dpsi with phi = 0.3
+    phi_l, dpsi, l_d = 0.3, math.pi / 4, 1.5
+    ex, ey = dyn.slot_offset(l_d, phi_l - dpsi, phi_l, dpsi, l_d)
+    assert math.hypot(ex, ey) == pytest.approx(0.0, abs=1e-12)
+    # seen straight ahead at the right distance instead: the slot is off by the chord
+    ex, ey = dyn.slot_offset(l_d, phi_l, phi_l, dpsi, l_d)
+    assert math.hypot(ex, ey) == pytest.approx(2 * l_d * math.sin(dpsi / 2))
+
+
+def test_slot_speed_weight_and_heading_terms():
+    assert dyn.v_slot(0.0, 1.0, 0.0, 0.4, 1.5) == 0.0
+    assert dyn.v_slot(0.3, 0.0, 0.0, 0.4, 1.5) == pytest.approx(0.2)
+    assert dyn.v_slot(3.0, 0.0, 0.0, 0.4, 1.5) == pytest.approx(0.4)
+    assert dyn.v_slot(0.3, math.pi, 0.0, 0.4, 1.5) == pytest.approx(-0.2)  # slot behind
+    assert dyn.slot_weight(0.0, 0.06) == 0.0
+    assert dyn.slot_weight(0.06, 0.06) == pytest.approx(0.5)
+    assert dyn.slot_weight(0.01, 0.0) == 1.0
+    assert dyn.standing_weight(0.0, 0.1) == 1.0
+    assert dyn.standing_weight(0.05, 0.1) == pytest.approx(0.5)
+    assert dyn.standing_weight(0.4, 0.1) == 0.0
+    # far from the slot the heading goes to the slot, at it to the leader's heading
+    att, _ = dyn.fixed_points(lambda ph: dyn.f_slot(ph, 1.0, -0.5, 1.0, 1.5))
+    assert att == [pytest.approx(1.0, abs=1e-3)]
+    att, _ = dyn.fixed_points(lambda ph: dyn.f_slot(ph, 1.0, -0.5, 0.0, 1.5))
+    assert att == [pytest.approx(-0.5, abs=1e-3)]
 
 
 def _forcelets(ranges):

@@ -46,7 +46,7 @@ class Params:
     # blends in the slot dynamics (agents/dynamics.py f_slot, v_slot) as the leader's speed
     # falls below v_stand; "paper" keeps eq. (4) as written. docs/tuning.md has the figures.
     standing: str = "slot"
-    v_stand: float = 0.1  # m/s, leader speed below which the slot dynamics start to count
+    v_stand: float = 0.05  # m/s, leader speed below which the slot dynamics start to count
     v_approach: float = 0.4  # m/s, top speed of the approach to the slot
     slot_align: float = 0.04  # d_align / l_d: where the heading turns from the slot to the leader's
     slot_reverse: float = 0.1  # / l_d: a slot behind and nearer than this is backed into
@@ -79,7 +79,7 @@ def paper_sim(dt: float = 0.02) -> Params:
         # its nine sensors cover the front 240 deg only: backing up blind at the leader's
         # speed or more (eq. (4)) ran followers into robots behind them at random starts
         v_reverse_max=0.1,
-        standing="slot", v_stand=0.1, v_approach=0.4, slot_align=0.04, arrival_radius=0.05,
+        standing="slot", v_stand=0.05, v_approach=0.4, slot_align=0.04, arrival_radius=0.05,
     )
 
 
@@ -92,7 +92,7 @@ def khepera(dt: float = 0.06) -> Params:
         gamma=math.pi / 4, mu=0.100, k_v=4.0, t2c_obs=115 * dt, v_cruise=0.02, v_max=0.1,
         lambda_tar=1 / (40 * dt), q_stoch=1e-4, q_wander=0.02,
         # the paper-sim values scaled by cruise speed (0.02 / 0.4) and by body (6 / 30 cm)
-        standing="slot", v_stand=0.005, v_approach=0.02, slot_align=0.04, arrival_radius=0.01,
+        standing="slot", v_stand=0.0025, v_approach=0.02, slot_align=0.04, arrival_radius=0.01,
     )
 
 
@@ -105,7 +105,7 @@ def gusmao(dt: float = 0.053) -> Params:
         alpha_lin=1 / (5 * dt), alpha_obl=1 / (5 * dt), gamma=math.pi / 4, mu=0.10, k_v=4.0,
         t2c_obs=100 * dt, v_cruise=0.15, v_max=0.5, lambda_tar=1 / (20 * dt), q_stoch=1e-4,
         q_wander=0.03,
-        standing="slot", v_stand=0.04, v_approach=0.15, slot_align=0.04, arrival_radius=0.05,
+        standing="slot", v_stand=0.02, v_approach=0.15, slot_align=0.04, arrival_radius=0.05,
     )
 
 

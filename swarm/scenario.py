@@ -482,8 +482,8 @@ def _drift(r: _Reader) -> tuple[float, float]:
 # the range of each behaviour parameter (agents/params.py); one not listed: any finite number
 _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delta", "alpha_obs",
              "alpha_col", "alpha_lin", "alpha_obl", "mu", "k_v", "t2c_obs", "v_cruise", "v_max",
-             "lambda_tar", "leader_timeout")
-_NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max")
+             "lambda_tar", "leader_timeout", "v_stand", "v_approach", "slot_align")
+_NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "arrival_radius")
 
 
 def _params(p: Any) -> dict:
@@ -501,6 +501,11 @@ def _params(p: Any) -> dict:
         if k == "line_rule":
             if v not in ("paper", "invariant"):
                 raise ScenarioError(f"{name}: expected paper or invariant, got {_short(v)}")
+        elif k == "standing":
+            from agents.params import STANDING  # noqa: PLC0415
+
+            if v not in STANDING:
+                raise ScenarioError(f"{name}: expected one of {', '.join(STANDING)}, got {_short(v)}")
         elif k == "v_reverse_max" and v == math.inf:
             pass  # no limit, as the paper's eq. (4)
         elif k == "gamma":

@@ -191,8 +191,13 @@ class StallWatch:
     window: float = 4.0  # s without progress
     progress: float = 0.1  # m: less than this coming down in the window is no progress
     gain: float = GAIN  # m: what a new matching must cut (Assignment.better_by)
+    # s: a matching that brings back rows a team left this recently is not taken. Robots in
+    # transit make the nearest slots change hands back and forth; undoing a swap a few
+    # seconds later only restarts the wait (seen as 2>6, then 2>6 again 4.5 s on)
+    tabu: float = 12.0
     history: dict[int, list] = field(default_factory=dict)
     keys: dict[int, tuple] = field(default_factory=dict)
+    left: dict[int, dict[tuple, float]] = field(default_factory=dict)  # rows -> when left
 
     def check(self, now: float, teams: list[fm.Formation | None], poses: dict,
               targets: list) -> list[tuple[int, Assignment]]:
@@ -221,6 +226,11 @@ class StallWatch:
             a = assign_followers(f, poses, targets[k] if k < len(targets) else None)
             if a is None or not a.better_by(self.gain):
                 continue
+            left = self.left.setdefault(k, {})
+            back = tuple(sorted(a.formation.to_wire_rows().items()))
+            if now - left.get(back, -math.inf) < self.tabu:
+                continue
+            left[key] = now
             hist.clear()
             out.append((k, a))
         return out

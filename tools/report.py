@@ -28,6 +28,7 @@ from tools.recording import Run, Series, check_file, load, team_count, team_seri
 from world import obstacles as obs
 
 GOOD, HOLD = fm.GOOD, 1.0
+END_WINDOW = 10.0  # s: "ends formed" holds over this last stretch of a piece
 MOVED = 1e-6  # m: a truth step shorter than this is standing still
 
 
@@ -102,6 +103,9 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         fin = s.error[sel][~np.isnan(s.error[sel])]
         seg["final_error"] = float(fin[-1]) if len(fin) else None
         seg["good_at_end"] = bool(s.good[sel][-1]) if sel.any() else False
+        # "ends formed": every follower in place at every sample of the piece's last 10 s
+        tail = sel & (s.t >= min(stop, end_t) - END_WINDOW - 1e-9)
+        seg["good_last_10s"] = bool(tail.any() and s.good[tail].all())
         # the error once the piece is half over, formed or not (vision runs: the band it
         # stays in)
         half = sel & (s.t >= seg["t_start"] + (min(stop, end_t) - seg["t_start"]) / 2)

@@ -82,6 +82,17 @@ EXPERIMENTS = [
     Experiment("failure-near-goal", "(beyond Figs. 26-28)", "a mid-chain robot fails 3 s "
                "before the lead robot reaches its target: the survivors re-form there", (1,),
                ("formed_end", "no_collision")),
+    # beyond the paper: a lead robot that stands still before its team has formed, chains four
+    # deep, and a re-plan just before the goal (docs/tuning.md, docs/failures.md)
+    Experiment("short-hop", "(beyond Sect. 5.1)", "S_hex1 from a line, target 8 m ahead: the "
+               "lead robot arrives before its team has formed, which then forms round it", (1,),
+               ("formed_end", "no_collision")),
+    Experiment("forest-wedge9", "(beyond Sect. 5.1.3)", "wedge-9, chains four deep, through a "
+               "sparse forest of posts: re-formed at the target", (1,),
+               ("formed_end", "no_collision")),
+    Experiment("late-failure", "(beyond Sect. 5.1.4)", "S_hex1, a mid-chain robot fails 6 s "
+               "before the lead robot stops: the re-planned team re-forms round it", (1,),
+               ("formed_end", "no_collision")),
 ]
 # claims that compare two experiments: (experiment, the other, what the paper says)
 FASTER = {"hex1-random": ("hex2-random", "S_hex1 forms faster than S_hex2")}
@@ -167,12 +178,12 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         mean = ", ".join(_s(s.get("time_to_formation_mean_rule")) for s in first)
         return ok, (f"good formation after {times}" + (f" (paper: <= {limit:.0f} s)" if limit else "")
                     + f"; by the mean error (36) under 10 % of the median distance: {mean}")
-    if name == "formed_end":  # every follower in place at the last tick (team_good)
+    if name == "formed_end":  # every follower in place throughout the last 10 s (team_good)
         last = [s for s in segs if s["t_end"] >= rep["sim_s"] - 0.5]
-        ok = bool(last) and all(s.get("good_at_end") for s in last)
-        return ok, "at the end " + ", ".join(
-            f"{'good' if s.get('good_at_end') else 'not good'} (error {_m(s.get('final_error'))})"
-            for s in last)
+        ok = bool(last) and all(s.get("good_last_10s") for s in last)
+        return ok, "over the last 10 s " + ", ".join(
+            f"{'good' if s.get('good_last_10s') else 'not good'} (error at the end "
+            f"{_m(s.get('final_error'))})" for s in last)
     if name == "under_through_switch":  # never above 10 % in the window after the switch
         sw, lim = rep.get("switch") or {}, segs[0]["threshold"] if segs else math.nan
         ok = sw.get("worst") is not None and sw["worst"] < lim

@@ -606,11 +606,14 @@ def _listen_error(endpoints: list[str], err: Exception) -> str:
 def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
                stop: threading.Event | None = None,
                ready: Callable[[list[str]], Any] | None = None,
-               extra: dict[str, Any] | None = None) -> None:
+               extra: dict[str, Any] | None = None,
+               watch: tuple[str, Callable[[str, bool], Any]] | None = None) -> None:
     """Be a zenoh router on `listen` until `stop` is set or SIGTERM/SIGINT arrives.
 
     `ready(endpoints)` is called once the listeners are bound. BusError names the endpoint
-    if one cannot be bound (zenoh-python 1.10 does fail the open on a port in use)."""
+    if one cannot be bound (zenoh-python 1.10 does fail the open on a port in use).
+    `watch = (key_expr, on_change)` reports the liveliness tokens under key_expr appearing
+    and vanishing, seen from the router itself (who has joined, who has left)."""
     endpoints = _endpoints(listen)
     if not endpoints:
         raise BusError("a router needs at least one endpoint to listen on")
@@ -625,6 +628,16 @@ def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
         for sig in (signal.SIGTERM, signal.SIGINT):
             previous[sig] = signal.signal(sig, lambda *_: stop.set())
     try:
+        if watch is not None:
+            expr, on_change = watch
+
+            def on_sample(sample: zenoh.Sample) -> None:
+                try:
+                    on_change(str(sample.key_expr), sample.kind == _PUT)
+                except Exception:  # noqa: BLE001 - a printing callback never stops a router
+                    log.exception("router: liveliness callback failed")
+
+            session.liveliness().declare_subscriber(expr, on_sample, history=True)
         if ready is not None:
             ready(endpoints)
         while not stop.wait(0.5):  # a timed wait lets signal handlers run promptly

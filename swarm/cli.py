@@ -58,11 +58,51 @@ def build_parser() -> argparse.ArgumentParser:
                     help="lock the bus down: the router takes only this run's credentials "
                          "(made fresh, owner-only files) and lets each process publish only "
                          "its own keys (docs/reliability.md)")
+    up.add_argument("--secure-dir", metavar="DIR",
+                    help="with --connect: join a router started with `swarm router "
+                         "--secure-dir`, the world, supervisor and launcher logging in with "
+                         "DIR's world.cred, supervisor.cred and monitor.cred")
+    up.add_argument("--no-robots", action="store_true",
+                    help="with --connect: start no robots; wait for the scenario's robots to "
+                         "join from other hosts (`swarm robots`), then start the world")
     up.add_argument("--quiet", action="store_true", help="no progress line")
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",
                     help="port of the live view (default 8080)")
     _run_args(up)
+
+    ro = sub.add_parser("router", help="run the swarm's Zenoh router alone (for several hosts)",
+                        description="The router `swarm up` starts, on its own: prints where "
+                                    "it listens and each swarm process joining or leaving; "
+                                    "Ctrl-C or SIGTERM stops it; exit 2 if an endpoint is "
+                                    "bad or busy (docs/multi-host.md).")
+    ro.add_argument("--listen", metavar="ENDPOINT", action="append",
+                    help=f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT}; "
+                         "tcp/0.0.0.0:7447 for every interface)")
+    ro.add_argument("--secure-dir", metavar="DIR",
+                    help="lock the bus down with DIR's users.txt and acl.json (made, with "
+                         "one credentials file per process, if absent: needs --ids)")
+    ro.add_argument("--ids", metavar="IDS",
+                    help="robots of the run (1-6 or 1-3,7) for the credentials --secure-dir makes")
+    ro.add_argument("--clock", choices=("realtime", "lockstep"),
+                    help="queue settings of the run's clock (realtime: wait longer before "
+                         "dropping a sample)")
+    ro.add_argument("--lease-ms", type=int, default=1000,
+                    help="lease announced to clients (default 1000)")
+    ro.add_argument("--prefix", default="swarm", help="key prefix of the swarm")
+    ro.add_argument("--quiet", action="store_true", help="no line per process joining/leaving")
+
+    rs = sub.add_parser("robots", help="run some robots of a run on this host, supervised",
+                        description="Start the robot processes IDS of the scenario, show "
+                                    "which run and which died; stop them all on Ctrl-C, "
+                                    "SIGTERM or the end of the run (docs/multi-host.md).")
+    rs.add_argument("--ids", required=True, metavar="IDS", help="robot ids: 1-3,7")
+    _scenario_args(rs)
+    _run_args(rs)
+    _connect(rs)
+    rs.add_argument("--secure-dir", metavar="DIR",
+                    help="robot I logs in with DIR/robot-I.cred (a secured router)")
+    rs.add_argument("--quiet", action="store_true", help="no progress line")
 
     w = sub.add_parser("world", help="run the world process alone (for several hosts)")
     _scenario_args(w)
@@ -187,6 +227,8 @@ def build_parser() -> argparse.ArgumentParser:
 # command -> "module:function", imported lazily so that `swarm formation list` stays fast
 COMMANDS = {
     "up": "swarm.launch:main",
+    "router": "swarm.router:main",
+    "robots": "swarm.robots:main",
     "world": "world.world:main",
     "robot": "agents.robot:main",
     "supervisor": "swarm.supervisor:main",

@@ -79,36 +79,46 @@ def _port_free(endpoint: str) -> bool:
     return True
 
 
-class Launcher:
-    def __init__(self, args, scenario: sc.Scenario):
-        self.args, self.sc = args, scenario
-        self.topics = Topics(args.prefix)
+def how_ended(p: subprocess.Popen) -> str:
+    """'exit 1' or 'killed by SIGKILL' for a child that has ended."""
+    if p.returncode is not None and p.returncode < 0:
+        try:
+            return f"killed by {signal.Signals(-p.returncode).name}"
+        except ValueError:
+            return f"killed by signal {-p.returncode}"
+    return f"exit {p.returncode}"
+
+
+def child_args(args, endpoint: str) -> list[str]:
+    """The arguments every process of a run is started with (the same scenario for all)."""
+    out = ["--connect", endpoint, "--prefix", args.prefix]
+    if args.scenario:
+        out += ["--scenario", str(Path(args.scenario).resolve())]
+    else:
+        out += ["--n", str(args.n or 6), "--formation", args.formation or "hexagon"]
+    for flag in ("clock", "seed", "sensing", "duration", "dt", "robot"):
+        if getattr(args, flag) is not None:
+            out += [f"--{flag}", str(getattr(args, flag))]
+    return out
+
+
+class Children:
+    """Child processes of one command (`swarm up`, `swarm robots`): each in its own session,
+    killed with us, under --secure logged in with its own credentials file; a progress line;
+    stopped in groups on the way out."""
+
+    prog = "swarm up"
+
+    def __init__(self, args):
+        self.args = args
         self.procs: dict[str, subprocess.Popen] = {}
         self.stop_reason: str | None = None
         self.stopping = threading.Event()
-        self.truth: m.Truth | None = None
-        self.truth_raw: bytes | None = None  # the newest truth sample, decoded when shown
-        self.formation: m.FormationMsg | None = None
-        # the S shown is the one the robots follow (the same rule), silently: they log drops
-        self.intake = FormationIntake(Decoder("swarm up", log_every=math.inf), scenario.robots)
-        self.s_lock = threading.Lock()
-        self.stats: dict | None = None
-        self.first_tick_wall: float | None = None
-        self.lost: list[int] = []
-        self.secrets = None  # swarm.secure.RunSecrets under --secure
-        self.supervisor_lost = False
-
-    def common(self) -> list[str]:
-        a = self.args
-        out = ["--connect", self.endpoint, "--prefix", a.prefix]
-        if a.scenario:
-            out += ["--scenario", str(Path(a.scenario).resolve())]
-        else:
-            out += ["--n", str(a.n or 6), "--formation", a.formation or "hexagon"]
-        for flag in ("clock", "seed", "sensing", "duration", "dt", "robot"):
-            if getattr(a, flag) is not None:
-                out += [f"--{flag}", str(getattr(a, flag))]
-        return out
+        self.secrets = None  # swarm.secure.RunSecrets under --secure / --secure-dir
+        self.own_secrets = False  # made by us, so removed at the end
+        self.tty = sys.stderr.isatty()
+        self.last_shown = 0.0
+        self.ended: set[str] = set()
 
     def spawn(self, name: str, argv: list[str], stdout=subprocess.DEVNULL,
               user: str | None = None) -> subprocess.Popen:
@@ -123,8 +133,113 @@ class Launcher:
         self.procs[name] = p
         return p
 
+    def use_secure_dir(self, d: str) -> None:
+        """Credentials made elsewhere (`swarm router --secure-dir`): DIR/<user>.cred."""
+        from swarm.secure import RunSecrets
+
+        path = Path(d)
+        if not path.is_dir():
+            raise InputError(f"--secure-dir: {d} is not a folder")
+        self.secrets = RunSecrets(path, path / "users.txt", path / "acl.json", {})
+
+    def login(self, user: str) -> dict:
+        """Bus arguments for the command's own sessions."""
+        if self.secrets is None:
+            return {}
+        from swarm.secure import read_credentials
+
+        try:
+            u, pw = read_credentials(self.secrets.credentials(user))
+        except (OSError, ValueError) as e:
+            raise InputError(f"--secure-dir: {e}") from None
+        return {"user": u, "password": pw}
+
+    def forget_secrets(self) -> None:
+        if self.secrets is not None and self.own_secrets:
+            shutil.rmtree(self.secrets.dir, ignore_errors=True)
+
+    def newly_ended(self, names) -> list[tuple[str, subprocess.Popen]]:
+        """The children among `names` that have ended since the last call."""
+        out = []
+        for n in names:
+            p = self.procs.get(n)
+            if p is not None and n not in self.ended and p.poll() is not None:
+                self.ended.add(n)
+                out.append((n, p))
+        return out
+
+    def say(self, text: str) -> None:
+        """A line of its own, clear of the progress line."""
+        print(f"{chr(13) if self.tty else ''}{self.prog}: {text}", file=sys.stderr, flush=True)
+
+    def show(self, line: str, force: bool = False) -> None:
+        """The progress line: rewritten twice a second on a terminal, every 5 s in a log."""
+        now = time.monotonic()
+        if force or now - self.last_shown >= (0.5 if self.tty else 5.0):
+            print(("\r" + line) if self.tty else line, end="" if self.tty and not force else "\n",
+                  file=sys.stderr, flush=True)
+            self.last_shown = now
+
+    def stop_groups(self, groups: list[list[str]]) -> None:
+        """SIGTERM each group in turn; SIGKILL whatever does not go within its grace time."""
+        for group in groups:
+            live = [self.procs[n] for n in group if n in self.procs and self.procs[n].poll() is None]
+            for p in live:
+                p.send_signal(signal.SIGTERM)
+            deadline = time.monotonic() + 5.0
+            for p in live:
+                try:
+                    p.wait(max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait(5)
+
+    def shutdown(self) -> None:
+        self.stop_groups([list(self.procs)])
+
+    def run(self, start, watch) -> int:
+        """start(), then watch() until the end or a signal; the children stopped in any case.
+        BusError: one line, exit 1."""
+        def on_signal(signum, frame):
+            self.stop_reason = "signal"
+            self.stopping.set()
+
+        signal.signal(signal.SIGTERM, on_signal)
+        signal.signal(signal.SIGINT, on_signal)
+        try:
+            start()
+            return watch()
+        except BusError as e:
+            print(f"{self.prog}: {e}", file=sys.stderr)
+            return 1
+        finally:
+            self.shutdown()
+            self.forget_secrets()
+
+
+class Launcher(Children):
+    def __init__(self, args, scenario: sc.Scenario):
+        super().__init__(args)
+        self.sc = scenario
+        self.topics = Topics(args.prefix)
+        self.truth: m.Truth | None = None
+        self.truth_raw: bytes | None = None  # the newest truth sample, decoded when shown
+        self.formation: m.FormationMsg | None = None
+        # the S shown is the one the robots follow (the same rule), silently: they log drops
+        self.intake = FormationIntake(Decoder("swarm up", log_every=math.inf), scenario.robots)
+        self.s_lock = threading.Lock()
+        self.stats: dict | None = None
+        self.first_tick_wall: float | None = None
+        self.lost: list[int] = []
+        self.supervisor_lost = False
+
     def start(self) -> None:
         a = self.args
+        if getattr(a, "secure_dir", None):
+            if not a.connect:
+                raise InputError("--secure-dir: joins a secured router, so give --connect "
+                                 "(or --secure for a router of its own)")
+            self.use_secure_dir(a.secure_dir)
         if a.connect:
             self.endpoint = a.connect
         else:
@@ -132,9 +247,9 @@ class Launcher:
             if not _port_free(a.listen):
                 raise InputError(f"--listen: {a.listen} is in use (another swarm running? "
                                  f"use --listen tcp/127.0.0.1:PORT or --connect)")
-            router_argv = ["swarm.bus", "--listen", a.listen]
-            if self.sc.clock == "realtime":
-                router_argv.append("--realtime")
+            # `swarm router` itself, quiet: its presence lines would fill an unread pipe
+            router_argv = ["swarm.cli", "router", "--listen", a.listen, "--quiet",
+                           "--clock", self.sc.clock, "--prefix", a.prefix]
             if getattr(a, "secure", False):
                 router_argv += self.make_secrets()
             router = self.spawn("router", router_argv, subprocess.PIPE)
@@ -143,17 +258,51 @@ class Launcher:
                 raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
         if getattr(a, "view", False):
             self.start_view()
-        common = self.common()
+        common = child_args(a, self.endpoint)
         sup = ["swarm.cli", "supervisor", *common]
         if a.record:
             sup += ["--record", a.record]
         if a.on_failure:
             sup += ["--on-failure", a.on_failure]
         self.spawn("supervisor", sup, user="supervisor")
-        for rid in self.sc.robots:
-            self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common],
-                       user=f"robot-{rid}")
+        if getattr(a, "no_robots", False):
+            # lockstep: the world starts ticking only with every robot there, and waits for
+            # them a limited time: start it once they have all joined
+            if not self.wait_robots():
+                return
+        else:
+            for rid in self.sc.robots:
+                self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common],
+                           user=f"robot-{rid}")
         self.spawn("world", ["swarm.cli", "world", *common], None, user="world")
+
+    def wait_robots(self) -> bool:
+        """--no-robots: wait for the scenario's robots to join from elsewhere, showing which
+        are missing; False if stopped first (a signal, or the supervisor or router died)."""
+        want = set(self.sc.robots)
+        here: set[int] = set()
+        lock = threading.Lock()
+
+        def on_robot(key, alive):
+            rid = self.topics.robot_id_of(key)
+            if rid in want:
+                with lock:
+                    (here.add if alive else here.discard)(rid)
+
+        with Bus(self.endpoint, **self.login("monitor")) as bus:
+            bus.watch_liveliness(self.topics.alive_role("robot"), on_robot)
+            while not self.stopping.wait(0.2):
+                with lock:
+                    missing = sorted(want - here)
+                if not missing:
+                    self.show(f"all {len(want)} robots here; starting the world", force=True)
+                    return True
+                for name, p in self.newly_ended(["supervisor", "router"]):
+                    self.stop_reason = f"{name} died ({how_ended(p)})"
+                    return False
+                self.show(f"waiting for robots: {len(want) - len(missing)}/{len(want)} here; "
+                          f"missing {_ranges(missing)}")
+        return False
 
     def make_secrets(self) -> list[str]:
         """--secure: this run's credentials and ACL, in a private folder removed at the end."""
@@ -161,26 +310,14 @@ class Launcher:
 
         if self.args.connect:
             raise InputError("--secure: starts its own locked-down router, so it cannot "
-                             "--connect; to join a secured router, start each process with "
-                             f"${secure.CRED_ENV} naming its own credentials file")
+                             "--connect; to join a secured router, give --secure-dir DIR "
+                             "with the credentials `swarm router --secure-dir` made")
         d = tempfile.mkdtemp(prefix="swarm-secure-")
         self.secrets = secure.make_run_secrets(d, list(self.sc.robots), self.args.prefix)
+        self.own_secrets = True
         print(f"swarm up: secure bus; to send commands: export {secure.CRED_ENV}="
               f"{self.secrets.credentials('control')}", file=sys.stderr, flush=True)
-        return ["--auth-file", str(self.secrets.dictionary), "--acl", str(self.secrets.acl)]
-
-    def login(self, user: str) -> dict:
-        """Bus arguments for the launcher's own sessions."""
-        if self.secrets is None:
-            return {}
-        from swarm.secure import read_credentials
-
-        u, pw = read_credentials(self.secrets.credentials(user))
-        return {"user": u, "password": pw}
-
-    def forget_secrets(self) -> None:
-        if self.secrets is not None:
-            shutil.rmtree(self.secrets.dir, ignore_errors=True)
+        return ["--secure-dir", str(d)]
 
     def start_view(self) -> None:
         """`swarm view` on this run: one more child, not vital (its failure stops nothing)."""
@@ -261,10 +398,9 @@ class Launcher:
                 f"robots {alive}/{len(self.sc.robots)}")
 
     def watch(self) -> int:
-        quiet = self.args.quiet
-        tty = sys.stderr.isatty()
+        if "world" not in self.procs:  # stopped while waiting for the robots
+            return 0 if self.stop_reason in (None, "signal") else 1
         t0 = time.monotonic()
-        last = 0.0
         with Bus(self.endpoint, **self.login("monitor")) as bus:
             bus.subscribe(self.topics.truth, self.on_truth)
             bus.watch_liveliness(self.topics.alive_role("supervisor"), self.on_supervisor)
@@ -278,49 +414,44 @@ class Launcher:
                     else:
                         # robots stop by themselves once their sensors go silent, and the
                         # supervisor records the world's loss: let both happen first
-                        self.stop_reason = f"world died (exit {world.returncode})"
+                        self.stop_reason = f"world died ({how_ended(world)})"
                         time.sleep(1.0)
                     break
                 router = self.procs.get("router")
                 if router is not None and router.poll() is not None:
-                    self.stop_reason = f"router died (exit {router.returncode})"
+                    self.stop_reason = f"router died ({how_ended(router)})"
                     break
-                sup = self.procs.get("supervisor")
-                if sup is not None and sup.poll() is not None and not self.supervisor_lost:
+                for _, sup in self.newly_ended(["supervisor"]):
                     # not vital: robots keep the S they hold and the world keeps ticking;
                     # only re-planning and recording end (the file is readable up to here)
                     self.supervisor_lost = True
-                    print(f"{chr(13) if tty else ''}swarm up: the supervisor died (exit "
-                          f"{sup.returncode}); the robots keep their last S, without "
-                          "re-planning or recording", file=sys.stderr, flush=True)
-                now = time.monotonic()
-                if not quiet and (tty and now - last >= 0.5 or not tty and now - last >= 5.0):
-                    line = self.progress(t0, tty)
-                    print(("\r" + line) if tty else line, end="" if tty else "\n",
-                          file=sys.stderr, flush=True)
-                    last = now
+                    self.say(f"the supervisor died ({how_ended(sup)}); the robots keep their "
+                             "last S, without re-planning or recording")
+                if not self.args.quiet:
+                    self.show(self.progress(t0, self.tty))
             time.sleep(0.3)  # let the world's last events arrive
-            if not quiet:
-                print(("\r" if tty else "") + self.progress(t0, tty), file=sys.stderr, flush=True)
+            if not self.args.quiet:
+                self.show(self.progress(t0, self.tty), force=True)
         if self.supervisor_lost and self.stop_reason in (None, "done", "signal"):
             self.stop_reason = "the supervisor died during the run"
         return 0 if self.stop_reason in (None, "done", "signal") else 1
 
     def shutdown(self) -> None:
         """World first (no more ticks), then robots, then the supervisor (it closes the
-        recording), the router last; SIGKILL whatever does not go within its grace time."""
-        order = ["world"] + [n for n in self.procs if n.startswith("robot")] + ["supervisor", "router"]
-        for group in (order[:1] + ["view"], order[1:-2], order[-2:-1], order[-1:]):
-            live = [self.procs[n] for n in group if n in self.procs and self.procs[n].poll() is None]
-            for p in live:
-                p.send_signal(signal.SIGTERM)
-            deadline = time.monotonic() + 5.0
-            for p in live:
-                try:
-                    p.wait(max(0.1, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait(5)
+        recording), the router last."""
+        robots = [n for n in self.procs if n.startswith("robot")]
+        self.stop_groups([["world", "view"], robots, ["supervisor"], ["router"]])
+
+
+def _ranges(ids: list[int]) -> str:
+    """[1, 2, 3, 7] -> '1-3,7'."""
+    out: list[str] = []
+    for i in sorted(ids):
+        if out and out[-1][1] == i - 1:
+            out[-1][1] = i
+        else:
+            out.append([i, i])
+    return ",".join(f"{a}-{b}" if b > a else str(a) for a, b in out)
 
 
 def _readline(p: subprocess.Popen, timeout: float) -> str:
@@ -338,24 +469,12 @@ def main(args) -> int:
         parent = Path(args.record).resolve().parent
         if not parent.is_dir() or not os.access(parent, os.W_OK):
             raise InputError(f"--record: cannot write in {parent}")
+    if getattr(args, "no_robots", False) and not args.connect:
+        raise InputError("--no-robots: the robots join from elsewhere, so give --connect EP "
+                         "(the router they join)")
     launcher = Launcher(args, s)
-
-    def on_signal(signum, frame):
-        launcher.stop_reason = "signal"
-        launcher.stopping.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
     t0 = time.monotonic()
-    try:
-        launcher.start()
-        code = launcher.watch()
-    except BusError as e:
-        print(f"swarm up: {e}", file=sys.stderr)
-        code = 1
-    finally:
-        launcher.shutdown()
-        launcher.forget_secrets()
+    code = launcher.run(launcher.start, launcher.watch)
     wall = time.monotonic() - t0
     st = launcher.stats
     if st:

@@ -58,7 +58,7 @@ def children(pid: int) -> list[int]:
 
 def role(pid: int) -> str | None:
     cmd = (_read(f"/proc/{pid}/cmdline") or "").split("\0")
-    if "swarm.bus" in cmd:
+    if "swarm.bus" in cmd or "router" in cmd:
         return "router"
     for r in ("robot", "world", "supervisor"):
         if r in cmd:

@@ -607,17 +607,20 @@ def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
                stop: threading.Event | None = None,
                ready: Callable[[list[str]], Any] | None = None,
                extra: dict[str, Any] | None = None,
-               watch: tuple[str, Callable[[str, bool], Any]] | None = None) -> None:
+               watch: tuple[str, Callable[[str, bool], Any]] | None = None,
+               connect: Iterable[str] = ()) -> None:
     """Be a zenoh router on `listen` until `stop` is set or SIGTERM/SIGINT arrives.
 
     `ready(endpoints)` is called once the listeners are bound. BusError names the endpoint
     if one cannot be bound (zenoh-python 1.10 does fail the open on a port in use).
     `watch = (key_expr, on_change)` reports the liveliness tokens under key_expr appearing
-    and vanishing, seen from the router itself (who has joined, who has left)."""
+    and vanishing, seen from the router itself (who has joined, who has left).
+    `connect`: other routers to join (a mesh); zenoh keeps retrying one that is not up."""
     endpoints = _endpoints(listen)
     if not endpoints:
         raise BusError("a router needs at least one endpoint to listen on")
-    config = make_config("router", listen=endpoints, lease_ms=lease_ms, extra=extra)
+    config = make_config("router", listen=endpoints, connect=connect, lease_ms=lease_ms,
+                         extra=extra)
     try:
         session = zenoh.open(config)
     except zenoh.ZError as e:

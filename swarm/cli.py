@@ -79,6 +79,9 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--listen", metavar="ENDPOINT", action="append",
                     help=f"endpoint to listen on, repeatable (default {DEFAULT_ENDPOINT}; "
                          "tcp/0.0.0.0:7447 for every interface)")
+    ro.add_argument("--connect", metavar="ENDPOINT", action="append",
+                    help="another swarm router to join, repeatable: a mesh of routers "
+                         "(each host's processes join the nearest)")
     ro.add_argument("--secure-dir", metavar="DIR",
                     help="lock the bus down with DIR's users.txt and acl.json (made, with "
                          "one credentials file per process, if absent: needs --ids)")

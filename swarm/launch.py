@@ -367,7 +367,7 @@ class Launcher(Children):
             return
         if e.kind == "world_stats":
             self.stats = e.info
-        elif e.kind == "robot_lost" and e.robot is not None:
+        elif e.kind == "robot_lost" and e.robot is not None and self.stats is None:
             self.lost.append(e.robot)
 
     def error_now(self) -> float:

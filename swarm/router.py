@@ -97,7 +97,7 @@ def main(args) -> int:
     watch = None if args.quiet else (topics.alive_all, Presence(topics))
     try:
         run_router(endpoints, lease_ms=args.lease_ms, ready=ready, extra=extra or None,
-                   watch=watch)
+                   watch=watch, connect=args.connect or ())
     except BusError as e:
         print(f"swarm router: {e}", file=sys.stderr)
         return 2

@@ -1,6 +1,11 @@
-"""Several hosts: the world and supervisor in one Linux network namespace, each robot in its
-own, all joined by veth links through a bridge to the router. The swarm forms; a robot whose
-link is cut is declared lost and planned around; it is taken back when the link returns.
+"""Several hosts: Linux network namespaces joined by veth links through a bridge.
+
+(1) The world and supervisor in one namespace, each robot in its own, the router outside.
+The swarm forms; a robot whose link is cut is declared lost and planned around; it is taken
+back when the link returns. (2) The commands of docs/multi-host.md: router, world and
+supervisor in one namespace (`swarm router`, `swarm up --connect --no-robots`), robots 1-3
+and 4-6 in two others (`swarm robots`): a lockstep run records the truth of one `swarm up`,
+and the bytes crossing each robot host's link are counted (the figures of the doc).
 Skipped (with the reason) where network namespaces cannot be made."""
 
 from __future__ import annotations
@@ -11,12 +16,15 @@ import subprocess
 import sys
 import time
 import uuid
+from pathlib import Path
 
 import pytest
 
 from swarm import messages as m
 from swarm.bus import Bus
 from swarm.topics import Topics
+from tests.test_multihost import RUN, single_run, split_run
+from tools import bandwidth
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
@@ -27,7 +35,8 @@ def sh(*args: str, check: bool = True) -> subprocess.CompletedProcess:
 
 @pytest.fixture
 def hosts():
-    """(bridge address, {host: namespace}, link(host, up)) for 'ws', 'r1', 'r2', 'r3'."""
+    """(bridge address, {host: namespace}, link(host, up), wire(host)) for 'ws', 'r1', 'r2',
+    'r3' (host k at 10.S.0.1k); wire(host) is (bytes into, bytes out of) its link so far."""
     if os.geteuid() != 0:
         pytest.skip("network namespaces need root")
     tag = uuid.uuid4().hex[:5]
@@ -61,7 +70,12 @@ def hosts():
         def link(host: str, up: bool) -> None:
             sh("ip", "link", "set", f"swv{tag}{host}", "up" if up else "down")
 
-        yield gw, names, link
+        def wire(host: str) -> tuple[int, int]:
+            stats = Path(f"/sys/class/net/swv{tag}{host}/statistics")
+            # the outer end's tx is what the host receives
+            return int((stats / "tx_bytes").read_text()), int((stats / "rx_bytes").read_text())
+
+        yield gw, names, link, wire
     finally:
         for ns in made_ns:
             sh("ip", "netns", "pids", ns, check=False)
@@ -74,7 +88,7 @@ def hosts():
 
 
 def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
-    gw, ns, link = hosts
+    gw, ns, link, _ = hosts
     ep = f"tcp/{gw}:{free_port}"
     router = spawn([sys.executable, "-m", "swarm.bus", "--listen", ep])
     router.expect("router listening on", timeout=20)
@@ -137,3 +151,35 @@ def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
         back = next(t for k, r, t in events if k == "robot_up" and r == 3 and t >= t_up)
         print(f"link restored -> robot 3 back after {(back - t_up) * 1e3:.0f} ms")
         wait(lambda: 3 in versions[-1].teams[0]["rows"], 5, "robot 3 fitted back in")
+
+
+def _in(ns: str) -> list[str]:
+    return ["ip", "netns", "exec", ns]
+
+
+@pytest.mark.parametrize("clock", ["lockstep", "realtime"])
+def test_split_commands_over_namespaces(hosts, spawn, free_port, tmp_path, clock):
+    gw, ns, _, wire = hosts
+    # router, world and supervisor on host 'ws' (10.S.0.10), robots on 'r1' and 'r2'
+    ws_addr = gw.rsplit(".", 1)[0] + ".10"
+    ep = f"tcp/{ws_addr}:{free_port}"
+    # SWARM_HOSTS_DURATION=30: longer runs for the figures of docs/multi-host.md
+    duration = os.environ.get("SWARM_HOSTS_DURATION", "4" if clock == "lockstep" else "10")
+    run = [*RUN[:2], "--clock", clock, "--duration", duration]
+    before = {h: wire(h) for h in ("r1", "r2")}
+    t0 = time.monotonic()
+    (n, digest), _, procs = split_run(spawn, tmp_path, ep, ep, ws=_in(ns["ws"]),
+                                      hosts=(_in(ns["r1"]), _in(ns["r2"])), run=run)
+    wall = time.monotonic() - t0
+    got = {h: [a - b for a, b in zip(wire(h), before[h], strict=True)] for h in before}
+    per_robot = [sum(v[0] for v in got.values()) / 6, sum(v[1] for v in got.values()) / 6]
+    print(f"\n{clock}: {n} ticks in {wall:.1f} s (the whole run, start-up included); per "
+          f"robot on the wire: in {per_robot[0] / n:.0f} B/tick, out {per_robot[1] / n:.0f} "
+          f"B/tick (hosts r1, r2: {got})")
+    print(next((e for e in procs["up"].err if "ticks/s;" in e), "no world stats"))
+    pay = bandwidth.count(tmp_path / "split.mcap")["mean_robot"]
+    print(f"{clock}: per robot, payloads only: in {pay['in_per_tick']:.0f} B/tick, out "
+          f"{pay['out_per_tick']:.0f} B/tick (python -m tools.bandwidth)")
+    assert n > 100
+    if clock == "lockstep":
+        assert (n, digest) == single_run(tmp_path, run)

@@ -232,6 +232,7 @@ class Launcher(Children):
         self.first_tick_wall: float | None = None
         self.lost: list[int] = []
         self.supervisor_lost = False
+        self.monitor: Bus | None = None  # the launcher's own session, once open
 
     def start(self) -> None:
         a = self.args
@@ -259,6 +260,8 @@ class Launcher(Children):
         if getattr(a, "view", False):
             self.start_view()
         common = child_args(a, self.endpoint)
+        if getattr(a, "no_robots", False):
+            self.open_monitor()  # before the supervisor: its first S is not asked for again
         sup = ["swarm.cli", "supervisor", *common]
         if a.record:
             sup += ["--record", a.record]
@@ -289,8 +292,8 @@ class Launcher(Children):
                 with lock:
                     (here.add if alive else here.discard)(rid)
 
-        with Bus(self.endpoint, **self.login("monitor")) as bus:
-            bus.watch_liveliness(self.topics.alive_role("robot"), on_robot)
+        watcher = self.open_monitor().watch_liveliness(self.topics.alive_role("robot"), on_robot)
+        try:
             while not self.stopping.wait(0.2):
                 with lock:
                     missing = sorted(want - here)
@@ -302,7 +305,20 @@ class Launcher(Children):
                     return False
                 self.show(f"waiting for robots: {len(want) - len(missing)}/{len(want)} here; "
                           f"missing {_ranges(missing)}")
-        return False
+            return False
+        finally:
+            watcher.undeclare()
+
+    def open_monitor(self) -> Bus:
+        """The launcher's session: truth, S and events for the progress line, from the
+        start of the run (S goes out once, when the supervisor starts)."""
+        if self.monitor is None:
+            bus = self.monitor = Bus(self.endpoint, **self.login("monitor"))
+            bus.subscribe(self.topics.truth, self.on_truth)
+            bus.watch_liveliness(self.topics.alive_role("supervisor"), self.on_supervisor)
+            bus.subscribe(self.topics.formation, self.on_formation)
+            bus.subscribe(self.topics.event, self.on_event)
+        return self.monitor
 
     def make_secrets(self) -> list[str]:
         """--secure: this run's credentials and ACL, in a private folder removed at the end."""
@@ -351,6 +367,8 @@ class Launcher(Children):
         return self.truth
 
     def on_formation(self, key, payload, attachment):
+        if self.stats is not None:  # the run is over: robots stopped elsewhere are no re-plan
+            return
         with self.s_lock:
             if self.intake.offer(key, payload) is not None:
                 self.formation = self.intake.newest()
@@ -401,11 +419,7 @@ class Launcher(Children):
         if "world" not in self.procs:  # stopped while waiting for the robots
             return 0 if self.stop_reason in (None, "signal") else 1
         t0 = time.monotonic()
-        with Bus(self.endpoint, **self.login("monitor")) as bus:
-            bus.subscribe(self.topics.truth, self.on_truth)
-            bus.watch_liveliness(self.topics.alive_role("supervisor"), self.on_supervisor)
-            bus.subscribe(self.topics.formation, self.on_formation)
-            bus.subscribe(self.topics.event, self.on_event)
+        with self.open_monitor():
             while not self.stopping.wait(0.2):
                 world = self.procs["world"]
                 if world.poll() is not None:
@@ -439,6 +453,8 @@ class Launcher(Children):
     def shutdown(self) -> None:
         """World first (no more ticks), then robots, then the supervisor (it closes the
         recording), the router last."""
+        if self.monitor is not None:
+            self.monitor.close()
         robots = [n for n in self.procs if n.startswith("robot")]
         self.stop_groups([["world", "view"], robots, ["supervisor"], ["router"]])
 

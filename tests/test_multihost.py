@@ -42,16 +42,18 @@ def single_run(tmp_path: Path, run: list[str] = RUN) -> tuple[int, str]:
 
 
 def split_run(spawn, tmp_path: Path, listen: str, connect: str, ws=(), hosts=((), ()),
-              run: list[str] = RUN):
+              run: list[str] = RUN, secure: list[str] = ()):
     """Router, then world and supervisor (`ws`: a command prefix, e.g. ip netns exec), then
     robots 1-3 and 4-6 (on `hosts`); the recording's (truth count, digest), the commands."""
     rec = tmp_path / "split.mcap"
     clock = ["--clock", run[run.index("--clock") + 1]] if "--clock" in run else []
-    router = spawn([*ws, *SWARM, "router", "--listen", listen, *clock])
+    made = ["--ids", "1-6"] if secure else []  # the router makes the credentials
+    router = spawn([*ws, *SWARM, "router", "--listen", listen, *clock, *secure, *made])
     router.expect("router listening on", timeout=20)
     up = spawn([*ws, *SWARM, "up", "--connect", connect, "--no-robots", *run, "--record",
-                str(rec)])
-    groups = [spawn([*prefix, *SWARM, "robots", "--ids", ids, *run, "--connect", connect])
+                str(rec), *secure])
+    groups = [spawn([*prefix, *SWARM, "robots", "--ids", ids, *run, "--connect", connect,
+                     *secure])
               for ids, prefix in zip(("1-3", "4-6"), hosts, strict=True)]
     procs = {"up": up, "robots 1-3": groups[0], "robots 4-6": groups[1]}
     codes = {name: p.wait(90) for name, p in procs.items()}
@@ -72,6 +74,21 @@ def test_split_over_commands_records_the_truth_of_one_swarm_up(spawn, tmp_path):
     joined = "\n".join(router.err)
     for who in ("world", "supervisor", *(f"robot {i}" for i in range(1, 7))):
         assert f"{who} joined" in joined and f"{who} left" in joined, joined
+
+
+def test_split_on_a_secured_router_records_the_same_truth(spawn, tmp_path):
+    ep = f"tcp/127.0.0.1:{find_free_port()}"
+    creds = tmp_path / "creds"
+    (n, digest), router, _ = split_run(spawn, tmp_path, ep, ep,
+                                       secure=["--secure-dir", str(creds)])
+    assert sorted(p.name for p in creds.iterdir()) == sorted(
+        ["users.txt", "acl.json", "world.cred", "supervisor.cred", "monitor.cred",
+         "control.cred", *(f"robot-{i}.cred" for i in range(1, 7))])
+    assert (n, digest) == single_run(tmp_path)
+    # no login, no run: a process without credentials is refused
+    r = subprocess.run([*SWARM, "status", "--connect", ep], cwd=ROOT, capture_output=True,
+                       text=True, timeout=30)
+    assert r.returncode != 0
 
 
 def test_router_refuses_a_busy_or_bad_endpoint_naming_it(router):

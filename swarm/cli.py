@@ -62,6 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",
                     help="port of the live view (default 8080)")
+    up.add_argument("--foxglove", action="store_true",
+                    help="also serve the run to the Foxglove app (swarm foxglove)")
+    up.add_argument("--foxglove-port", type=int, default=8765, metavar="PORT",
+                    help="port of the Foxglove WebSocket server (default 8765)")
     _run_args(up)
 
     w = sub.add_parser("world", help="run the world process alone (for several hosts)")
@@ -156,6 +160,29 @@ def build_parser() -> argparse.ArgumentParser:
     vw.add_argument("--no-browser", action="store_true", help="do not open a browser")
     _connect(vw)
 
+    fx = sub.add_parser(
+        "foxglove", help="serve the swarm (or a recording) live to the Foxglove app",
+        description="Serve a running swarm, or play a recording, over the Foxglove WebSocket "
+                    "protocol, with the channels of a recording: /viz/scene (the arena, "
+                    "foxglove.SceneUpdate), /viz/metrics (formation errors), and the swarm's "
+                    "keys (truth, S, events, each robot's state) as JSON. In Foxglove: Open "
+                    "connection > Foxglove WebSocket > ws://HOST:PORT (docs/foxglove.md).")
+    fx.add_argument("file", metavar="FILE.mcap", nargs="?",
+                    help="play this recording instead of serving a running swarm")
+    fx.add_argument("--port", type=int, default=8765,
+                    help="WebSocket port (default 8765, Foxglove's default; 0: any free)")
+    fx.add_argument("--host", default="127.0.0.1",
+                    help="address to serve on (default 127.0.0.1; 0.0.0.0 for other hosts)")
+    fx.add_argument("--connect", metavar="ENDPOINT",
+                    help=f"Zenoh router of the swarm (default {DEFAULT_ENDPOINT})")
+    fx.add_argument("--prefix", default="swarm", help="key prefix of the swarm (default swarm)")
+    fx.add_argument("--rate", type=float, default=1.0,
+                    help="recording: speed factor on simulated time (default 1)")
+    fx.add_argument("--loop", action="store_true", help="recording: start again at the end")
+    fx.add_argument("--everything", action="store_true",
+                    help="also serve the 50 Hz per-robot sensors, commands and poses")
+    fx.add_argument("--quiet", action="store_true", help="no status line")
+
     rep = sub.add_parser("report", help="metrics of a recording")
     rep.add_argument("file", metavar="FILE.mcap")
     rep.add_argument("--json", action="store_true")
@@ -198,6 +225,7 @@ COMMANDS = {
     "status": "swarm.control:main",
     "replay": "tools.replay:main",
     "view": "swarm.view:main",
+    "foxglove": "swarm.foxglove:main",
     "plot": "tools.plot:main",
     "report": "tools.report:main",
     "recover": "tools.recover:main",

@@ -143,6 +143,8 @@ class Launcher:
                 raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
         if getattr(a, "view", False):
             self.start_view()
+        if getattr(a, "foxglove", False):
+            self.start_foxglove()
         common = self.common()
         sup = ["swarm.cli", "supervisor", *common]
         if a.record:
@@ -192,6 +194,17 @@ class Launcher:
         print(f"swarm up: {line}" if line.startswith("view at") else
               f"swarm up: the view did not start ({line or 'no output'}); running without it",
               file=sys.stderr, flush=True)
+
+    def start_foxglove(self) -> None:
+        """`swarm foxglove` on this run: as the view, one more child that is not vital."""
+        a = self.args
+        fox = self.spawn("foxglove", ["swarm.cli", "foxglove", "--connect", self.endpoint,
+                                      "--prefix", a.prefix, "--port", str(a.foxglove_port),
+                                      "--quiet"], subprocess.PIPE, user="monitor")
+        line = _readline(fox, 15.0).strip()
+        print(f"swarm up: {line}" if line.startswith("foxglove at") else
+              f"swarm up: Foxglove's server did not start ({line or 'no output'}); running "
+              "without it", file=sys.stderr, flush=True)
 
     # --- watching ----------------------------------------------------------------------------
     def on_truth(self, key, payload, attachment):
@@ -310,7 +323,7 @@ class Launcher:
         """World first (no more ticks), then robots, then the supervisor (it closes the
         recording), the router last; SIGKILL whatever does not go within its grace time."""
         order = ["world"] + [n for n in self.procs if n.startswith("robot")] + ["supervisor", "router"]
-        for group in (order[:1] + ["view"], order[1:-2], order[-2:-1], order[-1:]):
+        for group in (order[:1] + ["view", "foxglove"], order[1:-2], order[-2:-1], order[-1:]):
             live = [self.procs[n] for n in group if n in self.procs and self.procs[n].poll() is None]
             for p in live:
                 p.send_signal(signal.SIGTERM)

@@ -31,10 +31,11 @@ MESSAGE_DATA = 0x01  # binary opcode: u8 opcode, u32 subscription id, u64 timest
 
 # --- an independent client -------------------------------------------------------------------
 
-async def _session(url: str, topics: list[str], seconds: float) -> dict:
-    """Connect, subscribe to `topics` as they are advertised, collect frames for `seconds`."""
+async def _session(url: str, topics: list[str], seconds: float, from_frame: bool) -> dict:
+    """Connect, subscribe to `topics` as they are advertised, collect frames for `seconds`
+    from the first frame (`from_frame`: a swarm may still be starting) or from serverInfo."""
     out = {"info": None, "channels": {}, "frames": {t: [] for t in topics}, "subprotocol": None,
-           "subscribed_at": {}}
+           "window": None}
     subs: dict[int, str] = {}
     async with websockets.connect(url, subprotocols=SUBPROTOCOLS, max_size=None,
                                   open_timeout=10) as ws:
@@ -45,8 +46,10 @@ async def _session(url: str, topics: list[str], seconds: float) -> dict:
                 msg = await asyncio.wait_for(ws.recv(), 0.5)
             except TimeoutError:
                 msg = None
-            if end is None and out["info"] is not None:
-                end = time.monotonic() + seconds  # the window opens with the connection
+            if end is None and out["info"] is not None and (
+                    not from_frame or any(out["frames"].values())):
+                out["window"] = time.monotonic()
+                end = out["window"] + seconds
             if msg is None:
                 continue
             if isinstance(msg, str):
@@ -56,10 +59,9 @@ async def _session(url: str, topics: list[str], seconds: float) -> dict:
                 elif d["op"] == "advertise":
                     for c in d["channels"]:
                         out["channels"][c["topic"]] = c
-                        if c["topic"] in topics and c["topic"] not in out["subscribed_at"]:
+                        if c["topic"] in topics and c["topic"] not in subs.values():
                             sid = len(subs) + 1
                             subs[sid] = c["topic"]
-                            out["subscribed_at"][c["topic"]] = time.monotonic()
                             await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
                                 {"id": sid, "channelId": c["id"]}]}))
             else:
@@ -69,9 +71,9 @@ async def _session(url: str, topics: list[str], seconds: float) -> dict:
     return out
 
 
-def session(port: int, topics: list[str], seconds: float) -> dict:
-    return asyncio.run(asyncio.wait_for(_session(f"ws://127.0.0.1:{port}", topics, seconds),
-                                        seconds + 30))
+def session(port: int, topics: list[str], seconds: float, from_frame: bool = True) -> dict:
+    url = f"ws://127.0.0.1:{port}"
+    return asyncio.run(asyncio.wait_for(_session(url, topics, seconds, from_frame), seconds + 40))
 
 
 def wait_listening(port: int, child, timeout: float = 30.0) -> None:
@@ -98,10 +100,10 @@ def check_served(got: dict, robots: set[int], window: float, what: str) -> None:
     truth_ch = got["channels"]["swarm/world/truth"]
     assert truth_ch["encoding"] == "json" and truth_ch["schemaName"] == "Truth"
     assert json.loads(truth_ch["schema"])["properties"]["robots"]
-    frames = got["frames"][viz.SCENE]
-    span = time.monotonic() - got["subscribed_at"][viz.SCENE]
+    frames = [f for f in got["frames"][viz.SCENE] if f[0] >= got["window"]]
+    span = time.monotonic() - got["window"]
     rate = len(frames) / span
-    truths = got["frames"]["swarm/world/truth"]
+    truths = [f for f in got["frames"]["swarm/world/truth"] if f[0] >= got["window"]]
     print(f"\n{what}: {len(frames)} scenes in {span:.1f} s ({rate:.1f}/s), "
           f"{len(truths)} truth samples ({len(truths) / span:.1f}/s)")
     assert len(frames) >= window, f"{len(frames)} scenes in {span:.1f} s"
@@ -245,7 +247,7 @@ def test_without_a_router_it_says_so_and_stops_cleanly(spawn):
     fox = spawn(swarm("foxglove", "--port", port, "--connect", f"tcp/127.0.0.1:{find_free_port()}"))
     fox.expect("foxglove at", timeout=30)
     wait_listening(port, fox)
-    got = session(port, [viz.SCENE], 1.0)  # it serves (nothing yet) all the same
+    got = session(port, [viz.SCENE], 1.0, from_frame=False)  # it serves (nothing yet)
     assert viz.SCENE in got["channels"]
     stop(fox)
     assert any("retrying" in e for e in fox.err), fox.err[-3:]  # the last status line

@@ -20,6 +20,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 
 from swarm import foxglove_feed as ff
 from swarm import messages as m
@@ -109,13 +110,14 @@ class Rate:
     """Scenes sent per second over the last few seconds, for the status line."""
 
     def __init__(self, window: float = 5.0):
-        self.window, self.times = window, []
+        self.window, self.times = window, deque()  # appended by one thread, read by another
 
     def tick(self, now: float) -> None:
         self.times.append(now)
 
     def per_s(self, now: float) -> float:
-        self.times = [t for t in self.times if t > now - self.window]
+        while self.times and self.times[0] <= now - self.window:
+            self.times.popleft()
         return len(self.times) / self.window
 
 

@@ -259,6 +259,8 @@ class Launcher(Children):
                 raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
         if getattr(a, "view", False):
             self.start_view()
+        if getattr(a, "foxglove", False):
+            self.start_foxglove()
         common = child_args(a, self.endpoint)
         if getattr(a, "no_robots", False):
             self.open_monitor()  # before the supervisor: its first S is not asked for again
@@ -345,6 +347,17 @@ class Launcher(Children):
         print(f"swarm up: {line}" if line.startswith("view at") else
               f"swarm up: the view did not start ({line or 'no output'}); running without it",
               file=sys.stderr, flush=True)
+
+    def start_foxglove(self) -> None:
+        """`swarm foxglove` on this run: as the view, one more child that is not vital."""
+        a = self.args
+        fox = self.spawn("foxglove", ["swarm.cli", "foxglove", "--connect", self.endpoint,
+                                      "--prefix", a.prefix, "--port", str(a.foxglove_port),
+                                      "--quiet"], subprocess.PIPE, user="monitor")
+        line = _readline(fox, 15.0).strip()
+        print(f"swarm up: {line}" if line.startswith("foxglove at") else
+              f"swarm up: Foxglove's server did not start ({line or 'no output'}); running "
+              "without it", file=sys.stderr, flush=True)
 
     # --- watching ----------------------------------------------------------------------------
     def on_truth(self, key, payload, attachment):
@@ -456,7 +469,7 @@ class Launcher(Children):
         if self.monitor is not None:
             self.monitor.close()
         robots = [n for n in self.procs if n.startswith("robot")]
-        self.stop_groups([["world", "view"], robots, ["supervisor"], ["router"]])
+        self.stop_groups([["world", "view", "foxglove"], robots, ["supervisor"], ["router"]])
 
 
 def _ranges(ids: list[int]) -> str:

@@ -188,7 +188,10 @@ class StallWatch:
     followers are to be matched again. State: per team the errors seen since its S last
     changed or it was last formed."""
 
-    window: float = 4.0  # s without progress
+    # s without progress. 4 s re-matched robots still on their way (a swap every 4.5 s, each
+    # restarting their approach): 20 seeds of the three random-ids scenarios formed within
+    # 40 s 18, 18 and 20 times with 4 s, 19, 20 and 20 with 6 s, 19, 18 and 20 with 8 s
+    window: float = 6.0
     progress: float = 0.1  # m: less than this coming down in the window is no progress
     gain: float = GAIN  # m: what a new matching must cut (Assignment.better_by)
     # s: a matching that brings back rows a team left this recently is not taken. Robots in

@@ -8,6 +8,7 @@ import dataclasses
 import itertools
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +17,8 @@ from swarm import assign
 from swarm import formation as fm
 from swarm import scenario as sc
 from tests.conftest import find_free_port
-from tools.recording import load
+from tools.assign_sweep import AssignedLoop
+from tools.recording import load, samples
 
 P = math.pi
 
@@ -172,3 +174,25 @@ start = { layout = "poses", poses = [[0, 0, 0], [0, -1.5, 0], [0, 1.5, 0]] }
     assert child.wait(timeout=90) == 0, child.err[-10:]
     rows = load(rec2).formations[0][1].teams[0]["rows"]
     assert rows[2][1] == pytest.approx(P / 2)
+
+
+@pytest.mark.e2e
+def test_lockstep_stall_swap_through_the_world(spawn, free_port, tmp_path):
+    """A stall swap in lockstep goes world -> supervisor -> world at a fixed tick: the run
+    carries on with the new S (the world takes it from the reply), records a `stalled`
+    assignment, and its truth equals the one-process loop's byte for byte (seed 19 of
+    hexagon-random-ids swaps first at 4.5 s)."""
+    scen = Path(__file__).resolve().parent.parent / "scenarios" / "hexagon-random-ids.toml"
+    rec = tmp_path / "r.mcap"
+    child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen",
+                   f"tcp/127.0.0.1:{free_port}", "--quiet", "--scenario", str(scen),
+                   "--seed", "19", "--duration", "8", "--record", str(rec)])
+    assert child.wait(timeout=120) == 0, child.err[-10:]
+    run = load(rec)
+    stalled = [e for e, _ in run.live_events() if e.kind == "assignment" and e.info["why"] == "stalled"]
+    assert stalled, "no stall swap in 8 s"
+    s = dataclasses.replace(sc.load(scen), seed=19, duration=8.0)
+    loop = AssignedLoop(s)
+    expected = [loop.tick() for _ in range(round(s.duration / s.dt))]
+    got = [x.data for x in samples(rec, ["swarm/world/truth"])]
+    assert got == expected

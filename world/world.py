@@ -207,20 +207,8 @@ class World:
                 (self.halted.add if ev.action == "stop" else self.halted.discard)(rid)
                 self.event(ev.action, rid, source="scenario")
                 continue
-            try:
-                replies = self.bus.query(self.t.query_control, m.pack({"op": "event", "index": i}),
-                                         timeout=10.0)
-                reply = m.unpack(replies[0])
-            except (BusError, m.DecodeError, IndexError) as e:
-                log.error("world: supervisor did not carry out event %d (%s): %s", i, ev.action, e)
+            if not self.ask_supervisor({"op": "event", "index": i}, f"event {i} ({ev.action})"):
                 continue
-            if isinstance(reply, dict) and reply.get("formation") is not None:
-                try:
-                    f = m.FormationMsg.from_dict(reply["formation"])
-                    with self.cond:
-                        self.intake.offer_msg(self.t.query_control, f)
-                except m.DecodeError as e:
-                    log.error("world: bad formation in the supervisor's reply: %s", e)
             if ev.action in ("kill", "remove"):
                 rid = getattr(ev, ev.action)
                 with self.cond:
@@ -240,20 +228,25 @@ class World:
             return
         if not self.supervisor_up.is_set():  # gone: no one to ask (the robots keep their S)
             return
+        self.ask_supervisor({"op": "stall", "tick": self.sim.tick}, f"stall check at tick {self.sim.tick}")
+
+    def ask_supervisor(self, request: dict, what: str) -> bool:
+        """A lockstep request to the supervisor, waited for; the S its reply carries is taken
+        at once (by the same rule as the formation key), so this tick's sensors name it."""
         try:
-            replies = self.bus.query(self.t.query_control,
-                                     m.pack({"op": "stall", "tick": self.sim.tick}), timeout=10.0)
+            replies = self.bus.query(self.t.query_control, m.pack(request), timeout=10.0)
             reply = m.unpack(replies[0])
         except (BusError, m.DecodeError, IndexError) as e:
-            log.error("world: no stall check at tick %d: %s", self.sim.tick, e)
-            return
+            log.error("world: the supervisor did not answer the %s: %s", what, e)
+            return False
         if isinstance(reply, dict) and reply.get("formation") is not None:
             try:
                 f = m.FormationMsg.from_dict(reply["formation"])
                 with self.cond:
-                    self.formations[f.version] = f
+                    self.intake.offer_msg(self.t.query_control, f)
             except m.DecodeError as e:
                 log.error("world: bad formation in the supervisor's reply: %s", e)
+        return True
 
     def publish_tick(self, pubs) -> None:
         sim = self.sim

@@ -154,6 +154,7 @@ class Run:
     wall: tuple[int, int] = (0, 0)  # log time (ns) of the first and last sample
     end: ReadEnd = field(default_factory=ReadEnd)
     formation_from: list[int] = field(default_factory=list)  # truth samples recorded before each S
+    foreign: int = 0  # S on the formation key that no supervisor of the run issued (dropped)
 
     def in_force(self) -> list[tuple[float, m.FormationMsg]]:
         """(first sim time it governs, S), by version. An S recorded after truth tick k is in
@@ -215,7 +216,23 @@ def load(path: str | Path, with_states: bool = True) -> Run:
             run.bad += 1
     run.truth.sort(key=lambda x: x.tick)
     run.wall = (first or 0, last or 0)
+    _only_issued(run)
     return run
+
+
+def _only_issued(run: Run) -> None:
+    """Keep the S the swarm's supervisors issued: each names its (epoch, version) in a
+    `formation` event. Anything else on the formation key (an outsider's S, junk that decodes)
+    never governed the robots, so the analysis must not judge the run against it; it is
+    counted as `foreign`. Recordings from before epochs keep every S."""
+    issued = {(e.info.get("epoch"), e.info.get("version")) for e in run.events
+              if e.kind == "formation" and "epoch" in e.info}
+    if not issued:
+        return
+    keep = [i for i, (_, f) in enumerate(run.formations) if (f.epoch, f.version) in issued]
+    run.foreign = len(run.formations) - len(keep)
+    run.formations = [run.formations[i] for i in keep]
+    run.formation_from = [run.formation_from[i] for i in keep]
 
 
 def team_formations(msg: m.FormationMsg) -> list[fm.Formation]:

@@ -334,30 +334,22 @@ any_msgpack = st.recursive(
 def test_random_msgpack_only_raises_decode_error(x, as_message):
     if as_message and isinstance(x, dict):  # make it look like a message, to get past the tag
         x = {"v": 1, **x}
-    payload = msgpack.packb(x, use_bin_type=True)
-    for cls in GOOD:
-        try:
-            cls.from_wire(payload)
-        except m.DecodeError:
-            pass
-    try:
-        m.decode_request(payload)
-    except m.DecodeError:
-        pass
+    _decode_everything(msgpack.packb(x, use_bin_type=True))
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=300))
 def test_random_bytes_only_raise_decode_error(payload):
-    for cls in GOOD:
+    _decode_everything(payload)
+
+
+def _decode_everything(payload: bytes) -> None:
+    """Every decoder of the wire on `payload`: a DecodeError is fine, anything else fails."""
+    for decode in [cls.from_wire for cls in GOOD] + [m.decode_request]:
         try:
-            cls.from_wire(payload)
+            decode(payload)
         except m.DecodeError:
             pass
-    try:
-        m.decode_request(payload)
-    except m.DecodeError:
-        pass
 
 
 # --- the rest of the new surface ------------------------------------------------------------

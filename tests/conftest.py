@@ -1,12 +1,12 @@
 """Shared fixtures: free ports, child processes that are always reaped, a router process.
 
-pytest-timeout is not available, so a watchdog bounds every test: past its deadline it
-kills the children, dumps every thread's stack and ends the run (a hang must not wedge CI).
+Every test is bounded by pytest-timeout (pyproject: `timeout`, or a test's own
+`@pytest.mark.timeout`): past it the test fails with its stack, its children are reaped by
+their fixtures, and the rest of the run goes on.
 """
 
 from __future__ import annotations
 
-import faulthandler
 import os
 import queue
 import socket
@@ -19,7 +19,6 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-TEST_DEADLINE_S = float(os.environ.get("SWARM_TEST_DEADLINE", "120"))
 
 _live_children: set[Child] = set()
 
@@ -130,28 +129,6 @@ def start_router(spawn):
 def router(start_router) -> str:
     """A router process on a free loopback port; its endpoint."""
     return start_router()
-
-
-@pytest.fixture(autouse=True)
-def _deadline(request):
-    done = threading.Event()
-
-    def watchdog() -> None:
-        if done.wait(TEST_DEADLINE_S):
-            return
-        capman = request.config.pluginmanager.getplugin("capturemanager")
-        if capman is not None:  # else pytest swallows what follows
-            capman.suspend_global_capture(in_=True)
-        sys.stderr.write(f"\n{request.node.nodeid} exceeded {TEST_DEADLINE_S} s: "
-                         "killing its children and aborting the run\n")
-        for child in list(_live_children):
-            child.kill()
-        faulthandler.dump_traceback(all_threads=True)
-        os._exit(3)
-
-    threading.Thread(target=watchdog, daemon=True, name="test-deadline").start()
-    yield
-    done.set()
 
 
 def pytest_collection_modifyitems(config, items):

@@ -29,6 +29,7 @@ def test_every_experiment_has_a_scenario():
 
 
 @pytest.mark.e2e
+@pytest.mark.timeout(900)
 def test_reproduce_quick_runs_every_experiment(tmp_path):
     r = subprocess.run([sys.executable, "-m", "swarm.cli", "reproduce", "--quick", "--out",
                         str(tmp_path)], capture_output=True, text=True, timeout=900)

@@ -80,7 +80,7 @@ class Controller:
         # to push it off repellers, would only turn its followers' slots round
         q *= 1.0 - self._calm
         # f_stoch: white noise, so the heading change over dt has std sqrt(q dt) and the
-        # rate std sqrt(q / dt) (PAPER-NOTES 8)
+        # rate std sqrt(q / dt) (docs/paper.md, erratum 8)
         noise = math.sqrt(q / u.dt) * float(self.rng.standard_normal()) if q > 0 else 0.0
         omega = f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0) + noise
         if mode == "stopped":

@@ -63,7 +63,7 @@ def f_oblique(phi, psi: float, dpsi: float, l: float, l_d: float, lam: float, ga
 
 
 def f_target(phi, psi_tar: float, lam: float):
-    """The lead robot's attractor at the direction of its target (PAPER-NOTES 5)."""
+    """The lead robot's attractor at the direction of its target (docs/paper.md, erratum 5)."""
     return -lam * _sin(phi - psi_tar)
 
 
@@ -73,7 +73,7 @@ def f_target(phi, psi_tar: float, lam: float):
 def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_width: float,
                        range_max: float) -> list[tuple[float, float, float]]:
     """(theta_s, lambda_s, sigma_s) of the repulsive force-let of each sensor that sees
-    something (PAPER-NOTES 4); its direction is psi_s = phi + theta_s.
+    something (docs/paper.md, erratum 4); its direction is psi_s = phi + theta_s.
 
     lambda_s = beta1 exp(-d_s / beta2); sigma_s = arctan(tan(dtheta/2) + R / (R + d_s)). A
     sensor reading its full range saw nothing and erects no force-let: otherwise a robot in
@@ -135,7 +135,7 @@ def _quadrant(a: float) -> int:
 
 def v_line_paper(psi: float, phi: float, v_ref: float, k_v: float) -> float:
     """Eqs. (12)-(16) as written: quadrant tests on the absolute angles psi and phi. This
-    depends on the world frame (PAPER-NOTES 7); kept as the "paper" option."""
+    depends on the world frame (docs/paper.md, erratum 7); kept as the "paper" option."""
     qa, qb = _quadrant(psi), _quadrant(phi)
     A, B, C, D = (qa == 0, qa == 1, qa == 2, qa == 3)
     Ap, Bp, Cp, Dp = (qb == 0, qb == 1, qb == 2, qb == 3)

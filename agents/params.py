@@ -32,10 +32,10 @@ class Params:
     t2c_obs: float  # s, time to contact kept near obstacles (24)
     v_cruise: float  # m/s, the lead robot's cruise speed and the followers' reference
     v_max: float  # m/s, limit on the path velocity
-    lambda_tar: float  # 1/s, the lead robot's target attractor (PAPER-NOTES 5)
-    q_stoch: float  # rad^2/s, strength of the Gaussian white noise f_stoch (PAPER-NOTES 8)
+    lambda_tar: float  # 1/s, the lead robot's target attractor (docs/paper.md, erratum 5)
+    q_stoch: float  # rad^2/s, strength of the Gaussian white noise f_stoch (docs/paper.md, erratum 8)
     q_wander: float  # rad^2/s, heading noise of a lead robot with no target
-    line_rule: str = "invariant"  # "paper": eqs. (12)-(16) as written; "invariant": PAPER-NOTES 7
+    line_rule: str = "invariant"  # "paper": eqs. (12)-(16) as written; "invariant": docs/paper.md, erratum 7
     leader_timeout: float = 1.0  # s a follower holds a silent leader's last estimate
     # m/s; a robot backs up blind (its sensors face forward), so backing up is limited to
     # this speed. The paper's eq. (4) has no limit (inf), and at random starts its followers
@@ -62,11 +62,11 @@ STANDING = ("slot", "paper")
 
 
 def paper_sim(dt: float = 0.02) -> Params:
-    """Sect. 5.1 simulation. Appendix B leaves alpha blank (PAPER-NOTES 6): alpha_k = 10/s is
+    """Sect. 5.1 simulation. Appendix B leaves alpha blank (docs/paper.md, erratum 6): alpha_k = 10/s is
     well above lambda_k = 1.5/s (lambda_k << alpha_k), and alpha_obs = 1/dt = 50/s is the
     fastest relaxation a forward Euler step of 20 ms can take, above lambda_obs <= beta1 = 20/s
     (lambda_obs << alpha_obs as far as the step allows); lambda_k << lambda_obs holds too.
-    The paper gives no cruise speed (PAPER-NOTES 10): 0.4 m/s with a 1 m/s limit suits a
+    The paper gives no cruise speed (docs/paper.md, erratum 10): 0.4 m/s with a 1 m/s limit suits a
     30 cm robot. T_Delta is 1.5 s, not the paper's 4 s: with 4 s a follower closes a gap
     of 1 m at only 0.25 m/s over the reference and S_hex1 needs about 20 s from a line
     start, the triangle from a column about 36 s; 1.5 s gives 16 s and 17 s
@@ -125,7 +125,7 @@ def for_platform(name: str, dt: float, **overrides) -> Params:
 def hierarchy_holds(p: Params, range_min: float = 0.0) -> bool:
     """The relaxation-rate hierarchy (26): lambda_k < alpha_k, lambda_obs < alpha_obs,
     lambda_k < lambda_obs (strict; "<<" is a matter of degree). lambda_obs is the strongest
-    repulsion a sensor can produce, at its shortest reading (PAPER-NOTES 4)."""
+    repulsion a sensor can produce, at its shortest reading (docs/paper.md, erratum 4)."""
     lam = (p.lambda_col, p.lambda_lin, p.lambda_obl)
     alp = (p.alpha_col, p.alpha_lin, p.alpha_obl)
     lam_obs = p.beta1 * math.exp(-range_min / p.beta2)

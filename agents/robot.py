@@ -186,7 +186,7 @@ class Robot:
         self._take_poses()
         if not self.lockstep:
             return self._latest(leader, None)
-        # a follower at tick k uses its leader's broadcast of tick k-1 (DESIGN.md); wait for
+        # a follower at tick k uses its leader's broadcast of tick k-1; wait for
         # it, unless the leader is gone, so that a run repeats exactly. It is nearly always
         # here already (the router passes it on before the world's sensors of tick k, on the
         # same link); else poll the ring, which wakes no thread per sample

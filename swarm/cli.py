@@ -1,6 +1,6 @@
 """`swarm` command line: argument parsing only, dispatching to each module's main.
 
-Exit codes (DESIGN.md): 0 done, 2 bad input (one line naming the field), 1 failure.
+Exit codes: 0 done, 2 bad input (one line naming the field), 1 failure.
 """
 
 from __future__ import annotations

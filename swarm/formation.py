@@ -3,7 +3,7 @@
 Row i = (L_i, dpsi_i, l_i): robot i follows L_i (0 = it is the lead robot), sees its leader at
 `psi_i = phi_i - dpsi_i` and keeps it at distance l_i. In formation every robot heads like the
 lead robot, so robot i's slot in the lead frame (heading +x) is
-`p_i = p_L + l_i (-cos dpsi_i, sin dpsi_i)` (PAPER-NOTES, "The formation matrix").
+`p_i = p_L + l_i (-cos dpsi_i, sin dpsi_i)` (docs/paper.md, "Conventions").
 SI units throughout: metres and radians.
 """
 
@@ -213,7 +213,7 @@ PRESETS: dict[str, tuple[str, list[list[float]], list[int] | None]] = {
                                   [2, 0, 1.5], [3, 0, 1.5], [5, _P / 4, 1.5]], None),
     "hex2": ("S_hex2, eq. (38)", [[0, 0, 1.5], [1, _P / 4, 1.5], [1, -_P / 4, 1.5],
                                   [1, _P / 8, 2.77], [1, -_P / 8, 2.77], [1, 0, 3.62]], None),
-    # Erratum (PAPER-NOTES 1): the paper prints row 6 as (4, pi/4, 150), which puts robot 6
+    # Erratum 1 (docs/paper.md): the paper prints row 6 as (4, pi/4, 150), which puts robot 6
     # off the hexagon of Fig. 26; hex1 without robot 1 needs (4, -pi/4, 150).
     "hex3": ("S_hex3, eq. (40), row 6 corrected", [[0, 0, 1.5], [2, -_P / 2, 2.12],
                                                    [2, 0, 1.5], [3, 0, 1.5], [4, -_P / 4, 1.5]],
@@ -224,7 +224,7 @@ PRESETS: dict[str, tuple[str, list[list[float]], list[int] | None]] = {
     "triangle": ("S_triangle, eqs. (39)/(43)", [[0, 0, 0.2], [1, _P / 4, 1.5],
                                                 [1, -_P / 4, 1.5]], None),
     "line": ("S_line, eq. (44)", [[0, 0, 0.2], [1, _P / 2, 1.5], [1, -_P / 2, 1.5]], None),
-    # Erratum (PAPER-NOTES 2): the paper prints rows 2 and 3 both as (1, 0, 125): two robots
+    # Erratum 2 (docs/paper.md): the paper prints rows 2 and 3 both as (1, 0, 125): two robots
     # on one slot. The robots start in a column, so row 3 follows robot 2.
     "column": ("S_column, eq. (42), row 3 corrected", [[0, 0, 0.2], [1, 0, 1.25], [2, 0, 1.25]],
                None),

@@ -1,4 +1,4 @@
-"""The MCAP writer the supervisor records with (DESIGN.md, "MCAP recording").
+"""The MCAP writer the supervisor records with (docs/recordings.md).
 
 One channel per key, message encoding `msgpack`, a JSON Schema per channel. Payloads are
 written as they came off the bus, bad ones included (they are part of what happened). The

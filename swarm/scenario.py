@@ -1,4 +1,4 @@
-"""Scenario files (TOML, DESIGN.md) -> validated frozen dataclasses.
+"""Scenario files (TOML; the files in scenarios/ are worked examples) -> validated frozen dataclasses.
 
 Validated once, here, at the edge, before any process starts: every mistake raises
 ScenarioError with one line naming the field in the file's own numbering, tables and list

@@ -1,4 +1,4 @@
-"""Zenoh key expressions of the swarm, built in one place (DESIGN.md, "Zenoh key expressions").
+"""Zenoh key expressions of the swarm, built in one place.
 
 The prefix is configurable so that several swarms can share one router.
 """

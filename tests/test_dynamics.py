@@ -193,7 +193,7 @@ def test_line_invariant_rule():
 
 
 def test_line_paper_rule_depends_on_the_frame():
-    """PAPER-NOTES 7: the same relative situation in a rotated world gives another speed."""
+    """docs/paper.md, erratum 7: the same relative situation in a rotated world gives another speed."""
     speeds = {round(dyn.v_line_paper(0.5 + r, r, 0.3, 6.0), 6)
               for r in np.linspace(0, 2 * PI, 16, endpoint=False)}
     assert len(speeds) > 1

@@ -1,4 +1,5 @@
-"""The formation matrix: presets against PAPER-NOTES, validation, generators, error (34)-(36)."""
+"""The formation matrix: presets against their slots (docs/paper.md), validation, generators,
+error (34)-(36)."""
 
 import json
 import math

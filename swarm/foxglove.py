@@ -93,7 +93,13 @@ class Server:
         return ch
 
     def wanted(self, topic: str) -> bool:
-        return topic.endswith(LATCHED) or self.channel(topic).has_sinks()
+        # Only the busy per-tick families of --everything are skipped while nobody listens:
+        # the SDK's has_sinks() was once seen False for a subscribed truth channel under load
+        # (a client got scenes but no truth for 8 s), and the default channels are cheap
+        if not topic.endswith(ff.BUSY_FAMILIES):
+            self.channel(topic)
+            return True
+        return self.channel(topic).has_sinks()
 
     def send(self, messages: list[tuple[str, bytes]], log_ns: int) -> None:
         for topic, data in messages:

@@ -32,7 +32,6 @@ from swarm.formation_intake import FormationIntake
 from swarm.topics import Topics
 
 log = logging.getLogger("swarm.robot")
-ORDERS = ("stop", "resume", "exit", "remove")  # of messages.Control: any other is junk
 # s, lockstep: longest wait for the leader's broadcast of the last tick (or the S the world
 # names). It exists once the leader has answered that tick, so only a dead or frozen leader
 # (whose token goes within the lease, 1 s) ends the wait early. Long, because a wait that
@@ -114,7 +113,7 @@ class Robot:
 
     def on_control(self, key, payload, attachment):
         msg = self.decoder.decode(m.Control, key, payload)
-        if msg is not None and msg.order not in ORDERS:
+        if msg is not None and msg.order not in m.CONTROL_ORDERS:
             self.decoder.drop(key, f"unknown order {msg.order!r}")
         elif msg is not None and msg.order == "exit":
             # `swarm kill`: fail as a crashed process does, without any goodbye

@@ -429,6 +429,9 @@ class Control(Message):
     order: Str
 
 
+CONTROL_ORDERS = ("stop", "resume", "exit", "remove")  # a Control with any other order is junk
+
+
 # --- control-plane requests (the CLI, the world and the live view -> the supervisor) ---------
 # Plain maps tagged by "op", without a schema version (as they always were). Ids are strict
 # integers: true, 2.9 and "3" are refused, naming the field.

@@ -28,7 +28,6 @@ from swarm.topics import Topics
 from world.sim import WorldSim
 
 log = logging.getLogger("swarm.world")
-ORDERS = ("stop", "resume", "exit", "remove")  # of messages.Control: any other is junk
 # s a lockstep tick waits for a live robot before counting it failed; a dead or frozen one
 # is let go within the lease (1 s), so this bounds only a live process that is stalled
 # (a loaded machine) or hung: long, since giving up breaks the exact repeat of the run
@@ -109,7 +108,7 @@ class World:
         msg = self.decoder.decode(m.Control, key, payload)
         if msg is None or rid not in self.sim.index:
             return
-        if msg.order not in ORDERS:
+        if msg.order not in m.CONTROL_ORDERS:
             self.decoder.drop(key, f"unknown order {msg.order!r}")
             return
         with self.cond:

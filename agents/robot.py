@@ -406,9 +406,7 @@ class Robot:
 
 
 def main(args) -> int:
-    from swarm.launch import scenario_from_args
-
-    scenario = scenario_from_args(args)
+    scenario = sc.from_args(args)
     if args.id not in scenario.robots:
         raise sc.ScenarioError(f"--id: robot {args.id} is not in the scenario (robots: "
                                f"{', '.join(map(str, scenario.robots))})")

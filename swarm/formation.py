@@ -423,3 +423,13 @@ def team_good(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool
     followers = [i for i, r in f.rows.items() if r.leader != 0]
     m = row_margins(f, poses, good)
     return bool(followers) and len(m) == len(followers) and max(m.values()) < 1.0
+
+
+def load_spec(spec: str, n: int | None = None, robots: list[int] | None = None) -> Formation:
+    """A NAME|FILE argument: a TOML file if it names one, else a preset or generator."""
+    if spec.endswith(".toml") or Path(spec).is_file():
+        f = load_file(spec)
+        return f.renumbered(robots) if robots and list(f.rows) != robots else f
+    if n is not None and robots is None:
+        robots = list(range(1, n + 1))
+    return resolve(spec, robots)

@@ -528,3 +528,18 @@ def json_schema(cls: type) -> dict:
         out["additionalProperties"] = _inline(msgspec.json.schema(Scalar), {})
         out["description"] += " Any other field is a detail: a scalar."
     return out
+
+
+# key suffix -> wire type, for the channel's schema
+FAMILIES: list[tuple[str, type[Message]]] = [
+    ("/sensors", Sensors), ("/cmd", Cmd), ("/pose", Pose), ("/state", State),
+    ("/control", Control), ("world/truth", Truth), ("world/info", WorldInfo),
+    ("/formation", FormationMsg), ("/event", Event),
+]
+
+
+def family(key: str) -> type[Message] | None:
+    for suffix, cls in FAMILIES:
+        if key.endswith(suffix):
+            return cls
+    return None

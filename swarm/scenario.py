@@ -25,7 +25,6 @@ from swarm import formation as fm
 from swarm import shapes
 from swarm.bodies import BODIES
 from swarm.errors import InputError
-from swarm.formation_cli import load_spec
 
 
 class ScenarioError(InputError):
@@ -578,7 +577,7 @@ def _event_formation(e: Event, design: list, dead: set[int], where: str) -> fm.F
             if "-" in spec and len(f.rows) <= len(alive):
                 f = f.renumbered(alive[:len(f.rows)])
         elif isinstance(spec, str):
-            f = load_spec(spec)
+            f = fm.load_spec(spec)
         else:
             f = fm.from_rows(spec)
     except fm.FormationError as err:
@@ -689,3 +688,27 @@ def override(s: Scenario, **changes) -> Scenario:
     except ScenarioError as e:
         raise ScenarioError(f"{s.source}: {e}" if s.source else str(e)) from None
     return out
+
+
+def from_args(args) -> Scenario:
+    """The scenario every process of a run builds the same way from the same arguments."""
+    if getattr(args, "scenario", None):
+        if getattr(args, "n", None) or getattr(args, "formation", None):
+            raise InputError("--scenario: give either a scenario file or --n/--formation")
+        s = load(args.scenario)
+    else:
+        n = getattr(args, "n", None)
+        n = 6 if n is None else n
+        if n < 1 or n > 500:
+            raise InputError(f"--n: between 1 and 500 robots, got {n}")
+        s = default(n, getattr(args, "formation", None) or "hexagon",
+                       getattr(args, "duration", None))
+    changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot", "assign")
+               if getattr(args, k, None) is not None}
+    if getattr(args, "duration", None) is not None:
+        changes["duration"] = args.duration
+    if "robot" in changes and changes["robot"] not in ("paper-sim", "khepera", "gusmao"):
+        raise InputError(f"--robot: unknown platform {changes['robot']!r}")
+    if "dt" in changes and not changes["dt"] > 0:
+        raise InputError("--dt: must be > 0")
+    return override(s, **changes) if changes else s  # checked again: seed, body change starts

@@ -16,9 +16,9 @@ import pytest
 from swarm import assign
 from swarm import formation as fm
 from swarm import scenario as sc
+from swarm.recording import load, samples
 from tests.conftest import find_free_port
 from tools.assign_sweep import AssignedLoop
-from tools.recording import load, samples
 
 P = math.pi
 

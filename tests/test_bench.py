@@ -11,8 +11,8 @@ import sys
 import pytest
 
 from swarm import scenario as sc
+from swarm.recording import samples
 from tools.bench_floor import trajectory
-from tools.recording import samples
 
 pytestmark = pytest.mark.e2e
 

@@ -13,9 +13,9 @@ import pytest
 
 from swarm import messages as m
 from swarm.bus import Bus
+from swarm.recording import error_series, load, samples
 from swarm.topics import Topics
 from tests.test_e2e import swarm, swarm_pids, up
-from tools.recording import error_series, load, samples
 
 pytestmark = pytest.mark.e2e
 

@@ -14,7 +14,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from tools.recording import error_series, load, samples
+from swarm.recording import error_series, load, samples
 
 pytestmark = pytest.mark.e2e
 

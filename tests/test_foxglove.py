@@ -19,9 +19,9 @@ import time
 import pytest
 import websockets
 
-from swarm import foxglove_feed as ff
 from swarm import messages as m
 from swarm import viz
+from swarm.view import foxglove_feed as ff
 from tests.conftest import find_free_port
 from tests.test_e2e import swarm, up
 

@@ -17,8 +17,8 @@ from hypothesis import strategies as st
 from agents.cycle import STATE_EVERY
 from swarm import messages as m
 from swarm.decoding import Decoder
+from swarm.recording import load
 from tests.test_e2e import swarm_pids, up
-from tools.recording import load
 from tools.s_integrity import analyse, world_truth
 
 TYPES = [m.Sensors, m.Cmd, m.Pose, m.State, m.Truth, m.WorldInfo, m.FormationMsg, m.Event,

@@ -9,8 +9,8 @@ import sys
 import pytest
 
 from swarm import messages as m
+from swarm.recording import load, samples
 from tests.conftest import find_free_port
-from tools.recording import load, samples
 
 # timing: the run repeats only if no bounded wait (a leader's broadcast, 8 s; a command,
 # 10 s) runs out, which a second worker's swarm beside it made happen in CI (at 1.5 and 2 s)

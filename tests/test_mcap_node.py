@@ -16,10 +16,10 @@ from pathlib import Path
 
 import pytest
 
+from swarm.recording import samples
 from swarm.viz_schema import SCHEMAS
 from tests.npm import npm_ready
 from tests.test_tools import synthetic
-from tools.recording import samples
 from tools.recover import recover
 
 NODE_DIR = Path(__file__).resolve().parent / "node"

@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from swarm import messages as m
-from swarm.recorder import FAMILIES
 from tests.npm import npm_ready
 from tests.test_messages_fast import GOOD, samples
 
@@ -48,7 +47,7 @@ def _untyped(node, path="$"):
             yield from _untyped(e, f"{path}[{i}]")
 
 
-@pytest.mark.parametrize("cls", [cls for _, cls in FAMILIES], ids=lambda c: c.__name__)
+@pytest.mark.parametrize("cls", [cls for _, cls in m.FAMILIES], ids=lambda c: c.__name__)
 def test_every_field_is_described(cls):
     s = m.json_schema(cls)
     json.dumps(s, allow_nan=False)

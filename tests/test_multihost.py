@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from swarm.recording import samples
 from tests.conftest import ROOT, find_free_port
-from tools.recording import samples
 
 pytestmark = [pytest.mark.e2e]
 

@@ -12,8 +12,8 @@ import pytest
 from agents.cycle import heard, latency, newest_usable, pose_window
 from swarm import messages as m
 from swarm import scenario as sc
+from swarm.recording import error_series, load
 from tests.conftest import ROOT, find_free_port
-from tools.recording import error_series, load
 
 
 def scenario(loss=0.0, delay=0.0, jitter=0.0, dt=0.02) -> sc.Scenario:

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from swarm import formation as fm
-from swarm import replan
+from swarm.supervisor import replan
 
 
 def test_reassign_lead_failure_gives_corrected_hex3():

@@ -19,9 +19,9 @@ import pytest
 
 from swarm import messages as m
 from swarm.bus import Bus
+from swarm.recording import load
 from swarm.topics import Topics
 from tests.test_e2e import swarm, swarm_pids
-from tools.recording import load
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 

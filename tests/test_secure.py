@@ -99,9 +99,9 @@ def _cred_file(child) -> str:
 def test_secure_lockstep_run_equals_a_plain_one(spawn, tmp_path):
     """The ACL lets through all the swarm needs, late leaders' cached broadcasts included:
     a secured lockstep run with a formation change and a kill repeats the plain one exactly."""
+    from swarm.recording import samples
     from tests.conftest import find_free_port
     from tests.test_lockstep_leaders import SCENARIO, why_runs_differ
-    from tools.recording import samples
 
     sc = tmp_path / "s.toml"
     sc.write_text(SCENARIO)

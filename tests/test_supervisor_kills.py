@@ -34,8 +34,8 @@ from mcap.reader import make_reader
 
 from swarm import messages as m
 from swarm.bus import Bus
+from swarm.recording import ReadEnd, is_complete, load, samples
 from tests.test_tools import truth_on_disk
-from tools.recording import ReadEnd, is_complete, load, samples
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from swarm import messages as m
 from swarm import scenario
-from swarm.supervisor import Supervisor
+from swarm.supervisor.supervisor import Supervisor
 from swarm.topics import Topics
 
 

@@ -24,8 +24,8 @@ from swarm.bus import Bus
 from swarm.cli import main as cli
 from swarm.errors import InputError
 from swarm.formation import preset, world_slots
-from swarm.recorder import Recorder
-from tools.recording import ReadEnd, is_complete, key_matches, load, samples, team_series
+from swarm.recording import ReadEnd, is_complete, key_matches, load, samples, team_series
+from swarm.supervisor.recorder import Recorder
 from tools.recover import recover
 
 T0 = 1_800_000_000_000_000_000  # ns: log time of sim time 0 (log time = sim time here)

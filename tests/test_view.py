@@ -23,10 +23,10 @@ import pytest
 
 from swarm import formation as fm
 from swarm import messages as m
-from swarm import view_model as vm
 from swarm.bodies import BODIES
-from swarm.recorder import Recorder
-from swarm.view_replay import Replay
+from swarm.supervisor.recorder import Recorder
+from swarm.view import model as vm
+from swarm.view.replay import Replay
 from tests.npm import npm_ready
 from tests.test_e2e import swarm, up
 

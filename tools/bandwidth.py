@@ -17,7 +17,7 @@ import sys
 from collections import defaultdict
 
 from swarm import messages as m
-from tools.recording import check_file, samples
+from swarm.recording import check_file, samples
 
 
 def count(path: str) -> dict:

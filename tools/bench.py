@@ -23,7 +23,7 @@ import os
 import sys
 import time
 
-# only what argparse needs at the top: swarm/cli.py imports this module for every command
+# only what argparse needs at the top: swarm/cli/__init__.py imports this module for every command
 from tools import bench_targets  # pure Python, no imports of its own
 from tools.bench_targets import dig as _g
 
@@ -89,7 +89,7 @@ def seconds_arg(positive: bool):
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """The options of `swarm bench` (swarm/cli.py) and `python -m tools.bench`."""
+    """The options of `swarm bench` (swarm/cli/__init__.py) and `python -m tools.bench`."""
     p.add_argument("--quick", action="store_true",
                    help=f"a quick subset: lockstep N {QUICK_LOCKSTEP_N}, realtime N "
                         f"{QUICK_REALTIME_N}, short windows")

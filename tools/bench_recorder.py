@@ -1,6 +1,6 @@
 """Recorder throughput (not a test): messages per second written, and none dropped.
 
-- `in_process`: swarm.recorder.Recorder alone, fed a lockstep tick's mix of samples
+- `in_process`: swarm.supervisor.recorder.Recorder alone, fed a lockstep tick's mix of samples
   (truth, then each robot's sensors, pose, state and cmd), the /viz channels derived.
 - `over_zenoh`: a real `swarm supervisor --record` behind a router, and a blaster process
   publishing that mix as fast as BLOCK congestion control lets it; the file is then read
@@ -36,7 +36,7 @@ def tick_mix(n: int, tick: int) -> list[tuple[str, bytes]]:
 
 
 def in_process(n: int = 6, ticks: int = 2000) -> dict:
-    from swarm.recorder import Recorder
+    from swarm.supervisor.recorder import Recorder
 
     mixes = [tick_mix(n, k) for k in range(ticks)]
     with tempfile.TemporaryDirectory(prefix="swarm-bench-") as tmp:

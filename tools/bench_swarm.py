@@ -285,7 +285,7 @@ def check_recording(path: Path, n: int) -> dict:
                 counts[channel.topic] = counts.get(channel.topic, 0) + 1
                 total += 1
     except Exception as e:  # noqa: BLE001 - a cut-off file: say so, count what is there
-        from tools.recording import load
+        from swarm.recording import load
 
         run = load(path, with_states=False)
         return {"indexed": False, "error": f"{type(e).__name__}: {e}"[:200],

@@ -14,7 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from tools.recording import error_series, load  # noqa: E402
+from swarm.recording import error_series, load  # noqa: E402
 
 
 def settle_time(t: np.ndarray, e: np.ndarray, after: float, limit: float, hold: float = 1.0):

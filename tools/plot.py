@@ -24,9 +24,9 @@ import numpy as np  # noqa: E402
 from matplotlib import patches  # noqa: E402
 
 from swarm.errors import InputError  # noqa: E402
+from swarm.recording import Run, check_file, load, team_count, team_formations, team_series  # noqa: E402
 from swarm.viz import robot_color  # noqa: E402
 from tools import report  # noqa: E402
-from tools.recording import Run, check_file, load, team_count, team_formations, team_series  # noqa: E402
 
 DPI = 100
 OBSTACLE = "#4a6fa5"

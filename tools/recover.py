@@ -1,7 +1,7 @@
 """`swarm recover IN.mcap -o OUT.mcap`: rewrite a cut-off recording as a valid, indexed file.
 
 A recorder killed mid-run leaves no summary and maybe half a chunk. Everything up to the last
-complete chunk is read (tools/recording.py) and written again with mcap's Writer: same
+complete chunk is read (swarm/recording.py) and written again with mcap's Writer: same
 schemas, channels, metadata and messages (log times, sequences), new chunks, indexes and
 summary. The output goes to a temporary file renamed into place, so IN may equal OUT.
 """
@@ -16,7 +16,7 @@ from mcap import records as mr
 from mcap.writer import CompressionType, Writer
 
 from swarm.errors import InputError
-from tools.recording import ReadEnd, check_file, records
+from swarm.recording import ReadEnd, check_file, records
 
 
 @dataclass

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from swarm.bus import Bus, BusError
 from swarm.errors import InputError
-from tools.recording import VIZ_KEYS, check_file, key_filter, samples
+from swarm.recording import VIZ_KEYS, check_file, key_filter, samples
 
 REPLAY_TAG = b"replay"
 LINGER = 0.3  # s: zenoh drops what is still queued when a session closes; let it drain first

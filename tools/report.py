@@ -24,7 +24,7 @@ import numpy as np
 
 from agents.cycle import STATE_EVERY
 from swarm import formation as fm
-from tools.recording import Run, Series, check_file, load, team_count, team_series
+from swarm.recording import Run, Series, check_file, load, team_count, team_series
 from world import obstacles as obs
 
 GOOD, HOLD = fm.GOOD, 1.0

@@ -108,7 +108,7 @@ def barrier_passes(rec: Path, threshold: float, behind: float = 4.5) -> dict:
 
     import numpy as np
 
-    from tools.recording import error_series, load
+    from swarm.recording import error_series, load
 
     run = load(rec)
     t, err = map(np.array, error_series(run))
@@ -137,7 +137,7 @@ def after_switch(rec: Path, seconds: float = SWITCH_WINDOW) -> dict:
     in which the paper's Fig. 28 shows nothing of the switch), and over the rest of the run."""
     import numpy as np
 
-    from tools.recording import error_series, load
+    from swarm.recording import error_series, load
 
     run = load(rec)
     t, err = map(np.array, error_series(run))

@@ -17,7 +17,7 @@ import sys
 
 from swarm import formation as fm
 from swarm import messages as m
-from tools.recording import samples
+from swarm.recording import samples
 
 AHEAD = 1000  # ticks: a truth or state further ahead of the last truth is junk
 GRACE_S = 0.2  # a state sent before an own S reached its robot may still name the old leader

@@ -20,6 +20,7 @@ from collections import deque
 import numpy as np
 
 from swarm import messages as m
+from swarm import scenario as sc
 from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
 from swarm.formation_intake import FormationIntake
@@ -380,9 +381,7 @@ class World:
 
 
 def main(args) -> int:
-    from swarm.launch import scenario_from_args
-
-    scenario = scenario_from_args(args)
+    scenario = sc.from_args(args)
     try:
         with Bus(args.connect, extra=session_extra(scenario.clock)) as bus:
             world = World(scenario, bus, Topics(args.prefix), args.duration)

@@ -1,6 +1,6 @@
 """The parts of a recording that `swarm view FILE.mcap` shows, read once, compactly.
 
-Read with tools/recording.py (the one MCAP reader) in a background thread, appended to while
+Read with swarm/recording.py (the one MCAP reader) in a background thread, appended to while
 the file loads: truth samples as their raw msgpack (decoded when shown), IR ranges in flat
 float arrays per robot, modes only where they change, the formation error every
 ERROR_PERIOD of sim time. The S in force at a truth sample is the newest one recorded before
@@ -15,7 +15,7 @@ from array import array
 from pathlib import Path
 
 from swarm import messages as m
-from swarm import view_model as vm
+from swarm.view import model as vm
 
 KEYS = ["**/world/truth", "**/world/info", "**/formation", "**/event",
         "**/robot/*/sensors", "**/robot/*/state"]
@@ -41,7 +41,7 @@ class Recording:
         self.done, self.error, self.count, self.bad = False, None, 0, 0
 
     def load(self) -> None:
-        from tools import recording  # the one MCAP reader; imported here: only replays need it
+        from swarm import recording  # the one MCAP reader; imported here: only replays need it
 
         end = recording.ReadEnd()
         try:

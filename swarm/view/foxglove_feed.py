@@ -17,7 +17,6 @@ import msgspec
 
 from swarm import messages as m
 from swarm import viz
-from swarm.recorder import family
 
 # Served by default: what a person looks at (the arena, S, events, each robot's state and the
 # supervisor's orders). The 50 Hz per-robot streams (sensors, commands, poses: 150 samples a
@@ -29,7 +28,7 @@ _JSON = msgspec.json.Encoder()
 
 def served(key: str, everything: bool = False) -> bool:
     """A key of the swarm whose samples this feed serves."""
-    if key.startswith("/viz/") or family(key) is None:
+    if key.startswith("/viz/") or m.family(key) is None:
         return False
     return key.endswith(DEFAULT_FAMILIES) or (everything and key.endswith(BUSY_FAMILIES))
 
@@ -38,7 +37,7 @@ def schema(topic: str) -> tuple[str, dict]:
     """(schema name, JSON Schema) of a channel, as the recorder registers them."""
     if topic in viz.SCHEMAS:
         return viz.SCHEMAS[topic]
-    cls = family(topic)
+    cls = m.family(topic)
     if cls is None:
         raise KeyError(topic)
     return cls.__name__, m.json_schema(cls)
@@ -72,7 +71,7 @@ class Feed:
         out += self.viz.feed(key, payload, log_ns)
         if wanted(key):
             try:
-                family(key).from_wire(payload)  # strict: what Foxglove gets matches the schema
+                m.family(key).from_wire(payload)  # strict: what Foxglove gets matches the schema
                 out.append((key, _JSON.encode(m.unpack(payload))))
             except m.DecodeError:
                 self.bad += 1

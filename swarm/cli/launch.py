@@ -33,30 +33,6 @@ from swarm.topics import Topics
 PY = sys.executable
 
 
-def scenario_from_args(args) -> sc.Scenario:
-    """The scenario every process of a run builds the same way from the same arguments."""
-    if getattr(args, "scenario", None):
-        if getattr(args, "n", None) or getattr(args, "formation", None):
-            raise InputError("--scenario: give either a scenario file or --n/--formation")
-        s = sc.load(args.scenario)
-    else:
-        n = getattr(args, "n", None)
-        n = 6 if n is None else n
-        if n < 1 or n > 500:
-            raise InputError(f"--n: between 1 and 500 robots, got {n}")
-        s = sc.default(n, getattr(args, "formation", None) or "hexagon",
-                       getattr(args, "duration", None))
-    changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot", "assign")
-               if getattr(args, k, None) is not None}
-    if getattr(args, "duration", None) is not None:
-        changes["duration"] = args.duration
-    if "robot" in changes and changes["robot"] not in ("paper-sim", "khepera", "gusmao"):
-        raise InputError(f"--robot: unknown platform {changes['robot']!r}")
-    if "dt" in changes and not changes["dt"] > 0:
-        raise InputError("--dt: must be > 0")
-    return sc.override(s, **changes) if changes else s  # checked again: seed, body change starts
-
-
 def _die_with_parent() -> None:
     """Child side: get SIGTERM if the launcher dies, so no process is ever left behind."""
     try:
@@ -493,7 +469,7 @@ def _readline(p: subprocess.Popen, timeout: float) -> str:
 
 
 def main(args) -> int:
-    s = scenario_from_args(args)
+    s = sc.from_args(args)
     if args.record:
         parent = Path(args.record).resolve().parent
         if not parent.is_dir() or not os.access(parent, os.W_OK):

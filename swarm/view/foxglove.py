@@ -1,10 +1,10 @@
 """`swarm foxglove [FILE.mcap]`: a running swarm, or a recording, live in the Foxglove app.
 
 A Foxglove WebSocket server (the foxglove-sdk package's, in this process) serves the
-channels a recording has (swarm/foxglove_feed.py): `/viz/scene` (foxglove.SceneUpdate),
+channels a recording has (swarm/view/foxglove_feed.py): `/viz/scene` (foxglove.SceneUpdate),
 `/viz/metrics`, and the swarm's own keys as JSON with their JSON Schemas. Live, the samples
 come from Zenoh: callbacks only queue them, one thread feeds them through in order. From a
-file (tools/recording.py), a thread plays them at the pace of their simulated time times
+file (swarm/recording.py), a thread plays them at the pace of their simulated time times
 `--rate`. Either way messages go out stamped with the wall clock when they are sent, so that
 Foxglove sees one live stream, also across `--loop`. A channel nobody is subscribed to costs
 no encoding.
@@ -22,10 +22,10 @@ import threading
 import time
 from collections import deque
 
-from swarm import foxglove_feed as ff
 from swarm import messages as m
 from swarm.errors import InputError
 from swarm.topics import DEFAULT_ENDPOINT, Topics
+from swarm.view import foxglove_feed as ff
 
 log = logging.getLogger("swarm.foxglove")
 RETRY = 2.0  # s between two attempts to reach the router
@@ -243,7 +243,7 @@ class Replay(Source):
         self.ended = False
 
     def run(self) -> None:
-        from tools.recording import VIZ_KEYS, ReadEnd, samples
+        from swarm.recording import VIZ_KEYS, ReadEnd, samples
 
         while not self.stopping.is_set():
             self.feed.restart()
@@ -303,7 +303,7 @@ def main(args) -> int:
     if not (math.isfinite(args.rate) and 0.01 <= args.rate <= 100):
         raise InputError(f"--rate: a speed factor between 0.01 and 100, got {args.rate}")
     if args.file:
-        from tools.recording import check_file
+        from swarm.recording import check_file
 
         if args.connect is not None:
             raise InputError("--connect: a recording plays from its file, not from a swarm; "

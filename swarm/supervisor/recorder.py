@@ -24,20 +24,8 @@ from swarm import viz
 
 log = logging.getLogger("swarm.recorder")
 
-# key suffix -> wire type, for the channel's schema
-FAMILIES: list[tuple[str, type[m.Message]]] = [
-    ("/sensors", m.Sensors), ("/cmd", m.Cmd), ("/pose", m.Pose), ("/state", m.State),
-    ("/control", m.Control), ("world/truth", m.Truth), ("world/info", m.WorldInfo),
-    ("/formation", m.FormationMsg), ("/event", m.Event),
-]
 FLUSH_EVERY = 1.0  # s
 
-
-def family(key: str) -> type[m.Message] | None:
-    for suffix, cls in FAMILIES:
-        if key.endswith(suffix):
-            return cls
-    return None
 
 
 class Recorder:
@@ -73,7 +61,7 @@ class Recorder:
         cid = self._channels.get(key)
         if cid is None:
             if schema is None:
-                cls = family(key)
+                cls = m.family(key)
                 schema = (cls.__name__, m.json_schema(cls)) if cls else ("raw", {"type": "object"})
             cid = self._w.register_channel(key, encoding, self._schema(*schema))
             self._channels[key] = cid

@@ -1,6 +1,6 @@
 """`swarm robots --ids 1-3,7`: some of a run's robot processes, on this host.
 
-Supervised as `swarm up` supervises its children (swarm/launch.py): a progress line, a line
+Supervised as `swarm up` supervises its children (swarm/cli/launch.py): a progress line, a line
 for each robot that dies and how, Ctrl-C or SIGTERM ends them all. The run is over when the
 world says so (its closing report): then the robots are stopped and the command exits 0, or
 1 if a robot died on the way. A world that vanishes without that report (a crash, a cut
@@ -14,10 +14,11 @@ import threading
 import time
 
 from swarm import messages as m
+from swarm import scenario as sc
 from swarm.bus import Bus
+from swarm.cli.launch import Children, _ranges, child_args, how_ended
+from swarm.cli.router import parse_ids
 from swarm.errors import InputError
-from swarm.launch import Children, _ranges, child_args, how_ended, scenario_from_args
-from swarm.router import parse_ids
 from swarm.topics import Topics
 
 
@@ -96,7 +97,7 @@ class Robots(Children):
 
 
 def main(args) -> int:
-    s = scenario_from_args(args)
+    s = sc.from_args(args)
     ids = parse_ids(args.ids)
     unknown = [i for i in ids if i not in s.robots]
     if unknown:

@@ -1,5 +1,5 @@
 // swarm view: the page. Plain JS and a 2D canvas; everything comes from this page's server
-// as Server-Sent Events on /events (see swarm/view_model.py for what each message holds).
+// as Server-Sent Events on /events (see swarm/view/model.py for what each message holds).
 "use strict";
 (() => {
   const $ = (id) => document.getElementById(id);

@@ -1,9 +1,9 @@
 """`swarm view [FILE.mcap]`: the swarm in a browser, live or from a recording.
 
-A stdlib ThreadingHTTPServer serves one page from the package (swarm/web: plain JS and
+A stdlib ThreadingHTTPServer serves one page from the package (swarm/view/web: plain JS and
 canvas, nothing fetched from elsewhere) and pushes Server-Sent Events on /events: a `hello`
 snapshot on connect, then `world`, `formation`, `log`, `snapshot` as they change and the
-throttled `frame` and `status` (view_model.py says what is in them). A browser that reads
+throttled `frame` and `status` (model.py says what is in them). A browser that reads
 slowly gets the newest frame, never a backlog. POST /api/control carries a button to the
 supervisor's control queryable (kill, stop, resume, formation) as the CLI does; POST
 /api/play drives the recording player. Requests whose Host or Origin is not this server are
@@ -26,7 +26,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 
 from swarm.errors import InputError
-from swarm.view_model import constants
+from swarm.view.model import constants
 
 log = logging.getLogger("swarm.view")
 STATIC = {"/": ("index.html", "text/html; charset=utf-8"),
@@ -183,7 +183,7 @@ def make_handler(source, hub: Hub, stopping: threading.Event, static):
 
 
 def load_static() -> dict[str, bytes]:
-    web = resources.files("swarm") / "web"
+    web = resources.files("swarm.view") / "web"
     return {name: (web / name).read_bytes() for name, _ in set(STATIC.values())}
 
 
@@ -195,12 +195,12 @@ def _can_open_browser() -> bool:
 
 def main(args) -> int:
     if args.file:
-        from swarm.view_replay import Replay
-        from tools.recording import check_file
+        from swarm.recording import check_file
+        from swarm.view.replay import Replay
         source = Replay(check_file(args.file))
         what = f"recording {args.file}"
     else:
-        from swarm.view_live import Live
+        from swarm.view.live import Live
         source = Live(args.connect, args.prefix)
         what = f"live swarm at {args.connect} (prefix {args.prefix})"
     if not 0 <= args.port <= 65535:

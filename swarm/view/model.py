@@ -1,6 +1,6 @@
 """What `swarm view` pushes to the browser, as compact JSON-able dicts; no I/O here.
 
-The live source (view_live.py) and the recording player (view_replay.py) both build their
+The live source (live.py) and the recording player (replay.py) both build their
 messages with these functions, so the page cannot tell them apart except by `mode`:
 
 - `world`: the arena (obstacle shapes, body diameter, IR mounting angles and range);

@@ -20,11 +20,11 @@ import time
 
 from swarm import formation as fm
 from swarm import messages as m
+from swarm import scenario as sc
 from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
-from swarm.formation_cli import load_spec
-from swarm.recorder import Recorder
 from swarm.scenario import Scenario
+from swarm.supervisor.recorder import Recorder
 from swarm.topics import Topics
 
 log = logging.getLogger("swarm.supervisor")
@@ -197,7 +197,7 @@ class Supervisor:
                 active = self.alive & members
                 if active == set(cur.rows) & active and set(cur.rows) <= active:
                     continue  # nobody of this team came or went
-                from swarm import replan  # imported in the background after start (run())
+                from swarm.supervisor import replan  # imported in the background after start (run())
 
                 if active == members:
                     # the whole team is back (after a router restart every token goes and
@@ -380,7 +380,7 @@ class Supervisor:
             if "-" in spec:
                 f = f.renumbered(alive[:len(f.rows)]) if len(f.rows) <= len(alive) else f
         elif isinstance(spec, str):
-            f = load_spec(spec)
+            f = fm.load_spec(spec)
         else:
             f = fm.from_rows(spec)
         others = {r for j, d in enumerate(self.design) if j != k for r in d.rows}
@@ -595,7 +595,7 @@ class Supervisor:
         self.token = bus.token(t.alive("supervisor", self.epoch))
         self.assign_start()
         self.publish("start")
-        # swarm.replan imports scipy (half a second): not on the way to the first tick, but
+        # swarm.supervisor.replan imports scipy (half a second): not on the way to the first tick, but
         # ready before a robot fails (a re-plan must follow a loss within 100 ms)
         threading.Thread(target=_import_replan, name="import-replan", daemon=True).start()
         while not self.stopping.wait(RECHECK):
@@ -609,13 +609,11 @@ def new_epoch() -> int:
 
 def _import_replan() -> None:
     time.sleep(1.0)
-    import swarm.replan  # noqa: F401
+    import swarm.supervisor.replan  # noqa: F401
 
 
 def main(args) -> int:
-    from swarm.launch import scenario_from_args
-
-    scenario = scenario_from_args(args)
+    scenario = sc.from_args(args)
     on_failure = args.on_failure or scenario.on_failure
     rec = sup = None
     try:

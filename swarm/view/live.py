@@ -16,11 +16,11 @@ import time
 from collections import deque
 
 from swarm import messages as m
-from swarm import view_model as vm
 from swarm.bus import Bus, BusError
 from swarm.decoding import Decoder
 from swarm.formation_intake import FormationIntake
 from swarm.topics import Topics
+from swarm.view import model as vm
 
 log = logging.getLogger("swarm.view")
 OPS = ("kill", "stop", "resume", "formation")

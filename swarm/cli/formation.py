@@ -4,19 +4,8 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 from swarm import formation as fm
-
-
-def load_spec(spec: str, n: int | None = None, robots: list[int] | None = None) -> fm.Formation:
-    """A NAME|FILE argument: a TOML file if it names one, else a preset or generator."""
-    if spec.endswith(".toml") or Path(spec).is_file():
-        f = fm.load_file(spec)
-        return f.renumbered(robots) if robots and list(f.rows) != robots else f
-    if n is not None and robots is None:
-        robots = list(range(1, n + 1))
-    return fm.resolve(spec, robots)
 
 
 def describe(f: fm.Formation) -> dict:
@@ -47,8 +36,8 @@ def main(args) -> int:
             print(f"  {g}")
         return 0
     if args.action == "show":
-        f = load_spec(args.spec, args.n)
+        f = fm.load_spec(args.spec, args.n)
         print(json.dumps(describe(f)) if args.json else show(f))
         return 0
-    from swarm.control import formation_set
+    from swarm.cli.control import formation_set
     return formation_set(args)

@@ -3,7 +3,7 @@
 One player for every browser: a thread advances the position by the wall clock times the
 speed and pushes the frame of the truth sample there (at most FPS a second); a seek sends a
 `snapshot` (trails, strip chart and log as they stand at the new position). Playing can
-start while the file still loads (view_recording.py); the seek bar grows with it.
+start while the file still loads (recording.py); the seek bar grows with it.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 from swarm import messages as m
-from swarm import view_model as vm
-from swarm.view_recording import Recording
+from swarm.view import model as vm
+from swarm.view.recording import Recording
 
 SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
 

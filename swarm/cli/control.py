@@ -8,10 +8,10 @@ import json
 import math
 import sys
 
+from swarm import formation as fm
 from swarm import messages as m
 from swarm.bus import Bus, BusError
 from swarm.errors import InputError
-from swarm.formation_cli import load_spec
 from swarm.topics import Topics
 
 
@@ -40,7 +40,7 @@ def _fail(msg: str) -> int:
 def formation_set(args) -> int:
     spec = args.spec
     if spec.endswith(".toml"):
-        f = load_spec(spec)  # validated here, before anything is published
+        f = fm.load_spec(spec)  # validated here, before anything is published
         spec = [[r.leader, r.dpsi, r.l] for r in f.rows.values()]
         if list(f.rows) != list(range(1, len(f.rows) + 1)):
             raise InputError(f"{args.spec}: give robots in the file only as 1..n for now")

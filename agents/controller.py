@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents import dynamics as dyn
-from agents.params import Params
 from swarm.bodies import Body
 from swarm.formation import row_kind
+from swarm.params import Params
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,10 @@ import math
 import numpy as np
 
 from agents.controller import Controller, Inputs
-from agents.params import for_platform
 from swarm import messages as m
 from swarm import scenario as sc
 from swarm.bodies import body
+from swarm.params import for_platform
 
 FIXED_POINTS_EVERY = 5  # cycles between two fixed-point searches (10 Hz at 20 ms)
 # The state (behaviour variables) goes out with each fixed-point search, and at once whenever

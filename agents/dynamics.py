@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from agents.params import Params
+from swarm.params import Params
 
 TWO_PI = 2 * math.pi
 

@@ -25,6 +25,7 @@ from swarm import formation as fm
 from swarm import shapes
 from swarm.bodies import BODIES
 from swarm.errors import InputError
+from swarm.params import STANDING, Params
 
 
 class ScenarioError(InputError):
@@ -478,7 +479,7 @@ def _drift(r: _Reader) -> tuple[float, float]:
     return scale_err, bias
 
 
-# the range of each behaviour parameter (agents/params.py); one not listed: any finite number
+# the range of each behaviour parameter (swarm/params.py); one not listed: any finite number
 _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delta", "alpha_obs",
              "alpha_col", "alpha_lin", "alpha_obl", "mu", "k_v", "t2c_obs", "v_cruise", "v_max",
              "lambda_tar", "leader_timeout", "v_stand", "v_approach", "slot_align")
@@ -488,7 +489,6 @@ _NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "arriva
 def _params(p: Any) -> dict:
     from dataclasses import fields
 
-    from agents.params import Params  # noqa: PLC0415 - only its field names, for validation
 
     if not isinstance(p, dict):
         raise ScenarioError(f"params: expected a table, got {_short(p)}")
@@ -501,8 +501,6 @@ def _params(p: Any) -> dict:
             if v not in ("paper", "invariant"):
                 raise ScenarioError(f"{name}: expected paper or invariant, got {_short(v)}")
         elif k == "standing":
-            from agents.params import STANDING  # noqa: PLC0415
-
             if v not in STANDING:
                 raise ScenarioError(f"{name}: expected one of {', '.join(STANDING)}, got {_short(v)}")
         elif k == "v_reverse_max" and v == math.inf:

@@ -9,9 +9,9 @@ from hypothesis import strategies as st
 
 from agents.controller import Controller, Inputs
 from agents.dynamics import wrap
-from agents.params import for_platform
 from swarm.bodies import body
 from swarm.formation import formation_error, resolve
+from swarm.params import for_platform
 
 B = body("paper-sim")
 P = for_platform("paper-sim", 0.02)

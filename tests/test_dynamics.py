@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from agents import dynamics as dyn
-from agents.params import for_platform, hierarchy_holds
 from swarm.bodies import body
+from swarm.params import for_platform, hierarchy_holds
 
 P = for_platform("paper-sim", 0.02)
 B = body("paper-sim")

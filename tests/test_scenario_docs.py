@@ -19,10 +19,10 @@ from pathlib import Path
 
 import pytest
 
-from agents.params import Params
 from swarm import formation as fm
 from swarm import scenario as sc
 from swarm import shapes
+from swarm.params import Params
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "scenarios.md"
 TEXT = DOC.read_text()

@@ -11,8 +11,8 @@ import time
 import numpy as np
 
 from agents.controller import Controller, Inputs
-from agents.params import for_platform
 from swarm.bodies import body
+from swarm.params import for_platform
 
 CASES = {
     "oblique, open space": Inputs(0.1, (0.6,) * 9, 0.02, (1, 0.7, 1.5), leader=(1.7, 0.3),

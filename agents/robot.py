@@ -120,7 +120,8 @@ class Robot:
             os.kill(os.getpid(), signal.SIGKILL)
 
     def on_event(self, key, payload, attachment):
-        if b"world_stats" in payload:  # the world's closing report: the run is over
+        e = self.decoder.decode(m.Event, key, payload)
+        if e is not None and e.ends_run():
             self.world_over = True
 
     def on_liveliness(self, key, alive):

@@ -361,6 +361,9 @@ class FormationMsg(Message):
         return None
 
 
+RUN_END = "world_stats"  # the Event kind of the world's closing report (its info: the run's stats)
+
+
 class Event(Message):
     """Any -> recorder: something happened (robot up/lost, S changed, collision, error).
     On the wire `info` is flattened into the map: any other field is a detail (a scalar)."""
@@ -371,6 +374,10 @@ class Event(Message):
     info: ScalarMap = msgspec.field(default_factory=dict)
 
     _KNOWN: ClassVar[tuple[str, ...]] = ("v", "t", "kind", "robot")
+
+    def ends_run(self) -> bool:
+        """The world's closing report: after it, robots are shut down, not failing."""
+        return self.kind == RUN_END and self.robot is None
 
     def to_dict(self) -> dict:
         d = {"v": SCHEMA_VERSION, "t": self.t, "kind": self.kind, "robot": self.robot}

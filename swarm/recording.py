@@ -174,12 +174,12 @@ class Run:
     @property
     def run_over_at(self) -> float:
         """Sim time at which the world reported its end."""
-        return next((e.t for e in self.events if e.kind == "world_stats"), math.inf)
+        return next((e.t for e in self.events if e.ends_run()), math.inf)
 
     def live_events(self) -> list[tuple[m.Event, int]]:
         """(event, log time) of the run proper: those recorded before the world's end report
         (the robots lost after it are being shut down, not failing)."""
-        end = next((i for i, e in enumerate(self.events) if e.kind == "world_stats"), len(self.events))
+        end = next((i for i, e in enumerate(self.events) if e.ends_run()), len(self.events))
         return list(zip(self.events[:end], self.event_wall[:end], strict=True))
 
 

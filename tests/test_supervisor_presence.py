@@ -79,3 +79,55 @@ def test_a_lost_robot_found_by_a_later_recheck_is_back():
     sup.on_liveliness(t.alive("robot", 3), False)
     sup.recheck()  # a later query that names it: the liveliness subscriber missed its return
     assert 3 in sup.alive
+
+
+def world_events(bus, t) -> list[str]:
+    return [m.Event.from_wire(p).kind for k, p in bus.sent
+            if k == t.event and m.Event.from_wire(p).kind.startswith("world_")]
+
+
+def test_the_world_ending_its_run_is_not_a_world_lost(monkeypatch):
+    """Its token may go before its closing report arrives: the report, within the grace,
+    makes the loss the end of the run."""
+    import threading
+
+    from swarm.supervisor import supervisor as sv
+
+    monkeypatch.setattr(sv, "WORLD_GRACE", 0.2)
+    sup, bus, t = start()
+    world = "swarm/alive/world"
+    sup.on_world_liveliness(world, True)
+    sup.on_world_liveliness(world, False)  # the token first ...
+    end = m.Event(60.0, m.RUN_END, None, {"ticks": 3000}).to_wire()
+    sup.on_sample(t.event, end, None)  # ... then the closing report
+    threading.Event().wait(0.5)
+    assert world_events(bus, t) == ["world_up"]
+
+
+def test_a_world_that_goes_without_a_closing_report_is_lost(monkeypatch):
+    import threading
+
+    from swarm.supervisor import supervisor as sv
+
+    monkeypatch.setattr(sv, "WORLD_GRACE", 0.2)
+    sup, bus, t = start()
+    world = "swarm/alive/world"
+    sup.on_world_liveliness(world, True)
+    sup.on_world_liveliness(world, False)
+    threading.Event().wait(0.5)
+    assert world_events(bus, t) == ["world_up", "world_lost"]
+    sup.on_world_liveliness(world, False)  # nothing new: still lost
+    sup.on_world_liveliness(world, True)
+    assert world_events(bus, t) == ["world_up", "world_lost", "world_up"]
+
+
+def test_a_world_back_within_the_grace_was_lost_all_the_same(monkeypatch):
+    from swarm.supervisor import supervisor as sv
+
+    monkeypatch.setattr(sv, "WORLD_GRACE", 30.0)
+    sup, bus, t = start()
+    world = "swarm/alive/world"
+    sup.on_world_liveliness(world, True)
+    sup.on_world_liveliness(world, False)
+    sup.on_world_liveliness(world, True)  # a lease lapse: recorded at once, not after 30 s
+    assert world_events(bus, t) == ["world_up", "world_lost", "world_up"]

@@ -122,7 +122,7 @@ def analyse(path, last_s: float = 10.0) -> dict:
                     es.append(e)
         err = sum(es) / len(es) if es else math.nan
     top_k = max(range(len(forms)), key=lambda k: forms[k][1].version) if forms else None
-    stats = next((e.info for _, e in events if e.kind == "world_stats"), {})
+    stats = next((e.info for _, e in events if e.ends_run()), {})
     ff = [e for _, e in events if e.kind == "foreign_formation"]
     known = [h for h in held if h is not None]
     return {

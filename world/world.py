@@ -374,7 +374,7 @@ class World:
                  "latency_p99_ms": round(float(np.percentile(lat, 99)), 3),
                  "bad_samples": self.decoder.total_bad}
         try:
-            self.event("world_stats", None, **stats)
+            self.event(m.RUN_END, None, **stats)
         except BusError:
             pass
         print("world: " + " ".join(f"{k}={v}" for k, v in stats.items()), flush=True)

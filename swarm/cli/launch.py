@@ -372,7 +372,7 @@ class Launcher(Children):
             e = m.Event.from_wire(payload)
         except m.DecodeError:
             return
-        if e.kind == "world_stats":
+        if e.ends_run():
             self.stats = e.info
         elif e.kind == "robot_lost" and e.robot is not None and self.stats is None:
             self.lost.append(e.robot)

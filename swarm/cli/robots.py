@@ -44,13 +44,11 @@ class Robots(Children):
                        user=f"robot-{rid}")
 
     def on_event(self, key, payload, attachment):
-        if b"world_stats" not in payload:
-            return
         try:
             e = m.Event.from_wire(payload)
         except m.DecodeError:
             return
-        if e.kind == "world_stats":
+        if e.ends_run():
             self.over.set()
             self.stopping.set()
 

@@ -29,6 +29,7 @@ from swarm.topics import Topics
 
 log = logging.getLogger("swarm.supervisor")
 RECHECK = 1.0  # s between two presence re-checks
+WORLD_GRACE = 1.0  # s a lost world token waits for the world's closing report
 TRUTH_AHEAD = 5000  # ticks a truth sample may be ahead of the last one
 FOREIGN_EVENTS = 20  # foreign_formation events a second at most (a flood is counted in them)
 
@@ -47,6 +48,7 @@ class Supervisor:
         self.version = 0
         self.alive: set[int] = set()
         self.world_alive = False
+        self.world_lost_at: float | None = None  # a loss waiting for WORLD_GRACE
         self.ever_alive: set[int] = set()
         self.lost_at: dict[int, float] = {}
         self.killed: set[int] = set()  # killed by us, and no new token seen since
@@ -225,11 +227,28 @@ class Supervisor:
         self.robot_seen(rid, alive, "liveliness")
 
     def on_world_liveliness(self, key: str, alive: bool) -> None:
-        """The world's token: its loss means no more ticks (robots stop on their own)."""
+        """The world's token: its loss means no more ticks (robots stop on their own). A
+        world that ends its run drops its token right after its closing report, and the two
+        can come in either order (a declaration may overtake data on a busy link): a loss
+        stands if no closing report comes within WORLD_GRACE, or if the token returns."""
         with self.lock:
-            if alive != self.world_alive:
-                self.world_alive = alive
-                self.event("world_up" if alive else "world_lost", None, how="liveliness")
+            if alive == self.world_alive:
+                return
+            self.world_alive = alive
+            if not alive:
+                self.world_lost_at = self.sim_t
+                timer = threading.Timer(WORLD_GRACE, self.world_gone)
+                timer.daemon = True
+                timer.start()
+                return
+            self.world_gone()  # a loss still pending was a real one: it is recorded first
+            self.event("world_up", None, how="liveliness")
+
+    def world_gone(self) -> None:
+        with self.lock:
+            since, self.world_lost_at = self.world_lost_at, None
+            if since is not None and not self.run_over:
+                self.event("world_lost", None, how="liveliness", since=since)
 
     def robot_seen(self, rid: int, alive: bool, how: str) -> None:
         with self.lock:
@@ -292,8 +311,10 @@ class Supervisor:
                 self.note_truth(msg)
             elif msg is not None and self.truth_tick is not None:  # not the first one
                 self.decoder.drop(key, f"truth of tick {msg.tick} after tick {self.truth_tick}")
-        elif key == self.t.event and b"world_stats" in payload:
-            self.run_over = True  # robots are being shut down, not failing: no re-plans
+        elif key == self.t.event:
+            e = self.decoder.decode(m.Event, key, payload)
+            if e is not None and e.ends_run():
+                self.run_over = True  # robots are being shut down, not failing: no re-plans
 
     def truth_fits(self, msg: m.Truth) -> bool:
         """Whether a truth sample can be the world's: robots of the scenario, and a tick a

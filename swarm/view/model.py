@@ -165,7 +165,7 @@ def status(tick: int | None, t: float | None, rate: float | None, age: float | N
 
 def log_line(ev: m.Event) -> dict | None:
     """An event as a line of the page's log, or None for those not worth one."""
-    if ev.kind == "world_stats":
+    if ev.ends_run():
         return None
     info, r = ev.info, f"R{ev.robot}" if ev.robot is not None else ""
     how = info.get("how") or info.get("source")

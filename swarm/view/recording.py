@@ -138,7 +138,7 @@ class Recording:
         alive: dict[int, bool] = {}
         halted: set[int] = set()
         for ev in self.events:
-            if ev.kind == "world_stats":
+            if ev.ends_run():
                 break  # after the world's end report the robots are shut down, not failing
             if ev.robot is None or ev.t > t + 1e-9:
                 continue

@@ -4,6 +4,8 @@ the robot), which published an S with a dead robot in it at a moment set by the 
 
 from __future__ import annotations
 
+import threading
+
 from swarm import messages as m
 from swarm import scenario
 from swarm.supervisor.supervisor import Supervisor
@@ -86,48 +88,40 @@ def world_events(bus, t) -> list[str]:
             if k == t.event and m.Event.from_wire(p).kind.startswith("world_")]
 
 
+WORLD = "swarm/alive/world/0"
+
+
+def world_gone(monkeypatch, grace: float):
+    """A supervisor that saw the world's token come, then go."""
+    from swarm.supervisor import supervisor as sv
+
+    monkeypatch.setattr(sv, "WORLD_GRACE", grace)
+    sup, bus, t = start()
+    sup.on_world_liveliness(WORLD, True)
+    sup.on_world_liveliness(WORLD, False)
+    return sup, bus, t
+
+
 def test_the_world_ending_its_run_is_not_a_world_lost(monkeypatch):
     """Its token may go before its closing report arrives: the report, within the grace,
     makes the loss the end of the run."""
-    import threading
-
-    from swarm.supervisor import supervisor as sv
-
-    monkeypatch.setattr(sv, "WORLD_GRACE", 0.2)
-    sup, bus, t = start()
-    world = "swarm/alive/world"
-    sup.on_world_liveliness(world, True)
-    sup.on_world_liveliness(world, False)  # the token first ...
+    sup, bus, t = world_gone(monkeypatch, 0.2)
     end = m.Event(60.0, m.RUN_END, None, {"ticks": 3000}).to_wire()
-    sup.on_sample(t.event, end, None)  # ... then the closing report
+    sup.on_sample(t.event, end, None)
     threading.Event().wait(0.5)
     assert world_events(bus, t) == ["world_up"]
 
 
 def test_a_world_that_goes_without_a_closing_report_is_lost(monkeypatch):
-    import threading
-
-    from swarm.supervisor import supervisor as sv
-
-    monkeypatch.setattr(sv, "WORLD_GRACE", 0.2)
-    sup, bus, t = start()
-    world = "swarm/alive/world"
-    sup.on_world_liveliness(world, True)
-    sup.on_world_liveliness(world, False)
+    sup, bus, t = world_gone(monkeypatch, 0.2)
     threading.Event().wait(0.5)
     assert world_events(bus, t) == ["world_up", "world_lost"]
-    sup.on_world_liveliness(world, False)  # nothing new: still lost
-    sup.on_world_liveliness(world, True)
+    sup.on_world_liveliness(WORLD, False)  # nothing new: still lost
+    sup.on_world_liveliness(WORLD, True)
     assert world_events(bus, t) == ["world_up", "world_lost", "world_up"]
 
 
 def test_a_world_back_within_the_grace_was_lost_all_the_same(monkeypatch):
-    from swarm.supervisor import supervisor as sv
-
-    monkeypatch.setattr(sv, "WORLD_GRACE", 30.0)
-    sup, bus, t = start()
-    world = "swarm/alive/world"
-    sup.on_world_liveliness(world, True)
-    sup.on_world_liveliness(world, False)
-    sup.on_world_liveliness(world, True)  # a lease lapse: recorded at once, not after 30 s
+    sup, bus, t = world_gone(monkeypatch, 30.0)
+    sup.on_world_liveliness(WORLD, True)  # a lease lapse: recorded at once, not after 30 s
     assert world_events(bus, t) == ["world_up", "world_lost", "world_up"]

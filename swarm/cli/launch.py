@@ -78,6 +78,14 @@ def child_args(args, endpoint: str) -> list[str]:
     return out
 
 
+def event_of(payload: bytes) -> m.Event | None:
+    """An event heard by a launcher; junk is not ours to count (the recorder keeps it)."""
+    try:
+        return m.Event.from_wire(payload)
+    except m.DecodeError:
+        return None
+
+
 class Children:
     """Child processes of one command (`swarm up`, `swarm robots`): each in its own session,
     killed with us, under --secure logged in with its own credentials file; a progress line;
@@ -368,9 +376,8 @@ class Launcher(Children):
                 self.formation = self.intake.newest()
 
     def on_event(self, key, payload, attachment):
-        try:
-            e = m.Event.from_wire(payload)
-        except m.DecodeError:
+        e = event_of(payload)
+        if e is None:
             return
         if e.ends_run():
             self.stats = e.info

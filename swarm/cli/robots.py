@@ -13,10 +13,9 @@ import sys
 import threading
 import time
 
-from swarm import messages as m
 from swarm import scenario as sc
 from swarm.bus import Bus
-from swarm.cli.launch import Children, _ranges, child_args, how_ended
+from swarm.cli.launch import Children, _ranges, child_args, event_of, how_ended
 from swarm.cli.router import parse_ids
 from swarm.errors import InputError
 from swarm.topics import Topics
@@ -44,11 +43,8 @@ class Robots(Children):
                        user=f"robot-{rid}")
 
     def on_event(self, key, payload, attachment):
-        try:
-            e = m.Event.from_wire(payload)
-        except m.DecodeError:
-            return
-        if e.ends_run():
+        e = event_of(payload)
+        if e is not None and e.ends_run():
             self.over.set()
             self.stopping.set()
 

@@ -17,6 +17,7 @@ from agents import dynamics as dyn
 from agents.params import Params
 from swarm.bodies import Body
 from swarm.formation import row_kind
+from swarm.plugins import TermContext
 
 
 @dataclass(frozen=True)
@@ -31,6 +32,7 @@ class Inputs:
     # the leader's heading in the same frame as phi (radio: its broadcast pose); with it a
     # follower knows its slot, which the slot dynamics need when the leader stands still
     leader_phi: float | None = None
+    t: float | None = None  # s, simulated time of the cycle (for the plugins' terms only)
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,9 @@ class Controller:
     arrived: bool = False  # lead robot: within its arrival radius (left again at 3 radii)
     settled: bool = False  # follower of a standing leader: at its slot (left again at 2 d_align)
     _calm: float = 0.0  # weight of a settled robot's standing dynamics in this step
+    # plugins' heading and speed terms (swarm.plugins.Term), in the scenario's order
+    terms: tuple = ()
+    robot: int = 0  # the robot's id, for the terms
 
     def step(self, u: Inputs, fixed_points: bool | None = None) -> Output:
         """One cycle. `fixed_points` (default: the controller's setting) also finds the
@@ -72,6 +77,8 @@ class Controller:
         d_min = min(d for d in u.ir if d < b.range_max - 1e-9) if lets else b.range_max
 
         mode, f_form, v_d, alpha, psi, l = self._formation(u)
+        if self.terms and mode not in ("stopped", "arrived"):
+            f_form, v_d = self._with_terms(u, mode, f_form, v_d)
         if in_obs:  # eq. (22): the obstacle term dominates the velocity
             v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs), p.alpha_obs
 
@@ -105,6 +112,23 @@ class Controller:
         half = b.wheel_base / 2
         return Output(speed, omega, speed - half * omega, speed + half * omega, mode, in_obs,
                       float(u_obs), v_d, psi, l, att, rep)
+
+    def _with_terms(self, u: Inputs, mode: str, f_form, v_d: float):
+        """The formation's heading term and desired speed with the plugins' terms added.
+        The heading terms join the field whose attractors are searched; near an obstacle
+        eq. (22) still replaces the desired speed, terms and all."""
+        ctx = TermContext(self.robot, u.t, u.dt, u.phi, self.v, mode, u.row, u.leader, u.target,
+                          tuple(u.ir), v_d, self.params, self.body)
+        extra = sum(float(t.speed(ctx)) for t in self.terms)
+        terms = self.terms
+
+        def f(ph):
+            out = f_form(ph)
+            for t in terms:
+                out = out + t.heading(ph, ctx)
+            return out
+
+        return f, v_d + extra
 
     def _formation(self, u: Inputs):
         """(mode, heading term, desired speed, alpha, psi, l) for the row in force."""

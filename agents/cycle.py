@@ -14,6 +14,7 @@ import numpy as np
 from agents.controller import Controller, Inputs
 from agents.params import for_platform
 from swarm import messages as m
+from swarm import plugins
 from swarm import scenario as sc
 from swarm.bodies import body
 
@@ -43,8 +44,11 @@ class RobotCycle:
         self.id, self.sc = rid, scenario
         self.body = body(scenario.robot)
         self.vision = scenario.sensing == "vision"
+        # each robot its own instances of the scenario's terms: a term may keep state
+        terms = tuple(plugins.make_term(t.name, t.params) for t in scenario.terms
+                      if t.applies_to(rid))
         self.ctl = Controller(self._params(scenario.dt), self.body,
-                              np.random.default_rng([scenario.seed, rid]))
+                              np.random.default_rng([scenario.seed, rid]), terms=terms, robot=rid)
         x, y, phi = scenario.initial_poses()[rid]
         self.dr = DeadReckoning(x, y, phi)
         self.fp_count = 0
@@ -99,7 +103,7 @@ class RobotCycle:
         self.fp_count += 1
         search = self.fp_count % FIXED_POINTS_EVERY == 1
         out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target,
-                                   leader_phi), fixed_points=search)
+                                   leader_phi, s.t), fixed_points=search)
         pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
                                                out.speed)
         mode, lead = "stopped" if s.halt else out.mode, row[0] if row else -1

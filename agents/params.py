@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass, replace
 from functools import lru_cache
 
+from swarm import plugins
+
 
 @dataclass(frozen=True)
 class Params:
@@ -114,12 +116,28 @@ PLATFORMS = {"paper-sim": paper_sim, "khepera": khepera, "gusmao": gusmao}
 
 @lru_cache(maxsize=256)
 def for_platform(name: str, dt: float, **overrides) -> Params:
-    """The platform's parameters at cycle time dt, with named fields overridden."""
-    try:
+    """The platform's parameters at cycle time dt, with named fields overridden: a builtin's,
+    or a plugin's (swarm.plugins.Platform.params)."""
+    if name in PLATFORMS:
         p = PLATFORMS[name](dt)
-    except KeyError:
-        raise ValueError(f"robot: unknown platform {name!r} (known: {', '.join(PLATFORMS)})") from None
+    else:
+        p = _plugin_params(name, dt)
     return replace(p, **overrides) if overrides else p
+
+
+def _plugin_params(name: str, dt: float) -> Params:
+    found = plugins.get("platforms", name)
+    if found is None:
+        raise ValueError(f"robot: {plugins.unknown('platforms', name, list(PLATFORMS))}")
+    try:
+        p = found.obj.params(dt)
+    except Exception as e:  # noqa: BLE001 - whatever a plugin raises, one line naming it
+        raise plugins.PluginError(f"plugin {found.source}: platform {name!r}: params({dt:g}) "
+                                  f"failed ({plugins.describe_error(e)})") from None
+    if not isinstance(p, Params):
+        raise plugins.PluginError(f"plugin {found.source}: platform {name!r}: params(dt) must "
+                                  f"return agents.params.Params, got {type(p).__name__}")
+    return p
 
 
 def hierarchy_holds(p: Params, range_min: float = 0.0) -> bool:

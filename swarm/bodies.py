@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from swarm import plugins
+
 
 @dataclass(frozen=True)
 class Body:
@@ -59,7 +61,21 @@ BODIES: dict[str, Body] = {
 
 
 def body(name: str) -> Body:
-    try:
+    """The body of a platform: built in, or a plugin's (swarm.plugins.Platform)."""
+    if name in BODIES:
         return BODIES[name]
-    except KeyError:
-        raise ValueError(f"robot: unknown platform {name!r} (known: {', '.join(BODIES)})") from None
+    found = plugins.get("platforms", name)
+    if found is None:
+        raise ValueError(f"robot: {plugins.unknown('platforms', name, list(BODIES))}")
+    return found.obj.body
+
+
+def is_platform(name: str) -> bool:
+    """Whether `name` is a platform, built in or a plugin's (PluginError if that plugin is
+    broken)."""
+    return name in BODIES or plugins.get("platforms", name) is not None
+
+
+def platform_names() -> list[str]:
+    """Every platform: the builtins, then the plugins' (all loaded)."""
+    return list(BODIES) + list(plugins.available("platforms", list(BODIES)))

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm import plugins
 from swarm.errors import InputError
 
 PI = math.pi
@@ -229,16 +230,62 @@ PRESETS: dict[str, tuple[str, list[list[float]], list[int] | None]] = {
     "column": ("S_column, eq. (42), row 3 corrected", [[0, 0, 0.2], [1, 0, 1.25], [2, 0, 1.25]],
                None),
 }
-GENERATORS = ("column", "line", "wedge", "polygon")
+GENERATORS = ("column", "line", "wedge", "polygon")  # built in; plugins add more (swarm.plugins)
 
 
 def preset(name: str) -> Formation:
     try:
         desc, rows, robots = PRESETS[name]
     except KeyError:
-        known = ", ".join(list(PRESETS) + [g + "-N" for g in GENERATORS])
+        gens = list(GENERATORS) + list(plugin_generators())
+        known = ", ".join(list(PRESETS) + [g + "-N" for g in gens])
         raise FormationError(f"formation: unknown name {name!r} (known: {known})") from None
     return from_rows(rows, robots, name)
+
+
+def plugin_generators() -> dict[str, plugins.Found]:
+    """The generators that plugins add, by name (each loaded)."""
+    try:
+        return plugins.available("formations", list(PRESETS) + list(GENERATORS))
+    except plugins.PluginError as e:
+        raise FormationError(f"formation: {e}") from None
+
+
+def _plugin_generator(name: str) -> plugins.Found | None:
+    """A plugin's generator of that name; None for a builtin's name (never looked up) or
+    one no plugin gives."""
+    if name in PRESETS or name in GENERATORS:
+        return None
+    try:
+        return plugins.get("formations", name)
+    except plugins.PluginError as e:
+        raise FormationError(f"formation: {e}") from None
+
+
+def is_generator(name: str) -> bool:
+    """Whether `name` (without its -N) is a generator: built in or a plugin's."""
+    return name in GENERATORS or _plugin_generator(name) is not None
+
+
+def _from_plugin(g: plugins.Found, n: int) -> Formation:
+    """The plugin generator's team of n: it returns rows [[leader, dpsi, l], ...] (robots
+    1..n) or a Formation, checked here as any matrix is."""
+    name = f"{g.name}-{n}"
+    where = f"{name} (plugin {g.source})"
+    try:
+        out = g.obj(n)
+    except FormationError as e:
+        raise FormationError(f"formation: {where}: {str(e).removeprefix('formation: ')}") from None
+    except Exception as e:  # noqa: BLE001 - whatever a plugin raises, one line naming it
+        raise FormationError(f"formation: {where}: the generator failed "
+                             f"({plugins.describe_error(e)})") from None
+    try:
+        f = out if isinstance(out, Formation) else from_rows(out, None, name)
+    except FormationError as e:
+        raise FormationError(f"formation: {where}: {e}") from None
+    if len(f.rows) != n:
+        raise FormationError(f"formation: {where}: gave {len(f.rows)} robots, not {n}")
+    return Formation(dict(f.rows), name)
 
 
 def generate(kind: str, n: int, spacing: float = 1.5, stop: float = 0.2) -> Formation:
@@ -273,7 +320,11 @@ def generate(kind: str, n: int, spacing: float = 1.5, stop: float = 0.2) -> Form
             slots[k + 1] = (radius * math.cos(a) - radius, radius * math.sin(a))
         return from_slots(slots, lead=1, stop=stop, name=f"polygon-{n}")
     else:
-        raise FormationError(f"formation: unknown generator {kind!r} (known: {', '.join(GENERATORS)})")
+        g = _plugin_generator(kind)
+        if g is None:
+            known = ", ".join(list(GENERATORS) + list(plugin_generators()))
+            raise FormationError(f"formation: unknown generator {kind!r} (known: {known})")
+        return _from_plugin(g, n)
     return from_rows(rows, None, f"{kind}-{n}")
 
 
@@ -321,7 +372,7 @@ def resolve(spec, robots: list[int] | None = None, scale: float = 1.0) -> Format
         base, _, num = spec.partition("-")
         if spec in PRESETS and (robots is None or len(robots) == len(PRESETS[spec][1])):
             f = preset(spec)
-        elif base in GENERATORS:
+        elif base in GENERATORS or _plugin_generator(base) is not None:
             if num and not num.isdigit():
                 raise FormationError(f"formation: bad size in {spec!r}")
             n = int(num) if num else (len(robots) if robots else 0)

@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 
 from swarm import formation as fm
-from swarm import shapes
-from swarm.bodies import BODIES
+from swarm import plugins, shapes
+from swarm.bodies import BODIES, body, is_platform, platform_names
 from swarm.errors import InputError
 
 
@@ -73,6 +73,20 @@ class Event:
         return "none"
 
 
+@dataclass(frozen=True)
+class TermSpec:
+    """A `[[term]]`: a heading or speed term a plugin registers (docs/extending.md), with its
+    own parameters, applied by the robots listed (all when None)."""
+
+    name: str
+    params: dict = field(default_factory=dict)
+    robots: tuple[int, ...] | None = None
+    number: int = 0  # its place in the file, from 1
+
+    def applies_to(self, rid: int) -> bool:
+        return self.robots is None or rid in self.robots
+
+
 MAX_RADIO_DELAY = 5.0  # s: a follower keeps that long of its leader's broadcasts
 
 
@@ -107,6 +121,7 @@ class Scenario:
     # "auto": the supervisor matches followers to slots by where they stand (swarm/assign.py);
     # "fixed": the ids keep the rows as written
     assign: str = "auto"
+    terms: tuple[TermSpec, ...] = ()  # extra heading / speed terms, in file order
 
     @property
     def robots(self) -> list[int]:
@@ -122,7 +137,7 @@ class Scenario:
         out: dict[int, tuple[float, float, float]] = {}
         for k, t in enumerate(self.teams):
             out.update(_layout(t, np.random.default_rng([self.seed, 7919, k]),
-                               BODIES[self.robot].diameter, f"team[{k + 1}].start"))
+                               body(self.robot).diameter, f"team[{k + 1}].start"))
         return out
 
     def obstacle_names(self) -> list[str]:
@@ -190,7 +205,8 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float, where: str) -> d
 # `_Reader` names its errors), give `Scenario` a field, and check in `check_whole` whatever it
 # must agree with elsewhere in the file.
 _TOP = {"duration", "dt", "dt_jitter", "clock", "sensing", "seed", "robot", "team", "obstacle",
-        "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name", "assign"}
+        "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name", "assign",
+        "term"}
 _LAYOUT_KEYS = {  # which [team.start] keys each layout reads; any other is a mistake
     "line": {"at", "heading", "spacing", "order"},
     "column": {"at", "heading", "spacing", "order"},
@@ -304,7 +320,7 @@ def load(path: str | Path) -> Scenario:
 
 def from_dict(data: dict, name: str = "scenario") -> Scenario:
     r = _Reader(data, "", _TOP)
-    robot = r.choice("robot", list(BODIES), "paper-sim")
+    robot = _platform(data.get("robot", "paper-sim"), "robot")
     dt = r.num("dt", 0.02, positive=True, hi=MAX_DT)
     duration = r.num("duration", None, positive=True)
     if duration is not None and duration < dt:
@@ -328,6 +344,7 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
     if arena:
         obstacles += _walls(*arena)
     events = tuple(_event(e, k, seen, len(teams)) for k, e in enumerate(_list(data, "event"), 1))
+    terms = tuple(_term(d, k, seen) for k, d in enumerate(_list(data, "term"), 1))
     s = Scenario(
         teams=teams, duration=duration, dt=dt, dt_jitter=jit,
         clock=r.choice("clock", ["lockstep", "realtime"], "lockstep"),
@@ -337,7 +354,7 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
         on_failure=r.choice("on_failure", ["keep", "reassign", "reshape"], "reassign"),
         radio=_radio(data.get("radio", {})), params=_params(data.get("params", {})),
         odometry_drift=_drift(r), name=r.text("name", name), arena=arena,
-        assign=r.choice("assign", ["auto", "fixed"], "auto"),
+        assign=r.choice("assign", ["auto", "fixed"], "auto"), terms=terms,
     )
     _check_events(s, events)
     check_whole(s)
@@ -461,6 +478,53 @@ def _event(d: Any, k: int, robots: set[int], nteams: int) -> Event:
                  r.vec("target"), ids["remove"], k)
 
 
+def _platform(x: Any, name: str) -> str:
+    """A platform name: built in, or a plugin's."""
+    if isinstance(x, str) and x in BODIES:
+        return x
+    try:
+        if isinstance(x, str) and x and is_platform(x):
+            return x
+        known = platform_names()
+    except plugins.PluginError as e:
+        raise ScenarioError(f"{name}: {e}") from None
+    raise ScenarioError(f"{name}: expected one of {', '.join(known)}, got {_short(x)}")
+
+
+def _term(d: Any, k: int, robots: set[int]) -> TermSpec:
+    """A `[[term]]`, made once here so that a bad name or parameter is found before any
+    process starts; each robot makes its own from the same table."""
+    where = f"term[{k}]"
+    r = _Reader(d, where, {"name", "params", "robots"})
+    if "name" not in d:
+        raise ScenarioError(f"{where}.name: missing (a term that a plugin registers)")
+    name = r.text("name", "")
+    ids = d.get("robots")
+    if ids is not None:
+        if (not isinstance(ids, list) or not ids
+                or any(isinstance(i, bool) or not isinstance(i, int) for i in ids)):
+            raise ScenarioError(f"{where}.robots: expected a list of robot ids, got {_short(ids)}")
+        stray = sorted(set(ids) - robots)
+        if stray:
+            raise ScenarioError(f"{where}.robots: robot {stray[0]} is not in any team")
+        ids = tuple(ids)
+    params = d.get("params", {})
+    if not isinstance(params, dict):
+        raise ScenarioError(f"{where}.params: expected a table, got {_short(params)}")
+    try:
+        plugins.make_term(name, params)
+    except plugins.TermParamError as e:
+        raise ScenarioError(f"{where}.params.{e}") from None
+    except plugins.PluginError as e:
+        raise ScenarioError(f"{where}.name: {e}") from None
+    except Exception as e:  # noqa: BLE001 - the term's own check of its values, on one line
+        text = " ".join(str(e).split()) if isinstance(e, ValueError) else plugins.describe_error(e)
+        key = text.partition(":")[0]
+        raise ScenarioError(f"{where}.params.{text}" if key in params else
+                            f"{where}.params: term {name!r}: {text}") from None
+    return TermSpec(name, dict(params), ids, k)
+
+
 def _radio(d: Any) -> Radio:
     r = _Reader(d, "radio", {"loss", "delay", "jitter"})
     loss = r.num("loss", 0.0, lo=0.0, hi=1.0)
@@ -572,7 +636,7 @@ def _event_formation(e: Event, design: list, dead: set[int], where: str) -> fm.F
                     raise ScenarioError(f"{where}: {spec!r} needs {len(f.rows)} robots, team "
                                         f"{e.team} has {len(alive)} then")
                 f = f.renumbered(alive[:len(f.rows)])
-        elif isinstance(spec, str) and spec.partition("-")[0] in fm.GENERATORS:
+        elif isinstance(spec, str) and fm.is_generator(spec.partition("-")[0]):
             f = fm.resolve(spec, None if "-" in spec else alive)
             if "-" in spec and len(f.rows) <= len(alive):
                 f = f.renumbered(alive[:len(f.rows)])
@@ -596,7 +660,7 @@ def check_whole(s: Scenario) -> None:
     a random layout) clear of every obstacle, as moving ones are at t = 0, inside the arena
     and clear of each other; each target (of a team or an event) a place a body can reach,
     clear of the obstacles that do not move and inside the arena."""
-    rad = BODIES[s.robot].radius
+    rad = body(s.robot).radius
     poses = s.initial_poses()
     names = s.obstacle_names()
     solids = list(zip(s.obstacles, names, strict=True))
@@ -622,7 +686,7 @@ def check_whole(s: Scenario) -> None:
             continue
         if not _inside_arena(s, p[0], p[1], rad):
             raise ScenarioError(f"{where}: ({p[0]:g}, {p[1]:g}) is not inside the arena"
-                                f"{_arena_text(s)} for a {BODIES[s.robot].diameter:g} m body")
+                                f"{_arena_text(s)} for a {body(s.robot).diameter:g} m body")
         for o, name in still:
             if shapes.disc_gap(o, p, rad) < -_TOUCH:
                 raise ScenarioError(f"{where}: a robot at ({p[0]:g}, {p[1]:g}) would overlap "
@@ -643,17 +707,17 @@ def _arena_text(s: Scenario) -> str:
 
 def _check_apart(s: Scenario, poses: dict) -> None:
     """No two bodies overlap at the start; the error names what placed the second one."""
-    body = BODIES[s.robot]
+    bd = body(s.robot)
     ids = s.robots
     p = np.array([poses[i][:2] for i in ids], float)
     d = np.hypot(p[:, None, 0] - p[None, :, 0], p[:, None, 1] - p[None, :, 1])
-    close = np.triu(d < body.diameter - _TOUCH, k=1)
+    close = np.triu(d < bd.diameter - _TOUCH, k=1)
     if not close.any():
         return
     a, b = (ids[int(v)] for v in np.argwhere(close)[0])
     ka, kb = s.team_of(a) + 1, s.team_of(b) + 1
-    apart = (f"{float(d[ids.index(a), ids.index(b)]):.3f} m apart, a {body.name} body is "
-             f"{body.diameter:g} m wide")
+    apart = (f"{float(d[ids.index(a), ids.index(b)]):.3f} m apart, a {bd.name} body is "
+             f"{bd.diameter:g} m wide")
     if ka != kb:
         raise ScenarioError(f"team[{kb}].start: robot {b} overlaps robot {a} of team[{ka}] at "
                             f"the start ({apart})")
@@ -678,7 +742,7 @@ def override(s: Scenario, **changes) -> Scenario:
         "sensing": lambda: r.choice("--sensing", ["radio", "vision"], None),
         "seed": lambda: r.integer("--seed", lo=0, hi=MAX_SEED),
         "dt": lambda: r.num("--dt", positive=True, hi=MAX_DT),
-        "robot": lambda: r.choice("--robot", list(BODIES), None),
+        "robot": lambda: _platform(changes["robot"], "--robot"),
         "duration": lambda: r.num("--duration", positive=True),
         "assign": lambda: r.choice("--assign", ["auto", "fixed"], None),
     }
@@ -707,8 +771,6 @@ def from_args(args) -> Scenario:
                if getattr(args, k, None) is not None}
     if getattr(args, "duration", None) is not None:
         changes["duration"] = args.duration
-    if "robot" in changes and changes["robot"] not in ("paper-sim", "khepera", "gusmao"):
-        raise InputError(f"--robot: unknown platform {changes['robot']!r}")
     if "dt" in changes and not changes["dt"] > 0:
         raise InputError("--dt: must be > 0")
     return override(s, **changes) if changes else s  # checked again: seed, body change starts

@@ -19,13 +19,20 @@ def _connect(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prefix", default="swarm", help="key prefix of the swarm (default swarm)")
 
 
+def _plugin(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plugin", metavar="MODULE", action="append",
+                   help="use the formations, terms and platforms of this importable module, "
+                        "besides the installed plugins (repeatable; the processes started get "
+                        "it too, through SWARM_PLUGINS; docs/extending.md)")
+
+
 def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clock", choices=("realtime", "lockstep"), help="world clock")
     p.add_argument("--seed", type=int, help="seed of every random generator")
     p.add_argument("--sensing", choices=("radio", "vision"), help="how followers locate leaders")
     p.add_argument("--duration", type=float, help="simulated seconds to run (default: forever)")
     p.add_argument("--dt", type=float, help="cycle time in seconds (default 0.02)")
-    p.add_argument("--robot", help="platform: paper-sim, khepera, gusmao")
+    p.add_argument("--robot", help="platform: paper-sim, khepera, gusmao, or a plugin's")
     p.add_argument("--assign", choices=("auto", "fixed"),
                    help="auto: followers take the slots nearest them, at the start and when "
                         "stalled (default); fixed: the ids keep the rows as written")
@@ -35,6 +42,7 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", metavar="FILE", help="scenario TOML file")
     p.add_argument("--n", type=int, help="number of robots (default 6, or the scenario's)")
     p.add_argument("--formation", help="preset or generator name (default hexagon)")
+    _plugin(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -138,9 +146,11 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("spec", metavar="NAME|FILE", help="preset, generator (wedge-5) or TOML file")
     show.add_argument("--n", type=int, help="size for a generator name")
     show.add_argument("--json", action="store_true", help="machine-readable output")
-    fsub.add_parser("list", help="list presets and generators")
+    _plugin(show)
+    _plugin(fsub.add_parser("list", help="list presets and generators (the plugins' too)"))
     fset = fsub.add_parser("set", help="push a new S to a running swarm")
     fset.add_argument("spec", metavar="NAME|FILE")
+    _plugin(fset)
     fset.add_argument("--team", type=int, default=1, help="team number (default 1)")
     _connect(fset)
 
@@ -160,6 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
     chk.add_argument("--seed", type=int,
                      help="check with this seed instead of the file's (random starts differ)")
     chk.add_argument("--robot", help="check with this platform's body instead of the file's")
+    _plugin(chk)
 
     for name, what in (("kill", "make robot ID fail as a crashed process does"),
                        ("stop", "make robot ID halt but stay alive"),
@@ -204,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     vw.add_argument("--port", type=int, default=8080, help="HTTP port (default 8080; 0: any free)")
     vw.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
     vw.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    _plugin(vw)
     _connect(vw)
 
     fx = sub.add_parser(
@@ -289,6 +301,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     modname, func = COMMANDS[args.command].split(":")
     try:
+        if getattr(args, "plugin", None):
+            from swarm import plugins
+
+            plugins.use(args.plugin)
         return int(getattr(importlib.import_module(modname), func)(args) or 0)
     except KeyboardInterrupt:
         return 130

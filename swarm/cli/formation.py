@@ -34,6 +34,11 @@ def main(args) -> int:
         print("generators (any size: NAME-N, or sized by the team):")
         for g in fm.GENERATORS:
             print(f"  {g}")
+        extra = fm.plugin_generators()
+        if extra:
+            print("generators of plugins (docs/extending.md):")
+            for name, g in extra.items():
+                print(f"  {name:<9} {g.about or '-'}\n  {'':<9} from {g.source}")
         return 0
     if args.action == "show":
         f = fm.load_spec(args.spec, args.n)

@@ -8,7 +8,7 @@ import sys
 from collections import Counter
 
 from swarm import scenario as sc
-from swarm.bodies import BODIES
+from swarm.bodies import body
 
 
 def summary(s: sc.Scenario) -> dict:
@@ -29,7 +29,7 @@ def summary(s: sc.Scenario) -> dict:
         "name": s.name, "duration": s.duration, "dt": s.dt,
         "dt_jitter": list(s.dt_jitter) if s.dt_jitter else None, "clock": s.clock,
         "sensing": s.sensing, "seed": s.seed, "robot": s.robot,
-        "diameter": BODIES[s.robot].diameter, "on_failure": s.on_failure, "teams": teams,
+        "diameter": body(s.robot).diameter, "on_failure": s.on_failure, "teams": teams,
         "obstacles": {"count": len(user), "kinds": dict(Counter(o["kind"] for o in user)),
                       "moving": sum(o["velocity"] != (0.0, 0.0) for o in user)},
         "arena": ({"size": list(s.arena[0]), "center": list(s.arena[1]),
@@ -37,6 +37,8 @@ def summary(s: sc.Scenario) -> dict:
         "events": [_event(e) for e in s.events],
         "radio": {"loss": s.radio.loss, "delay": s.radio.delay, "jitter": s.radio.jitter},
         "params": dict(s.params),
+        "terms": [{"term": t.number, "name": t.name, "params": dict(t.params),
+                   "robots": list(t.robots) if t.robots is not None else None} for t in s.terms],
     }
 
 
@@ -88,6 +90,11 @@ def text(path: str, d: dict) -> str:
         lines.append("  params: " + ", ".join(f"{k} = {v:g}" if isinstance(v, float | int)
                                               and math.isfinite(v) else f"{k} = {v}"
                                               for k, v in d["params"].items()))
+    for t in d["terms"]:
+        who = "all robots" if t["robots"] is None else "robots " + ", ".join(map(str, t["robots"]))
+        opts = ", ".join(f"{k} = {v}" for k, v in t["params"].items())
+        lines.append(f"  term {t['term']}: {t['name']}" + (f" ({opts})" if opts else "")
+                     + f", {who}")
     return "\n".join(lines)
 
 

@@ -375,7 +375,7 @@ class Supervisor:
                     raise fm.FormationError(f"formation: {spec!r} needs {len(f.rows)} robots, "
                                             f"team {team} has {len(alive)} alive")
                 f = f.renumbered(alive[:len(f.rows)])
-        elif isinstance(spec, str) and spec.partition("-")[0] in fm.GENERATORS:
+        elif isinstance(spec, str) and fm.is_generator(spec.partition("-")[0]):
             f = fm.resolve(spec, None if "-" in spec else alive)
             if "-" in spec:
                 f = f.renumbered(alive[:len(f.rows)]) if len(f.rows) <= len(alive) else f

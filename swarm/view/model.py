@@ -20,7 +20,7 @@ from collections import deque
 
 from swarm import formation as fm
 from swarm import messages as m
-from swarm.bodies import BODIES
+from swarm.bodies import body as platform_body
 
 FPS = 25  # frames a second at most, to each browser
 STATUS_PERIOD = 0.25  # s of wall time between two status messages
@@ -50,7 +50,10 @@ def teams_of(msg: m.FormationMsg | None) -> list[fm.Formation | None]:
 def world_msg(info: m.WorldInfo | None) -> dict | None:
     if info is None:
         return None
-    body = BODIES.get(info.robot)
+    try:
+        body = platform_body(info.robot)
+    except ValueError:  # a platform this process does not know (a plugin not given to it)
+        body = None
     return {
         "robot": info.robot, "diameter": info.diameter, "sensing": info.sensing,
         "clock": info.clock, "dt": info.dt, "robots": list(info.robots),
@@ -212,6 +215,12 @@ class Log:
 def presets() -> list[dict]:
     """The formation switcher's list: the generators (sized by the team) and the presets."""
     out = [{"name": g, "n": None, "desc": f"{g}, sized by the team"} for g in fm.GENERATORS]
+    try:
+        extra = fm.plugin_generators()
+    except fm.FormationError:  # a broken plugin: the view still shows the builtins
+        extra = {}
+    out += [{"name": g, "n": None, "desc": f"{g}, sized by the team ({f.source})"}
+            for g, f in extra.items()]
     out += [{"name": name, "n": len(rows), "desc": desc}
             for name, (desc, rows, _ids) in fm.PRESETS.items()]
     return out

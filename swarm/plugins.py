@@ -144,6 +144,12 @@ def use(modules: list[str] | tuple[str, ...]) -> None:
     reset()
 
 
+def check_modules() -> None:
+    """Import the `--plugin` modules now: a module named on the command line that cannot be
+    used is an error at once, even if the run names none of its extensions."""
+    _module_tables()
+
+
 def plugin_modules() -> list[str]:
     return [m.strip() for m in os.environ.get(ENV, "").split(",") if m.strip()]
 
@@ -231,7 +237,7 @@ def _one(kind: str, name: str, found: list[Found]) -> Found | None:
         if not any(f.obj is g.obj for g in uniq):  # one object through two ways in: one
             uniq.append(f)
     if len(uniq) > 1:
-        raise PluginError(f"{_SINGULAR[kind]} {name!r} is given by two plugins: "
+        raise PluginError(f"two plugins give the {_SINGULAR[kind]} {name!r}: "
                           f"{uniq[0].source} and {uniq[1].source}; uninstall or leave out one")
     return uniq[0] if uniq else None
 

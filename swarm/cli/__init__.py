@@ -305,6 +305,7 @@ def main(argv: list[str] | None = None) -> int:
             from swarm import plugins
 
             plugins.use(args.plugin)
+            plugins.check_modules()
         return int(getattr(importlib.import_module(modname), func)(args) or 0)
     except KeyboardInterrupt:
         return 130

@@ -17,7 +17,7 @@ from agents import dynamics as dyn
 from agents.params import Params
 from swarm.bodies import Body
 from swarm.formation import row_kind
-from swarm.plugins import TermContext
+from swarm.plugins import PluginError, TermContext, describe_error
 
 
 @dataclass(frozen=True)
@@ -119,13 +119,22 @@ class Controller:
         eq. (22) still replaces the desired speed, terms and all."""
         ctx = TermContext(self.robot, u.t, u.dt, u.phi, self.v, mode, u.row, u.leader, u.target,
                           tuple(u.ir), v_d, self.params, self.body)
-        extra = sum(float(t.speed(ctx)) for t in self.terms)
         terms = self.terms
+        extra = 0.0
+        for t in terms:
+            try:
+                extra += float(t.speed(ctx))
+            except Exception as e:  # noqa: BLE001 - a plugin's bug: one line naming it
+                raise _term_failed(t, "speed", ctx, e) from None
 
         def f(ph):
             out = f_form(ph)
             for t in terms:
-                out = out + t.heading(ph, ctx)
+                try:
+                    h = t.heading(ph, ctx)
+                except Exception as e:  # noqa: BLE001 - as above
+                    raise _term_failed(t, "heading", ctx, e) from None
+                out = out + h
             return out
 
         return f, v_d + extra
@@ -201,6 +210,11 @@ class Controller:
         v_s = dyn.v_slot(d, psi_s, u.phi, p.v_approach, p.t_delta)
         self._calm = w if self.settled else 0.0
         return f, (1.0 - w) * v_paper + w * v_s
+
+
+def _term_failed(term, method: str, ctx: TermContext, e: Exception) -> PluginError:
+    return PluginError(f"term {type(term).__name__} of robot {ctx.robot}: {method}() failed "
+                       f"at t = {ctx.t} s ({describe_error(e)})")
 
 
 def _zero(ph):

@@ -77,7 +77,7 @@ class TermContext:
     dt: float  # s, this cycle
     phi: float  # own heading, rad
     v: float  # current path velocity, m/s
-    mode: str  # lead, column, line, oblique, wander, lost, arrived or stopped
+    mode: str  # lead, column, line, oblique, wander or lost (never called stopped or arrived)
     row: tuple[int, float, float] | None  # (leader, dpsi, l_d) of S, None: no row
     leader: tuple[float, float] | None  # (distance, direction) of its leader, if known
     target: tuple[float, float] | None  # lead robot: (distance, direction) of its target

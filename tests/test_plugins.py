@@ -280,6 +280,16 @@ def test_a_speed_term_and_the_modes_it_leaves_alone(tmp_path, syspath):
     assert (stopped.mode, stopped.speed, stopped.omega) == ("stopped", 0.0, 0.0)
 
 
+def test_a_term_that_fails_is_one_line_naming_it():
+    class Bad(plugins.Term):
+        def heading(self, phi, ctx):
+            return phi / 0.0 if isinstance(phi, float) else phi
+
+    with pytest.raises(plugins.PluginError, match=r"^term Bad of robot 2: heading\(\) failed at t = "
+                                                  r"1.0 s \(ZeroDivisionError: float division by zero"):
+        _step((Bad(),))
+
+
 def test_a_term_sees_what_the_controller_knows(syspath):
     seen = []
 

@@ -150,7 +150,6 @@ def build_parser() -> argparse.ArgumentParser:
     _plugin(fsub.add_parser("list", help="list presets and generators (the plugins' too)"))
     fset = fsub.add_parser("set", help="push a new S to a running swarm")
     fset.add_argument("spec", metavar="NAME|FILE")
-    _plugin(fset)
     fset.add_argument("--team", type=int, default=1, help="team number (default 1)")
     _connect(fset)
 

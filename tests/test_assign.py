@@ -8,7 +8,6 @@ import dataclasses
 import itertools
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,7 +16,7 @@ from swarm import assign
 from swarm import formation as fm
 from swarm import scenario as sc
 from swarm.recording import load, samples
-from tests.conftest import find_free_port
+from tests.helpers import ROOT, find_free_port
 from tools.assign_sweep import AssignedLoop
 
 P = math.pi
@@ -182,7 +181,7 @@ def test_lockstep_stall_swap_through_the_world(spawn, free_port, tmp_path):
     carries on with the new S (the world takes it from the reply), records a `stalled`
     assignment, and its truth equals the one-process loop's byte for byte (seed 19 of
     hexagon-random-ids swaps first at 4.5 s)."""
-    scen = Path(__file__).resolve().parent.parent / "scenarios" / "hexagon-random-ids.toml"
+    scen = ROOT / "scenarios" / "hexagon-random-ids.toml"
     rec = tmp_path / "r.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen",
                    f"tcp/127.0.0.1:{free_port}", "--quiet", "--scenario", str(scen),

@@ -11,36 +11,24 @@ import subprocess
 import sys
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
 from swarm.bus import Bus, BusError, QueryError, make_config, wait_for_router
+from tests.helpers import wait_for
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
-CHILD = str(Path(__file__).with_name("helpers_bus_child.py"))
-
-
-def eventually(predicate, timeout: float = 10.0, every: float = 0.01) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(every)
-    return predicate()
+CHILD = [sys.executable, "-m", "tests.helpers.bus_child"]  # from the root: Child's cwd
 
 
 def put_until_received(pub, rx, payload: bytes = b"sync", timeout: float = 10.0):
     """A fresh subscription takes a moment to reach the publisher's side; until then
     samples go nowhere. Publish until one arrives, so the test starts from a known state."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        pub.put(payload)
-        if (msg := rx.recv(timeout=0.05)) is not None:
-            rx.drain()
-            return msg
-    pytest.fail("subscription never became effective")
+    msg = wait_for(lambda: (pub.put(payload), rx.recv(timeout=0.05))[1], timeout,
+                   "the subscription to become effective", every=0)
+    rx.drain()
+    return msg
 
 
 @pytest.fixture
@@ -77,7 +65,8 @@ def test_callback_subscriber_gets_key_payload_attachment(two):
     got, ev = [], threading.Event()
     a.subscribe("cb/*", lambda k, p, at: (got.append((k, p, at)), ev.set()))
     pub = b.publisher("cb/x")
-    assert eventually(lambda: (pub.put(b"p", attachment=b"a"), ev.wait(0.05))[1])
+    wait_for(lambda: (pub.put(b"p", attachment=b"a"), ev.wait(0.05))[1], 10,
+             "a sample with its attachment", every=0.01)
     assert got[0] == ("cb/x", b"p", b"a")
 
 
@@ -94,7 +83,7 @@ def test_block_publisher_delivers_10000_in_order(two):
 
     a.subscribe("lock/step", on)
     pub = b.publisher("lock/step", block=True)
-    assert eventually(lambda: (pub.put(b"-1"), len(seen) > 0)[1])
+    wait_for(lambda: (pub.put(b"-1"), len(seen) > 0)[1], 10, "a sample", every=0.01)
     seen.clear()
     for i in range(n):
         pub.put(str(i).encode())
@@ -116,11 +105,11 @@ def test_token_vanishes_after_sigkill_of_its_process(router, spawn):
 
     with Bus(router) as watcher:
         watcher.watch_liveliness("test/alive/**", on_change)
-        child = spawn([sys.executable, CHILD, "token", router, key])
+        child = spawn([*CHILD, "token", router, key])
         child.expect("ready")
-        assert eventually(lambda: (key, True) in changes)
+        wait_for(lambda: (key, True) in changes, 10, "the token's arrival", every=0.01)
         # a liveliness query can come back short on a loaded machine: ask until it answers
-        assert eventually(lambda: watcher.alive_now("test/alive/**") == {key})
+        wait_for(lambda: watcher.alive_now("test/alive/**") == {key}, 10, "the token alive now", every=0.01)
         os.kill(child.pid, signal.SIGKILL)
         assert lost.wait(10), "token still alive 10 s after SIGKILL"
         assert changes[-1] == (key, False)
@@ -134,9 +123,9 @@ def test_frozen_process_token_expires_with_short_lease(router, spawn):
     lost = threading.Event()
     with Bus(router) as watcher:
         watcher.watch_liveliness(key, lambda k, alive: alive or lost.set())
-        child = spawn([sys.executable, CHILD, "token", router, key])
+        child = spawn([*CHILD, "token", router, key])
         child.expect("ready")
-        assert eventually(lambda: watcher.alive_now(key) == {key})
+        wait_for(lambda: watcher.alive_now(key) == {key}, 10, "the token alive now", every=0.01)
         os.kill(child.pid, signal.SIGSTOP)
         try:
             assert lost.wait(6), "frozen process not noticed within 6 s"
@@ -147,18 +136,18 @@ def test_frozen_process_token_expires_with_short_lease(router, spawn):
 def test_liveliness_history_reports_existing_tokens(two):
     a, b = two
     tok = b.token("hist/1")
-    assert eventually(lambda: a.alive_now("hist/*") == {"hist/1"})
+    wait_for(lambda: a.alive_now("hist/*") == {"hist/1"}, 10, "hist/1 alive now", every=0.01)
     seen = []
     a.watch_liveliness("hist/*", lambda k, alive: seen.append((k, alive)), history=True)
-    assert eventually(lambda: ("hist/1", True) in seen)
+    wait_for(lambda: ("hist/1", True) in seen, 10, "hist/1 seen arriving", every=0.01)
     tok.undeclare()
-    assert eventually(lambda: ("hist/1", False) in seen)
+    wait_for(lambda: ("hist/1", False) in seen, 10, "hist/1 seen leaving", every=0.01)
 
 
 def test_query_round_trip(two):
     a, b = two
     b.queryable("svc/upper", lambda p: p.upper())
-    assert eventually(lambda: _try_query(a, "svc/upper", b"abc") == [b"ABC"])
+    wait_for(lambda: _try_query(a, "svc/upper", b"abc") == [b"ABC"], 10, "svc/upper's answer", every=0.01)
     assert a.query("svc/upper") == [b""]
 
 
@@ -177,7 +166,7 @@ def test_query_handler_raising_gives_query_error(two):
 
     b.queryable("svc/bad", handler)
     b.queryable("svc/ok", lambda p: b"ok")
-    assert eventually(lambda: _try_query(a, "svc/ok", b"") == [b"ok"])
+    wait_for(lambda: _try_query(a, "svc/ok", b"") == [b"ok"], 10, "svc/ok's answer", every=0.01)
     with pytest.raises(QueryError, match=r"svc/bad.*ValueError: bad request b'zz'"):
         a.query("svc/bad", b"zz")
     assert b.callback_errors == 1
@@ -211,11 +200,11 @@ def test_a_callback_publishing_as_the_bus_closes_is_not_an_error(router, caplog)
         try:
             a.subscribe("late/in", on_sample)
             pub = b.publisher("late/in", block=True)
-            assert eventually(lambda: (pub.put(b"go"), entered.wait(0.2))[1])
+            wait_for(lambda: (pub.put(b"go"), entered.wait(0.2))[1], 10, "the callback entered", every=0.01)
         finally:
             with caplog.at_level(logging.ERROR, logger="swarm.bus"):
                 a.close()
-                assert eventually(lambda: bool(outcome))
+                wait_for(lambda: bool(outcome), 10, "the late publish's outcome", every=0.01)
     assert a.callback_errors == 0
     assert not [r for r in caplog.records if "late/in" in r.getMessage()]
 
@@ -237,7 +226,7 @@ def test_callback_exceptions_are_counted_logged_once_and_do_not_stop_delivery(tw
         for i in range(5):
             pub.put(b"bad%d" % i)
         pub.put(b"after")
-        assert eventually(lambda: b"after" in good)
+        wait_for(lambda: b"after" in good, 10, "the sample after the bad one", every=0.01)
     assert a.callback_errors == 5
     logged = [r for r in caplog.records if "boom" in r.getMessage()]
     assert 1 <= len(logged) <= 2  # once per key per second, not once per sample
@@ -275,7 +264,7 @@ def test_router_with_bad_endpoint_exits_2():
 
 def test_client_without_router_fails_fast(free_port, spawn):
     endpoint = f"tcp/127.0.0.1:{free_port}"
-    child = spawn([sys.executable, CHILD, "open", endpoint])
+    child = spawn([*CHILD, "open", endpoint])
     line = child.expect("BusError", timeout=20)
     assert f"no router at {endpoint}" in line
     assert child.wait(10) == 3
@@ -301,11 +290,12 @@ def test_usrpwd_auth(start_router, tmp_path):
 def test_process_with_callback_subscriber_exits(router, spawn, how):
     # "close" is the contract; "forget" checks the exit hook that saves a process whose
     # author forgot: zenoh's callback threads would otherwise keep it alive forever.
-    child = spawn([sys.executable, CHILD, "subscriber", router, "exit/k", how])
+    child = spawn([*CHILD, "subscriber", router, "exit/k", how])
     child.expect("ready")
     with Bus(router) as bus:
         pub = bus.publisher("exit/k")
-        assert eventually(lambda: (pub.put(b"x"), "got" in child.out)[1])
+        wait_for(lambda: (pub.put(b"x"), "got" in child.out)[1], 10,
+                 "the child's subscriber to get a sample", every=0.01)
     assert child.wait(15) == 0
 
 
@@ -314,7 +304,7 @@ def test_slow_queryable_times_out_as_bus_error_not_query_error(two):
     release = threading.Event()
     b.queryable("svc/slow", lambda p: (release.wait(5), b"late")[1])
     b.queryable("svc/ready", lambda p: b"")
-    assert eventually(lambda: _try_query(a, "svc/ready", b"") == [b""])
+    wait_for(lambda: _try_query(a, "svc/ready", b"") == [b""], 10, "svc/ready's answer", every=0.01)
     try:
         with pytest.raises(BusError, match="no reply to query svc/slow") as info:
             a.query("svc/slow", timeout=0.3)

@@ -15,19 +15,9 @@ from swarm import messages as m
 from swarm.bus import Bus
 from swarm.recording import error_series, load, samples
 from swarm.topics import Topics
-from tests.test_e2e import swarm, swarm_pids, up
+from tests.helpers import swarm, swarm_pids, up, wait_for
 
 pytestmark = pytest.mark.e2e
-
-
-def wait_for(pred, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.1)
-    pytest.fail(f"timed out waiting for {what}")
 
 
 def cli(spawn, port, *args):

@@ -7,7 +7,6 @@ import os
 import signal
 import socket
 import subprocess
-import sys
 import time
 
 import msgpack
@@ -15,22 +14,9 @@ import numpy as np
 import pytest
 
 from swarm.recording import error_series, load, samples
+from tests.helpers import find_free_port, swarm, swarm_pids, up
 
 pytestmark = pytest.mark.e2e
-
-
-def swarm(*args: str) -> list[str]:
-    return [sys.executable, "-m", "swarm.cli", *args]
-
-
-def swarm_pids(marker: str) -> list[int]:
-    """Processes of ours whose command line carries the marker (the run's port)."""
-    out = subprocess.run(["pgrep", "-f", marker], capture_output=True, text=True).stdout
-    return [int(p) for p in out.split() if int(p) != os.getpid()]
-
-
-def up(spawn, port: int, *args: str):
-    return spawn(swarm("up", "--listen", f"tcp/127.0.0.1:{port}", "--quiet", *args))
 
 
 def test_lockstep_hexagon_converges_and_records(spawn, free_port, tmp_path):
@@ -54,10 +40,7 @@ def test_lockstep_hexagon_converges_and_records(spawn, free_port, tmp_path):
 def test_lockstep_repeats_exactly(spawn, tmp_path):
     truths = []
     for k in range(2):
-        port = socket.socket()
-        port.bind(("127.0.0.1", 0))
-        p = port.getsockname()[1]
-        port.close()
+        p = find_free_port()
         rec = tmp_path / f"r{k}.mcap"
         child = up(spawn, p, "--n", "4", "--formation", "wedge", "--clock", "lockstep",
                    "--duration", "6", "--seed", "7", "--record", str(rec))

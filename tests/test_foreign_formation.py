@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from tests.test_e2e import swarm_pids, up
+from tests.helpers import swarm_pids, up, wait_for
 from tools.s_integrity import analyse
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
@@ -53,9 +53,7 @@ def start(spawn, port, rec, *flags):
     ep = f"tcp/127.0.0.1:{port}"
     child = up(spawn, port, *flags, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
                "--duration", "30", "--seed", "4", "--record", str(rec))
-    deadline = time.monotonic() + 30
-    while not swarm_pids(f"world --connect {ep}") and time.monotonic() < deadline:
-        time.sleep(0.1)
+    wait_for(lambda: swarm_pids(f"world --connect {ep}"), 30, "the world process", child)
     return ep, child
 
 
@@ -130,10 +128,7 @@ def test_a_restarted_supervisor_takes_over_and_a_foreign_epoch_does_not(router, 
         sup1 = spawn(swarm("supervisor", *ep, *sc))
 
         def wait(want: dict, what: str, timeout: float = 30.0):
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline and leaders != want:
-                time.sleep(0.1)
-            assert leaders == want, (what, leaders)
+            wait_for(lambda: leaders == want, timeout, lambda: f"{what}: leaders {leaders}")
 
         wait({1: 0, 2: 1, 3: 1}, "triangle under supervisor 1")
         os.kill(sup1.pid, signal.SIGKILL)

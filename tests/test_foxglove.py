@@ -22,8 +22,7 @@ import websockets
 from swarm import messages as m
 from swarm import viz
 from swarm.view import foxglove_feed as ff
-from tests.conftest import find_free_port
-from tests.test_e2e import swarm, up
+from tests.helpers import find_free_port, swarm, up, wait_for
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 MESSAGE_DATA = 0x01  # binary opcode: u8 opcode, u32 subscription id, u64 timestamp, payload
@@ -77,15 +76,13 @@ def session(port: int, topics: list[str], seconds: float, from_frame: bool = Tru
 
 
 def wait_listening(port: int, child, timeout: float = 30.0) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    def listening() -> bool:
         if child.proc.poll() is not None:
             pytest.fail(f"swarm foxglove exited {child.proc.returncode}: {child.err[-5:]}")
         with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.1)
-    pytest.fail(f"nothing listens on {port} after {timeout} s: {child.err[-5:]}")
+            return s.connect_ex(("127.0.0.1", port)) == 0
+
+    wait_for(listening, timeout, f"a listener on port {port}", child)
 
 
 def check_served(got: dict, robots: set[int], window: float, what: str) -> None:

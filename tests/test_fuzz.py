@@ -18,7 +18,7 @@ from agents.cycle import STATE_EVERY
 from swarm import messages as m
 from swarm.decoding import Decoder
 from swarm.recording import load
-from tests.test_e2e import swarm_pids, up
+from tests.helpers import find_free_port, swarm_pids, up, wait_for
 from tools.s_integrity import analyse, world_truth
 
 TYPES = [m.Sensors, m.Cmd, m.Pose, m.State, m.Truth, m.WorldInfo, m.FormationMsg, m.Event,
@@ -210,9 +210,7 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
         fz = None
         if fuzz:
             ep = f"tcp/127.0.0.1:{port}"
-            deadline = time.monotonic() + 30
-            while not swarm_pids(f"world --connect {ep}") and time.monotonic() < deadline:
-                time.sleep(0.1)
+            wait_for(lambda: swarm_pids(f"world --connect {ep}"), 30, "the world process", child)
             fz = subprocess.run([sys.executable, "-c", FUZZER, ep, "100000", "1"],
                                 capture_output=True, text=True, timeout=300)
             assert fz.returncode == 0, fz.stderr[-500:]
@@ -225,11 +223,7 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
 
     clean, fuzzed = tmp_path / "clean.mcap", tmp_path / "fuzzed.mcap"
     run(free_port, clean, False)
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port2 = s.getsockname()[1]
-    run(port2, fuzzed, True)
+    run(find_free_port(), fuzzed, True)
     def truths(path):  # the recorder keeps the fuzzer's samples too: only the world's count
         return [raw for _, _, raw in world_truth(path, raw=True)]
 
@@ -273,9 +267,7 @@ def test_realtime_swarm_shrugs_off_junk_that_decodes(spawn, free_port, tmp_path)
     ep = f"tcp/127.0.0.1:{free_port}"
     child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
                "--duration", "30", "--seed", "4", "--record", str(rec))
-    deadline = time.monotonic() + 30
-    while not swarm_pids(f"world --connect {ep}") and time.monotonic() < deadline:
-        time.sleep(0.1)
+    wait_for(lambda: swarm_pids(f"world --connect {ep}"), 30, "the world process", child)
     time.sleep(2.0)  # the run is under way: the junk meets robots that hold an S
     fz = subprocess.run([sys.executable, "-c", FUZZER, ep, "15000", "2", "1000"],
                         capture_output=True, text=True, timeout=120)

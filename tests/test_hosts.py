@@ -23,7 +23,8 @@ import pytest
 from swarm import messages as m
 from swarm.bus import Bus
 from swarm.topics import Topics
-from tests.test_multihost import RUN, single_run, split_run
+from tests.helpers import wait_for
+from tests.helpers.runs import RUN, single_run, split_run
 from tools import bandwidth
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
@@ -118,15 +119,10 @@ def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
         return json.loads(r.stdout) if r.returncode == 0 else None
 
     def wait(pred, timeout, what):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            v = pred()
-            if v:
-                return v
-            time.sleep(0.2)
-        logs = {name: p.err[-3:] for name, p in procs.items() if p.err}
-        pytest.fail(f"timed out waiting for {what}; events {events}; status {status()}; "
-                    f"stderr {logs}")
+        def seen() -> str:  # read on a timeout only: what the run had come to
+            logs = {name: p.err[-3:] for name, p in procs.items() if p.err}
+            return f"{what}; events {events}; status {status()}; stderr {logs}"
+        return wait_for(pred, timeout, seen, every=0.2)
 
     with Bus(ep) as bus:
         bus.subscribe(Topics().event, on_event)

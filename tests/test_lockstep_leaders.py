@@ -8,37 +8,20 @@ import sys
 
 import pytest
 
-from swarm import messages as m
 from swarm.recording import load, samples
-from tests.conftest import find_free_port
+from tests.helpers import find_free_port
+from tests.helpers.recordings import why_runs_differ
+from tests.helpers.runs import LEADERS_SCENARIO
 
 # timing: the run repeats only if no bounded wait (a leader's broadcast, 8 s; a command,
 # 10 s) runs out, which a second worker's swarm beside it made happen in CI (at 1.5 and 2 s)
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
-SCENARIO = """
-duration = 5.0
-clock = "lockstep"
-seed = 3
-assign = "fixed"  # the rows as written: the leaders below are the ones this test names
-[[team]]
-formation = "wedge"
-robots = [1, 2, 3, 4, 5]
-target = [20.0, 0.0]
-start = { layout = "line", at = [0.0, 0.0], heading = 0.0, spacing = 1.0 }
-[[event]]
-t = 1.5
-formation = "column-5"
-team = 1
-[[event]]
-t = 3.0
-kill = 2
-"""
 
 
 def test_new_leaders_in_lockstep_repeat_exactly(spawn, tmp_path):
     sc = tmp_path / "s.toml"
-    sc.write_text(SCENARIO)
+    sc.write_text(LEADERS_SCENARIO)
     truths, errs = [], []
     for k in range(2):
         rec = tmp_path / f"r{k}.mcap"
@@ -57,19 +40,3 @@ def test_new_leaders_in_lockstep_repeat_exactly(spawn, tmp_path):
     assert truths[0] == truths[1], why_runs_differ(tmp_path / "r0.mcap", tmp_path / "r1.mcap", errs)
     for err in errs:  # no follower ever went without the broadcast it waited for
         assert not [line for line in err if "no broadcast of robot" in line], err[-5:]
-
-
-def why_runs_differ(a, b, errs=()) -> str:
-    """For a failed repeat: the first tick whose truth differs, each run's events (S
-    versions, losses, silences) and the processes' warnings."""
-    ta, tb = ([m.Truth.from_wire(s.data) for s in samples(r, ["swarm/world/truth"])] for r in (a, b))
-    first = next((x.tick for x, y in zip(ta, tb, strict=False) if x != y), None)
-    out = [f"first differing tick: {first} (of {len(ta)} and {len(tb)})"]
-    for r in (a, b):
-        evs = [m.Event.from_wire(s.data) for s in samples(r, ["swarm/event"])]
-        out.append(f"{r.name}: " + "; ".join(
-            f"{e.t:.2f} {e.kind} {e.robot if e.robot is not None else ''} "
-            f"{e.info.get('version', '')}{e.info.get('how', '')}".rstrip() for e in evs))
-    for k, err in enumerate(errs):
-        out += [f"run {k}: {line}" for line in err[:40] if not line.startswith("swarm up:")]
-    return "\n".join(out)

@@ -8,7 +8,6 @@ first use from tests/node/package-lock.json; the tests skip, saying why, only wi
 
 from __future__ import annotations
 
-import functools
 import json
 import subprocess
 import sys
@@ -18,27 +17,9 @@ import pytest
 
 from swarm.recording import samples
 from swarm.viz_schema import SCHEMAS
-from tests.npm import npm_ready
-from tests.test_tools import synthetic
+from tests.helpers.npm import NODE_DIR, node_check, node_unavailable
+from tests.helpers.recordings import synthetic
 from tools.recover import recover
-
-NODE_DIR = Path(__file__).resolve().parent / "node"
-
-
-@functools.cache
-def node_unavailable() -> str | None:
-    """None when node and the npm packages are ready, else the reason they are not."""
-    return npm_ready(NODE_DIR, "@mcap/core")
-
-
-def node_check(*paths: Path) -> list[dict]:
-    """check.mjs's verdict on each file (skips the test if node cannot be had)."""
-    if (why := node_unavailable()) is not None:
-        pytest.skip(f"no independent MCAP reader: {why}")
-    r = subprocess.run(["node", "check.mjs", *map(str, paths)], cwd=NODE_DIR, capture_output=True,
-                       text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
-    return [json.loads(line) for line in r.stdout.splitlines()]
 
 
 def python_counts(path: Path) -> dict[str, int]:

@@ -11,8 +11,7 @@ import pytest
 from swarm import messages as m
 from swarm.bus import Bus, BusError
 from swarm.topics import Topics
-from tests.test_control_e2e import wait_for
-from tests.test_e2e import swarm_pids, up
+from tests.helpers import swarm_pids, up, wait_for
 
 pytestmark = pytest.mark.e2e
 

@@ -6,15 +6,12 @@ from __future__ import annotations
 
 import json
 import subprocess
-from pathlib import Path
 
 import pytest
 
 from swarm import messages as m
-from tests.npm import npm_ready
-from tests.test_messages_fast import GOOD, samples
-
-NODE_DIR = Path(__file__).resolve().parent / "node"
+from tests.helpers.messages import GOOD, samples
+from tests.helpers.npm import NODE_DIR, npm_ready
 
 CHECK = r"""
 const Ajv2020 = require("ajv/dist/2020").default;

@@ -6,59 +6,16 @@ network namespaces."""
 
 from __future__ import annotations
 
-import hashlib
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from swarm.recording import samples
-from tests.conftest import ROOT, find_free_port
+from tests.helpers import ROOT, find_free_port
+from tests.helpers.runs import RUN, SWARM, single_run, split_run
 
 pytestmark = [pytest.mark.e2e]
-
-SCENARIO = str(ROOT / "scenarios" / "hexagon-random.toml")  # lockstep, seed 1, six robots
-RUN = ["--scenario", SCENARIO, "--duration", "4"]
-SWARM = [sys.executable, "-m", "swarm.cli"]
-
-
-def truth_digest(path: Path) -> tuple[int, str]:
-    h, n = hashlib.sha256(), 0
-    for s in samples(path, ["swarm/world/truth"]):
-        h.update(hashlib.sha256(s.data).digest())
-        n += 1
-    return n, h.hexdigest()
-
-
-def single_run(tmp_path: Path, run: list[str] = RUN) -> tuple[int, str]:
-    rec = tmp_path / "single.mcap"
-    r = subprocess.run([*SWARM, "up", "--listen", f"tcp/127.0.0.1:{find_free_port()}", *run,
-                        "--record", str(rec), "--quiet"], cwd=ROOT, capture_output=True,
-                       text=True, timeout=90)
-    assert r.returncode == 0, r.stderr[-2000:]
-    return truth_digest(rec)
-
-
-def split_run(spawn, tmp_path: Path, listen: str, connect: str, ws=(), hosts=((), ()),
-              run: list[str] = RUN, secure: list[str] = ()):
-    """Router, then world and supervisor (`ws`: a command prefix, e.g. ip netns exec), then
-    robots 1-3 and 4-6 (on `hosts`); the recording's (truth count, digest), the commands."""
-    rec = tmp_path / "split.mcap"
-    clock = ["--clock", run[run.index("--clock") + 1]] if "--clock" in run else []
-    made = ["--ids", "1-6"] if secure else []  # the router makes the credentials
-    router = spawn([*ws, *SWARM, "router", "--listen", listen, *clock, *secure, *made])
-    router.expect("router listening on", timeout=20)
-    up = spawn([*ws, *SWARM, "up", "--connect", connect, "--no-robots", *run, "--record",
-                str(rec), *secure])
-    groups = [spawn([*prefix, *SWARM, "robots", "--ids", ids, *run, "--connect", connect,
-                     *secure])
-              for ids, prefix in zip(("1-3", "4-6"), hosts, strict=True)]
-    procs = {"up": up, "robots 1-3": groups[0], "robots 4-6": groups[1]}
-    codes = {name: p.wait(90) for name, p in procs.items()}
-    assert codes == {name: 0 for name in procs}, {n: p.err[-5:] for n, p in procs.items()}
-    return truth_digest(rec), router, procs
 
 
 def test_split_over_commands_records_the_truth_of_one_swarm_up(spawn, tmp_path):

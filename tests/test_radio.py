@@ -13,7 +13,7 @@ from agents.cycle import heard, latency, newest_usable, pose_window
 from swarm import messages as m
 from swarm import scenario as sc
 from swarm.recording import error_series, load
-from tests.conftest import ROOT, find_free_port
+from tests.helpers import ROOT, find_free_port
 
 
 def scenario(loss=0.0, delay=0.0, jitter=0.0, dt=0.02) -> sc.Scenario:

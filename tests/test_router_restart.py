@@ -21,7 +21,7 @@ from swarm import messages as m
 from swarm.bus import Bus
 from swarm.recording import load
 from swarm.topics import Topics
-from tests.test_e2e import swarm, swarm_pids
+from tests.helpers import swarm, swarm_pids, wait_for
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
@@ -67,15 +67,6 @@ def same_rows(a: m.FormationMsg, b: m.FormationMsg) -> bool:
         for i in ra)
 
 
-def wait_for(pred, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if v := pred():
-            return v
-        time.sleep(0.01)
-    pytest.fail(f"timed out after {timeout:g} s waiting for {what}")
-
-
 def test_router_restart_swarm_resumes_same_processes(spawn, free_port, tmp_path):
     ep = f"tcp/127.0.0.1:{free_port}"
     rec = tmp_path / "restart.mcap"
@@ -97,12 +88,12 @@ def test_router_restart_swarm_resumes_same_processes(spawn, free_port, tmp_path)
             bus.subscribe(t.truth, seen.on_truth)
             bus.subscribe("swarm/robot/*/cmd", seen.on_cmd)
             wait_for(lambda: len(seen.first_cmds_since(0.0)) == N and seen.truth, 30,
-                     "truth and every robot's commands")
+                     "truth and every robot's commands", every=0.01)
             # launcher, supervisor, world and one process per robot
             pids = set(wait_for(lambda: len(p := swarm_pids(marker)) == N + 3 and p, 20,
-                                f"{N + 3} swarm processes"))
+                                f"{N + 3} swarm processes", every=0.01))
             wait_for(lambda: len(bus.alive_now(t.alive_role("robot"), timeout=0.5)) == N, 20,
-                     "every robot's token")
+                     "every robot's token", every=0.01)
             time.sleep(1.0)  # the supervisor has seen them all up
 
             with seen.lock:
@@ -122,15 +113,15 @@ def test_router_restart_swarm_resumes_same_processes(spawn, free_port, tmp_path)
                 bus2.subscribe(t.truth, fresh.on_truth)
                 bus2.subscribe("swarm/robot/*/cmd", fresh.on_cmd)
                 first_truth = wait_for(lambda: fresh.truth_since(t_up), RESUME_BOUND,
-                                       "truth after the router came back")[0]
+                                       "truth after the router came back", every=0.01)[0]
                 cmds = wait_for(lambda: len(c := fresh.first_cmds_since(t_up)) == N and c,
-                                RESUME_BOUND, "every robot's commands after the router came back")
+                                RESUME_BOUND, "every robot's commands after the router came back", every=0.01)
             assert first_truth[1] > last_tick
             # and the subscribers declared before the outage are back too
             old_truth = wait_for(lambda: seen.truth_since(t_up), RESUME_BOUND,
-                                 "truth on the subscriber declared before")[0]
+                                 "truth on the subscriber declared before", every=0.01)[0]
             old_cmds = wait_for(lambda: len(c := seen.first_cmds_since(t_up)) == N and c,
-                                RESUME_BOUND, "commands on the subscriber declared before")
+                                RESUME_BOUND, "commands on the subscriber declared before", every=0.01)
             time.sleep(3.0)  # it keeps going, not one last burst
             after = seen.truth_since(t_up)
             ticks = [k for _, k in after]

@@ -17,9 +17,9 @@ from hypothesis import strategies as st
 
 from swarm import scenario as sc
 from swarm import shapes
+from tests.helpers import ROOT
 from world.obstacles import Obstacle
 
-ROOT = Path(__file__).resolve().parent.parent
 SCEN = ROOT / "scenarios"
 
 BASE = """duration = 20.0

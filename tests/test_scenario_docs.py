@@ -15,7 +15,6 @@ from __future__ import annotations
 import dataclasses
 import re
 import tomllib
-from pathlib import Path
 
 import pytest
 
@@ -23,8 +22,9 @@ from swarm import formation as fm
 from swarm import scenario as sc
 from swarm import shapes
 from swarm.params import Params
+from tests.helpers import ROOT
 
-DOC = Path(__file__).resolve().parent.parent / "docs" / "scenarios.md"
+DOC = ROOT / "docs" / "scenarios.md"
 TEXT = DOC.read_text()
 
 # what a fragment (a block after `<!-- fragment -->`) is combined with: six robots 1 m apart

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from swarm import scenario as sc
+from tests.helpers import ROOT
 from tools.reproduce import EXPERIMENTS
 
-SCEN = Path(__file__).resolve().parent.parent / "scenarios"
+SCEN = ROOT / "scenarios"
 
 
 @pytest.mark.parametrize("path", sorted(SCEN.glob("*.toml")), ids=lambda p: p.stem)

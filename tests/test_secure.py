@@ -16,6 +16,9 @@ import pytest
 
 from swarm import secure
 from swarm.bus import Bus, BusError
+from tests.helpers import ROOT, find_free_port
+from tests.helpers.recordings import why_runs_differ
+from tests.helpers.runs import LEADERS_SCENARIO
 
 ROUTER = r'''
 import json, sys
@@ -100,11 +103,9 @@ def test_secure_lockstep_run_equals_a_plain_one(spawn, tmp_path):
     """The ACL lets through all the swarm needs, late leaders' cached broadcasts included:
     a secured lockstep run with a formation change and a kill repeats the plain one exactly."""
     from swarm.recording import samples
-    from tests.conftest import find_free_port
-    from tests.test_lockstep_leaders import SCENARIO, why_runs_differ
 
     sc = tmp_path / "s.toml"
-    sc.write_text(SCENARIO)
+    sc.write_text(LEADERS_SCENARIO)
     truths, errs = [], []
     for flags in ([], ["--secure"]):
         rec = tmp_path / f"r{len(truths)}.mcap"
@@ -122,8 +123,6 @@ def test_secure_lockstep_run_equals_a_plain_one(spawn, tmp_path):
 @pytest.mark.timing
 @pytest.mark.e2e
 def test_secure_swarm_up_shuts_out_strangers_and_obeys_control(spawn, free_port):
-    from tests.conftest import ROOT
-
     ep = f"tcp/127.0.0.1:{free_port}"
     up = spawn([sys.executable, "-m", "swarm.cli", "up", "--secure", "--n", "3", "--formation",
                 "triangle", "--clock", "realtime", "--duration", "60", "--listen", ep])

@@ -23,7 +23,6 @@ import random
 import signal
 import statistics
 import subprocess
-import sys
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -35,7 +34,8 @@ from mcap.reader import make_reader
 from swarm import messages as m
 from swarm.bus import Bus
 from swarm.recording import ReadEnd, is_complete, load, samples
-from tests.test_tools import truth_on_disk
+from tests.helpers import swarm, wait_for
+from tests.helpers.recordings import truth_on_disk
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
@@ -44,10 +44,6 @@ SEED = 8
 SCENARIO = ["--n", "3", "--formation", "triangle", "--clock", "realtime", "--duration", "300"]
 MAX_LOSS_S = 1.5  # the recorder flushes every second; "about 1 s" with scheduling slack
 WAIT_S = (0.5, 2.5)  # kill this long after the file first holds a truth sample
-
-
-def swarm(*args: str) -> list[str]:
-    return [sys.executable, "-m", "swarm.cli", *args]
 
 
 class Watch:
@@ -88,17 +84,6 @@ class Watch:
     def formations_since(self, a: int) -> list[tuple[int, m.FormationMsg]]:
         with self.lock:
             return [(t, f) for t, f in self.formations if t >= a]
-
-
-def wait_until(cond, timeout: float, what: str, child=None, every: float = 0.05):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if (got := cond()):
-            return got
-        time.sleep(every)
-    how = "" if child is None else (f" (rc={child.proc.poll()}, stdout={child.out[-5:]}, "
-                                    f"stderr={child.err[-8:]})")
-    pytest.fail(f"no {what} within {timeout} s{how}")
 
 
 def check_recovered(src: Path, dst: Path, kept: int, last_ns: int) -> dict:
@@ -153,16 +138,16 @@ def test_supervisor_sigkilled_20_times(router, spawn, tmp_path):
                 path = tmp_path / f"sup-{k}.mcap"
                 started = time.time_ns()
                 sup = spawn(swarm("supervisor", *ep, *SCENARIO, "--record", str(path)))
-                ((s_at, s),) = wait_until(lambda a=started: watch.formations_since(a), 20,
-                                          f"S of supervisor {k}")
+                ((s_at, s),) = wait_for(lambda a=started: watch.formations_since(a), 20,
+                                        f"S of supervisor {k}", every=0.05)
                 if killed_at is not None:
                     gaps.append((killed_at, s_at))  # no supervisor ran before its S came
                 assert s.version == k  # it goes on from the version in force
                 rows = {rid: row[0] for team in s.teams for rid, row in team["rows"].items()}
                 s_rows = s_rows or rows
                 assert rows == s_rows
-                wait_until(lambda p=path: truth_on_disk(p) > 0, 20,
-                           f"truth on disk from supervisor {k}", sup)
+                wait_for(lambda p=path: truth_on_disk(p) > 0, 20,
+                         f"truth on disk from supervisor {k}", sup, every=0.05)
                 time.sleep(rng.uniform(*WAIT_S))
                 assert sup.proc.poll() is None, sup.err[-5:]
                 os.kill(sup.pid, signal.SIGKILL)

@@ -19,77 +19,13 @@ from pathlib import Path
 
 import pytest
 
-from swarm import messages as m
 from swarm.bus import Bus
 from swarm.cli import main as cli
-from swarm.errors import InputError
-from swarm.formation import preset, world_slots
 from swarm.recording import ReadEnd, is_complete, key_matches, load, samples, team_series
-from swarm.supervisor.recorder import Recorder
+from tests.helpers import wait_for
+from tests.helpers.npm import node_check
+from tests.helpers.recordings import DT, GAP, KILL_AT, T0, TICKS, error_at, synthetic, truth_on_disk
 from tools.recover import recover
-
-T0 = 1_800_000_000_000_000_000  # ns: log time of sim time 0 (log time = sim time here)
-DT, TICKS = 0.02, 1000  # 20 s
-KILL_AT = 15.0  # robot 3 fails; robot 2 is thrown 0.5 m off its slot until 1 s after it
-OBSTACLE = {"kind": "rect", "center": [11.0, 4.0], "size": [2.0, 2.0], "velocity": [0.0, 0.0]}
-GAP = range(100, 103)  # ticks missing from robot 1's commands
-
-
-def error_at(t: float) -> float:
-    """Each follower's position error at t: 1 m falling at 0.1 m/s to 0 at 10 s."""
-    return max(0.0, 1.0 - 0.1 * t)
-
-
-def synthetic(path: Path, chunk_size: int = 64 * 1024) -> Path:
-    """Three robots in S_triangle (spacing 1.5 m), the lead at 1 m/s along +x, the followers
-    off their slots outwards by error_at(t); robot 3 killed at KILL_AT, S v2 without it."""
-    rec = Recorder(path, {"scenario": "synthetic"}, chunk_size=chunk_size)
-    tri = preset("triangle")
-    two = {1: tri.rows[1], 2: tri.rows[2]}
-
-    def put(key, msg, t, extra_ns=0):
-        rec.write(key, msg.to_wire(), T0 + int(round(t * 1e9)) + extra_ns)
-
-    def formation(version, rows, t):
-        team = {"lead": 1, "target": (30.0, 0.0), "name": "triangle",
-                "rows": {i: (r.leader, r.dpsi, r.l) for i, r in rows.items()}}
-        put("swarm/formation", m.FormationMsg(version, (team,)), t)
-        put("swarm/event", m.Event(t, "formation", None, {"version": version}), t, 1000)
-
-    put("swarm/world/info", m.WorldInfo(0.0, "paper-sim", 0.3, "radio", "lockstep", DT, (1, 2, 3),
-                                        (OBSTACLE,)), 0)
-    formation(1, tri.rows, 0.0)
-    for rid in (1, 2, 3):
-        put("swarm/event", m.Event(0.0, "robot_up", rid), 0.0, 2000 + rid)
-    frozen = None
-    for k in range(TICKS):
-        t = k * DT
-        slots = world_slots(tri, (t, 0.0, 0.0))
-        e = error_at(t)
-        poses = {1: (t, 0.0, 0.0, 1.0),
-                 2: (slots[2][0], slots[2][1] + (0.5 if KILL_AT < t < KILL_AT + 1 else e), 0.0, 1.0),
-                 3: (slots[3][0], slots[3][1] - e, 0.0, 1.0)}
-        if t >= KILL_AT:
-            frozen = frozen or (poses[3][0], poses[3][1], 0.0, 0.0)
-            poses[3] = frozen
-        put("swarm/world/truth", m.Truth(k, t, poses, ((11.0, 4.0),)), t)
-        for rid in (1, 2, 3):
-            if (rid == 3 and t >= KILL_AT) or (rid == 1 and k in GAP):
-                continue
-            put(f"swarm/robot/{rid}/cmd", m.Cmd(k, 1.0, 0.0), t, 10_000 + rid)
-        fixed = k % 5 == 0  # the robots search their fixed points every 5th tick
-        put("swarm/robot/2/state", m.State(k, t, 0.0, 1.0, 0.0, "oblique", 1, False, 0.0, 1.0,
-                                           (0.01,) if fixed else (), (3.1,) if fixed else ()), t, 20_000)
-        if k == round(KILL_AT / DT):
-            put("swarm/event", m.Event(t, "kill", 3, {"source": "scenario"}), t, 30_000)
-            put("swarm/event", m.Event(t, "robot_lost", 3, {"how": "scenario"}), t, 40_000_000)
-            formation(2, two, t)
-    end = TICKS * DT
-    put("swarm/event", m.Event(end, "world_stats", None, {"ticks": TICKS}), end)
-    for rid in (1, 2):  # the shutdown: not failures
-        put("swarm/event", m.Event(end - DT, "robot_lost", rid, {"how": "liveliness"}), end, rid)
-    rec.close()
-    return path
 
 
 @pytest.fixture(scope="module")
@@ -288,11 +224,6 @@ class Collector:
         with self.lock:
             self.got.append((key, bytes(payload), attachment and bytes(attachment), time.monotonic()))
 
-    def wait_for(self, n: int, timeout: float = 10.0) -> None:
-        deadline = time.monotonic() + timeout
-        while len(self.got) < n and time.monotonic() < deadline:
-            time.sleep(0.02)
-
 
 @pytest.mark.timing
 def test_replay_at_rate_10_delivers_exactly_the_recorded_samples(synth, router, spawn):
@@ -308,7 +239,7 @@ def test_replay_at_rate_10_delivers_exactly_the_recorded_samples(synth, router, 
             args += ["--topics", k]
         child = spawn(args)
         assert child.wait(timeout=60) == 0, child.err[-5:]
-        sub.wait_for(len(want))
+        wait_for(lambda: len(sub.got) >= len(want), 10, f"{len(want)} samples", every=0.02)
         got = list(sub.got)
     finally:
         sub.bus.close()
@@ -330,7 +261,7 @@ def test_replay_window_and_exclude(synth, router, spawn):
                        "--start-offset", "5", "--duration", "2", "--exclude", "swarm/robot/**",
                        "--connect", router])
         assert child.wait(timeout=60) == 0, child.err[-5:]
-        sub.wait_for(len(keep))
+        wait_for(lambda: len(sub.got) >= len(keep), 10, f"{len(keep)} samples", every=0.02)
         got = [(k, p) for k, p, _a, _t in sub.got]
     finally:
         sub.bus.close()
@@ -344,7 +275,7 @@ def test_replay_stops_cleanly_on_ctrl_c(synth, router, spawn):
         time.sleep(0.5)
         child = spawn([sys.executable, "-m", "swarm.cli", "replay", str(synth), "--rate", "0.5",
                        "--loop", "--connect", router])
-        sub.wait_for(5, timeout=20)
+        wait_for(lambda: len(sub.got) >= 5, 20, "5 samples", child, every=0.02)
         assert sub.got, child.err[-5:]
         os.kill(child.pid, signal.SIGINT)
         assert child.wait(timeout=20) == 130
@@ -363,13 +294,6 @@ def supervisor_of(pid: int) -> int | None:
             if b"supervisor" in cmd:
                 return int(child)
     return None
-
-
-def truth_on_disk(path: Path) -> int:
-    try:
-        return sum(1 for _ in samples(path, keys=["swarm/world/truth"]))
-    except InputError:  # not created yet, or its magic not written yet
-        return 0
 
 
 @pytest.mark.timing
@@ -404,8 +328,6 @@ def test_supervisor_sigkilled_mid_run(spawn, free_port, tmp_path):
     assert rec.returncode == 0, rec.stderr
     kept = sum(1 for _ in samples(path))
     assert f"kept {kept} messages" in rec.stdout
-    from tests.test_mcap_node import node_check  # here: that module imports this one
-
     (verdict,) = node_check(tmp_path / "recovered.mcap")
     assert verdict["ok"], verdict.get("error")
     assert verdict["messages"] == verdict["summary_messages"] == kept

@@ -27,14 +27,13 @@ from swarm.bodies import BODIES
 from swarm.supervisor.recorder import Recorder
 from swarm.view import model as vm
 from swarm.view.replay import Replay
-from tests.npm import npm_ready
-from tests.test_e2e import swarm, up
+from tests.helpers import ROOT, find_free_port, swarm, up
+from tests.helpers.npm import npm_ready
 
-ROOT = Path(__file__).resolve().parent.parent
 BROWSER_DIR = ROOT / "tests" / "browser"
 # screenshots go to docs/figures only when asked (SWARM_UPDATE_FIGURES=1), so that a test run
 # leaves the tree clean
-DOC_FIGURES = Path(__file__).resolve().parent.parent / "docs" / "figures"
+DOC_FIGURES = ROOT / "docs" / "figures"
 
 
 def figures(tmp_path: Path) -> Path:
@@ -286,7 +285,7 @@ def test_live_view_without_router_says_so_and_exits_cleanly(spawn, free_port):
 @pytest.mark.timing
 @pytest.mark.e2e
 def test_swarm_up_view_starts_and_stops_the_view(spawn, free_port):
-    view_port = find_port()
+    view_port = find_free_port()
     child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--clock", "realtime",
                "--duration", "60", "--view", "--view-port", str(view_port))
     url = f"http://127.0.0.1:{view_port}/"
@@ -300,11 +299,6 @@ def test_swarm_up_view_starts_and_stops_the_view(spawn, free_port):
     assert child.wait(timeout=30) == 0
     with pytest.raises(OSError):
         urllib.request.urlopen(url, timeout=2)  # the view went with the run
-
-
-def find_port() -> int:
-    from tests.conftest import find_free_port
-    return find_free_port()
 
 
 # --- the page in headless Chromium --------------------------------------------------------------------
@@ -356,7 +350,7 @@ def test_page_shows_live_swarm_and_kill_from_page_replans(browser_tmp, spawn, fr
     ep = f"tcp/127.0.0.1:{free_port}"
     run = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
              "--duration", "60")
-    _, url = start_view(spawn, "--connect", ep, "--port", str(find_port()))
+    _, url = start_view(spawn, "--connect", ep, "--port", str(find_free_port()))
     shot = figures(tmp_path) / "view.png"
     page = browser(spawn, browser_tmp, "live", url, "--robots", "6", "--seconds", "10",
                    "--shot", str(shot), "--stale")
@@ -392,7 +386,7 @@ def test_page_keeps_20_fps_with_100_robots(browser_tmp, spawn, tmp_path):
     t0 = time.monotonic()
     write_recording(path, n=100, seconds=24.0, kill=(7, 6.0), every=5)
     print(f"a 100-robot recording of 24 s written in {time.monotonic() - t0:.1f} s")
-    _, url = start_view(spawn, str(path), "--port", str(find_port()))
+    _, url = start_view(spawn, str(path), "--port", str(find_free_port()))
     page = browser(spawn, browser_tmp, "fps", url, "--robots", "100", "--seconds", "10",
                    "--shot", str(figures(tmp_path) / "view-100.png"))
     got = steps(page, "fps", 100)

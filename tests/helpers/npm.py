@@ -1,12 +1,21 @@
 """The node packages some tests drive (tests/node: @mcap/core; tests/browser: playwright-core),
-installed on first use with `npm ci` from the folder's lock file."""
+installed on first use with `npm ci` from the folder's lock file; and @mcap/core's verdict on
+our MCAP files (tests/test_mcap_node.py, tests/test_tools.py)."""
 
 from __future__ import annotations
 
 import fcntl
+import functools
+import json
 import shutil
 import subprocess
 from pathlib import Path
+
+import pytest
+
+from tests.helpers import ROOT
+
+NODE_DIR = ROOT / "tests" / "node"  # @mcap/core and ajv
 
 
 def npm_ready(folder: Path, package: str) -> str | None:
@@ -26,3 +35,19 @@ def npm_ready(folder: Path, package: str) -> str | None:
         if r.returncode != 0:
             return f"npm ci of {package} failed: {(r.stderr or r.stdout).strip()[-200:]}"
     return None
+
+
+@functools.cache
+def node_unavailable() -> str | None:
+    """None when node and the npm packages are ready, else the reason they are not."""
+    return npm_ready(NODE_DIR, "@mcap/core")
+
+
+def node_check(*paths: Path) -> list[dict]:
+    """check.mjs's verdict on each file (skips the test if node cannot be had)."""
+    if (why := node_unavailable()) is not None:
+        pytest.skip(f"no independent MCAP reader: {why}")
+    r = subprocess.run(["node", "check.mjs", *map(str, paths)], cwd=NODE_DIR, capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    return [json.loads(line) for line in r.stdout.splitlines()]

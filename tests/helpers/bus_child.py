@@ -1,10 +1,10 @@
-"""Child processes for tests/test_bus.py, and the round-trip benchmark.
+"""Child processes for tests/test_bus.py, and the round-trip benchmark; run from the root:
 
-    python tests/helpers_bus_child.py token ENDPOINT KEY        hold a token until killed
-    python tests/helpers_bus_child.py subscriber ENDPOINT KEY close|forget
-    python tests/helpers_bus_child.py open ENDPOINT             try to open a client session
-    python tests/helpers_bus_child.py echo ENDPOINT IN OUT      republish IN on OUT
-    python tests/helpers_bus_child.py bench [N]                 round trip through a router
+    python -m tests.helpers.bus_child token ENDPOINT KEY        hold a token until killed
+    python -m tests.helpers.bus_child subscriber ENDPOINT KEY close|forget
+    python -m tests.helpers.bus_child open ENDPOINT             try to open a client session
+    python -m tests.helpers.bus_child echo ENDPOINT IN OUT      republish IN on OUT
+    python -m tests.helpers.bus_child bench [N]                 round trip through a router
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import threading
 import time
 
 from swarm.bus import Bus, BusError, wait_for_router
+from tests.helpers import find_free_port
 
 
 def token(endpoint: str, key: str) -> int:
@@ -91,16 +92,13 @@ def _ping(bus: Bus, n: int, pull: bool) -> list[float]:
 def bench(n: int = 5000) -> int:
     """Round trip of a one-byte message: this process -> router -> echo process -> router ->
     this process; all three separate Python processes on loopback."""
-    import socket
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    endpoint = f"tcp/127.0.0.1:{find_free_port()}"
     procs = [subprocess.Popen([sys.executable, "-m", "swarm.bus", "--listen", endpoint],
                               stdout=subprocess.DEVNULL)]
     try:
         wait_for_router(endpoint, 10)
         procs.append(subprocess.Popen(
-            [sys.executable, __file__, "echo", endpoint, "bench/ping", "bench/pong"],
+            [sys.executable, "-m", __spec__.name, "echo", endpoint, "bench/ping", "bench/pong"],
             stdout=subprocess.PIPE, text=True))
         procs[-1].stdout.readline()
         for pull in (False, True):

@@ -68,6 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--no-robots", action="store_true",
                     help="with --connect: start no robots; wait for the scenario's robots to "
                          "join from other hosts (`swarm robots`), then start the world")
+    up.add_argument("--engine", choices=("distributed", "inproc"), default="distributed",
+                    help="distributed (default): every robot, the world and the supervisor "
+                         "their own process on Zenoh; inproc: the same code stepped in this "
+                         "one process, lockstep only, its truth byte for byte a lockstep "
+                         "run's, much faster (its recording lacks the per-tick sensors, "
+                         "commands and pose broadcasts)")
     up.add_argument("--quiet", action="store_true", help="no progress line")
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",

@@ -380,29 +380,15 @@ class Launcher(Children):
     def error_now(self) -> float:
         if self.latest_truth() is None or self.formation is None:
             return math.nan
-        errs = []
-        for team in self.formation.teams:
-            try:
-                f = fm.Formation({i: fm.Row(*r) for i, r in team["rows"].items()})
-            except fm.FormationError:
-                continue
-            e = fm.formation_error(f, self.truth.robots)
-            if not math.isnan(e):
-                errs.append(e)
-        return sum(errs) / len(errs) if errs else math.nan
+        return error_now(self.formation, self.truth.robots)
 
     def progress(self, t0: float, tty: bool) -> str:
         tr = self.latest_truth()
         if tr is None:
             return "waiting for the first tick..."
         wall = time.monotonic() - (self.first_tick_wall or t0)
-        rate = tr.tick / wall if wall > 0 else 0.0
-        rtf = tr.t / wall if wall > 0 else 0.0
         alive = len(self.sc.robots) - len(set(self.lost))
-        dur = f"/{self.sc.duration:.0f}" if self.sc.duration else ""
-        return (f"t {tr.t:7.1f}{dur} s | tick {tr.tick:6d} | {rate:6.0f} ticks/s "
-                f"(x{rtf:4.1f} real time) | formation error {self.error_now():6.3f} m | "
-                f"robots {alive}/{len(self.sc.robots)}")
+        return progress_text(tr, self.error_now(), wall, self.sc, alive)
 
     def watch(self) -> int:
         if "world" not in self.procs:  # stopped while waiting for the robots
@@ -448,6 +434,90 @@ class Launcher(Children):
         self.stop_groups([["world", "view", "foxglove"], robots, ["supervisor"], ["router"]])
 
 
+def error_now(formation: m.FormationMsg, robots: dict) -> float:
+    """The formation error (36) now, averaged over the teams of S that have one."""
+    errs = []
+    for team in formation.teams:
+        try:
+            f = fm.Formation({i: fm.Row(*r) for i, r in team["rows"].items()})
+        except fm.FormationError:
+            continue
+        e = fm.formation_error(f, robots)
+        if not math.isnan(e):
+            errs.append(e)
+    return sum(errs) / len(errs) if errs else math.nan
+
+
+def progress_text(tr: m.Truth, error: float, wall: float, scenario: sc.Scenario,
+                  alive: int) -> str:
+    """The progress line of `swarm up` (either engine)."""
+    rate = tr.tick / wall if wall > 0 else 0.0
+    rtf = tr.t / wall if wall > 0 else 0.0
+    dur = f"/{scenario.duration:.0f}" if scenario.duration else ""
+    return (f"t {tr.t:7.1f}{dur} s | tick {tr.tick:6d} | {rate:6.0f} ticks/s "
+            f"(x{rtf:4.1f} real time) | formation error {error:6.3f} m | "
+            f"robots {alive}/{len(scenario.robots)}")
+
+
+INPROC_NOT = ("connect", "no_robots", "secure", "secure_dir", "view", "foxglove")
+
+
+def run_inproc(args, s: sc.Scenario, t_start: float) -> int:
+    """`swarm up --engine inproc`: the whole lockstep run in this process (swarm/engine)."""
+    from swarm.engine.inproc import InProc, unsupported
+
+    for flag in INPROC_NOT:
+        if getattr(args, flag, None):
+            raise InputError(f"--{flag.replace('_', '-')}: not with --engine inproc (one "
+                             "process, no bus); use --engine distributed")
+    why = unsupported(s)
+    if why:
+        raise InputError(why)
+    rec = None
+    if args.record:
+        from swarm.supervisor.recorder import Recorder
+
+        rec = Recorder(args.record, {"scenario": s.name, "seed": s.seed, "clock": s.clock,
+                                     "sensing": s.sensing, "robot": s.robot, "dt": s.dt,
+                                     "engine": "inproc"})
+    out = Children(args)  # its progress line and messages only: no child is started
+    stop: list[str] = []
+
+    def on_signal(signum, frame):
+        stop.append("signal")
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    try:
+        eng = InProc(s, args.on_failure, rec, args.prefix)
+        period = 0.5 if out.tty else 5.0
+        shown = [time.monotonic()]
+
+        def show(e: InProc, force: bool = False) -> None:
+            now = time.monotonic()
+            if e.truth is None or not (force or now - shown[0] >= period):
+                return
+            shown[0] = now
+            err = error_now(e.form, e.truth.robots) if e.form is not None else math.nan
+            out.last_shown = 0.0  # throttled here already
+            out.show(progress_text(e.truth, err, now - e.wall0, s,
+                                   len(s.robots) - len(set(e.lost))), force=force)
+
+        st = eng.run(None if args.quiet else show, lambda: bool(stop))
+        if not args.quiet:
+            show(eng, force=True)
+    finally:
+        if rec is not None:
+            rec.close()
+    wall = time.monotonic() - t_start
+    print(f"swarm up: {st['ticks']} ticks, {st['sim_s']} s simulated in {st['wall_s']} s: "
+          f"{st['tick_rate']} ticks/s (one process, --engine inproc; {wall:.2f} s in all)",
+          file=sys.stderr)
+    if args.record:
+        print(f"swarm up: recording in {args.record} (wall time {wall:.1f} s)", file=sys.stderr)
+    return 0
+
+
 def _ranges(ids: list[int]) -> str:
     """[1, 2, 3, 7] -> '1-3,7'."""
     out: list[str] = []
@@ -469,11 +539,14 @@ def _readline(p: subprocess.Popen, timeout: float) -> str:
 
 
 def main(args) -> int:
+    t_start = time.monotonic()
     s = sc.from_args(args)
     if args.record:
         parent = Path(args.record).resolve().parent
         if not parent.is_dir() or not os.access(parent, os.W_OK):
             raise InputError(f"--record: cannot write in {parent}")
+    if getattr(args, "engine", "distributed") == "inproc":
+        return run_inproc(args, s, t_start)
     if getattr(args, "no_robots", False) and not args.connect:
         raise InputError("--no-robots: the robots join from elsewhere, so give --connect EP "
                          "(the router they join)")

@@ -1,7 +1,7 @@
-"""Random starts over many seeds in one process (tools.bench_floor.SingleProcess, radio mode,
-no events), with the supervisor's slot assignment: at the start, and the stall check at the
-ticks the lockstep world asks for it, on the truth the supervisor then holds (the tick before).
-What it computes is what a lockstep swarm computes; it is only much faster.
+"""Random starts over many seeds in one process (swarm/engine/inproc.py), with the
+supervisor's slot assignment: at the start, and the stall check at the ticks the lockstep
+world asks for it, on the truth the supervisor then holds (the tick before). What it
+computes is what a lockstep swarm computes; it is only much faster.
 
     python -m tools.assign_sweep scenarios/hexagon-random-ids.toml --seeds 20 [--assign fixed]
         [--no-stall] [--duration 60]
@@ -20,49 +20,44 @@ from swarm import assign
 from swarm import formation as fm
 from swarm import messages as m
 from swarm import scenario as sc
-from tools.bench_floor import SingleProcess
+from swarm.engine.inproc import InProc
 
 HOLD = 1.0  # s, as tools/report.py
 
 
-class AssignedLoop(SingleProcess):
+class AssignedLoop(InProc):
+    """The one-process run (swarm/engine/inproc.py: the supervisor's own start assignment
+    and stall checks), with what this sweep reads of it; `stall=False` asks no stall check."""
+
     def __init__(self, scenario: sc.Scenario, stall: bool = True):
         super().__init__(scenario)
-        self.teams = [fm.Formation({i: fm.Row(*r) for i, r in t["rows"].items()}, t["name"])
-                      for t in self.form.teams]
-        self.targets = [t.target for t in scenario.teams]
-        self.watch = assign.StallWatch() if stall and scenario.assign == "auto" else None
-        self.every = max(1, round(assign.STALL_EVERY / scenario.dt))
-        self.last: m.Truth | None = None
-        self.swaps: list[tuple[float, int, str]] = []
-        self.contacts: dict[tuple, float] = {}  # robots in contact -> first time (the
-        # world's collision events)
-        step = self.sim.step
+        if not stall:
+            self.every = 0
 
-        def counted(speed, omega):
-            hit = step(speed, omega)
-            if hit:
-                self.contacts.setdefault(tuple(sorted(hit)), round(self.sim.t, 2))
-            return hit
+    @property
+    def teams(self) -> list[fm.Formation]:
+        return self.sup.teams
 
-        self.sim.step = counted
+    @property
+    def last(self) -> m.Truth | None:
+        return self.truth
 
-    def tick(self) -> bytes:
-        k = self.sim.tick
-        if self.watch is not None and k and k % self.every == 0 and self.last is not None:
-            done = self.watch.check(self.last.t, self.teams, self.last.robots, self.targets)
-            for team, a in done:
-                self.teams[team] = a.formation
-                self.swaps.append((self.last.t, team + 1, assign.mapping_text(a.mapping)))
-            if done:
-                teams = tuple({"lead": f.lead, "target": self.targets[j],
-                               "rows": f.to_wire_rows(), "name": f.name}
-                              for j, f in enumerate(self.teams))
-                self.form = m.FormationMsg.from_wire(
-                    m.FormationMsg(self.form.version + 1, teams).to_wire())
-        truth = super().tick()
-        self.last = m.Truth.from_wire(truth)
-        return truth
+    @property
+    def swaps(self) -> list[tuple[float, int, str]]:
+        return [(e.t, e.info["team"], e.info["mapping"]) for e in self.events
+                if e.kind == "assignment" and e.info.get("why") == "stalled"]
+
+    @property
+    def contacts(self) -> dict[tuple, float]:
+        """Robots in contact in one step (the world's collision events) -> first time."""
+        by_t: dict[float, list[int]] = {}
+        for e in self.events:
+            if e.kind == "collision":
+                by_t.setdefault(e.t, []).append(e.robot)
+        out: dict[tuple, float] = {}
+        for t, rids in by_t.items():
+            out.setdefault(tuple(sorted(rids)), round(t, 2))
+        return out
 
 
 def run_one(scenario: sc.Scenario, stall: bool = True) -> dict:

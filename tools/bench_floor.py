@@ -1,9 +1,9 @@
 """The floors a distributed lockstep tick is measured against (not a test).
 
-- `single_process(n)`: the same world (world.sim.WorldSim) and the same robot cycles
-  (agents.cycle.RobotCycle, radio mode) stepped in one process with no transport and no
-  encoding: what the swarm computes, minus the cost of distribution. `trajectory` returns
-  its truth payloads, which equal a lockstep swarm's byte for byte.
+- `single_process(n)`: the same world, robot cycles and supervisor logic stepped in one
+  process with no transport (swarm/engine/inproc.py, `swarm up --engine inproc`): what the
+  swarm computes, minus the cost of distribution. `trajectory` returns its truth payloads,
+  which equal a lockstep swarm's byte for byte.
 - `round_trip(endpoint)`: a tiny message to another process and back, over the same Zenoh
   setup as world <-> robot in lockstep (`python -m tools.bench_floor --echo ENDPOINT` is
   the other end): a robot's session options, express BLOCK publishers, callbacks.
@@ -20,66 +20,10 @@ import sys
 import threading
 import time
 
-from agents.cycle import RobotCycle, newest_usable, pose_window
-from swarm import messages as m
 from swarm import scenario as sc
-from world.sim import WorldSim
+from swarm.engine.inproc import InProc
 
 PING, PONG = "bench/floor/ping", "bench/floor/pong"
-
-
-def formation_msg(scenario: sc.Scenario) -> m.FormationMsg:
-    """S version 1 as the supervisor publishes it (after the start assignment, swarm/assign.py)
-    and a robot decodes it."""
-    from swarm.assign import start_formations
-
-    teams = []
-    for team, (f, _) in zip(scenario.teams, start_formations(scenario), strict=True):
-        teams.append({"lead": f.lead, "target": team.target, "rows": f.to_wire_rows(),
-                      "name": f.name})
-    return m.FormationMsg.from_wire(m.FormationMsg(1, tuple(teams)).to_wire())
-
-
-class SingleProcess:
-    """A lockstep run in one process: world tick k, every robot's cycle k, world step."""
-
-    def __init__(self, scenario: sc.Scenario):
-        if scenario.sensing != "radio":
-            raise ValueError("the single-process loop plays radio mode only")
-        self.sc = scenario
-        self.sim = WorldSim(scenario)
-        self.form = formation_msg(scenario)
-        self.robots = {rid: RobotCycle(rid, scenario) for rid in self.sim.ids}
-        self.poses: dict[int, dict[int, m.Pose]] = {rid: {} for rid in self.sim.ids}
-        self.window = pose_window(scenario)
-
-    def leader_pose(self, follower: int, leader: int, tick: int) -> m.Pose | None:
-        """As agents.robot: the newest usable broadcast of the leader up to tick-1."""
-        return newest_usable(self.sc, leader, follower, self.poses.get(leader, {}), tick - 1)
-
-    def tick(self) -> bytes:
-        sim = self.sim
-        ir, _ = sim.sense(None)
-        truth = m.Truth(sim.tick, sim.t, sim.truth_robots(), sim.obstacle_centres()).to_wire()
-        speed, omega = [0.0] * len(sim.ids), [0.0] * len(sim.ids)
-        out = []
-        for rid, k in sim.index.items():
-            s = m.Sensors(sim.tick, sim.t, sim.dt, tuple(ir[k].tolist()),
-                          (float(sim.odom[k, 0]), float(sim.odom[k, 1])), None,
-                          self.form.version, False)
-            rc = self.robots[rid]
-            team, row = rc.begin(s, self.form)
-            p = self.leader_pose(rid, row[0], s.tick) if rc.needs_leader(row, s) else None
-            pose, _state, cmd = rc.finish(s, team, row, p)
-            out.append((rid, pose))
-            speed[k], omega[k] = cmd.speed, cmd.omega
-        for rid, pose in out:  # broadcasts of tick k are heard from tick k+1 on
-            if pose is not None:
-                q = self.poses[rid]
-                q[pose.tick] = pose
-                q.pop(pose.tick - self.window, None)
-        sim.step(speed, omega)
-        return truth
 
 
 def scenario_for(n: int, formation: str | None = None, **changes) -> sc.Scenario:
@@ -96,7 +40,7 @@ def default_formation(n: int) -> str:
 
 def single_process(n: int, ticks: int = 500, budget_s: float = 10.0) -> dict:
     """Ticks per second of the one-process loop with n robots (stops early at budget_s)."""
-    loop = SingleProcess(scenario_for(n))
+    loop = InProc(scenario_for(n))
     for _ in range(10):  # warm up
         loop.tick()
     t0 = time.perf_counter()
@@ -110,7 +54,7 @@ def single_process(n: int, ticks: int = 500, budget_s: float = 10.0) -> dict:
 
 
 def trajectory(scenario: sc.Scenario, ticks: int) -> list[bytes]:
-    loop = SingleProcess(scenario)
+    loop = InProc(scenario)
     return [loop.tick() for _ in range(ticks)]
 
 

@@ -12,8 +12,11 @@ only the same file.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import json
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -288,18 +291,24 @@ def _short(x: Any) -> str:
 
 def load(path: str | Path) -> Scenario:
     path = Path(path)
+    data = load_data(path)
     try:
-        data = tomllib.loads(path.read_text())
+        return dataclasses.replace(from_dict(data, name=path.stem), source=str(path))
+    except ScenarioError as e:
+        raise ScenarioError(f"{path}: {e}") from None
+
+
+def load_data(path: str | Path) -> dict:
+    """A scenario file's TOML as read, not yet checked (`from_dict` checks it)."""
+    path = Path(path)
+    try:
+        return tomllib.loads(path.read_text())
     except OSError as e:
         raise ScenarioError(f"{path}: cannot read ({e.strerror})") from None
     except UnicodeDecodeError:
         raise ScenarioError(f"{path}: not valid TOML (not UTF-8 text)") from None
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(f"{path}: not valid TOML ({e})") from None
-    try:
-        return dataclasses.replace(from_dict(data, name=path.stem), source=str(path))
-    except ScenarioError as e:
-        raise ScenarioError(f"{path}: {e}") from None
 
 
 def from_dict(data: dict, name: str = "scenario") -> Scenario:
@@ -522,6 +531,13 @@ def default(n: int = 6, formation: str = "hexagon", duration: float | None = Non
     The start is matched to the slots by construction (order = slots), so the ids stay as
     written (`--assign auto` matches them again by travel: for the hexagon that swaps robots 2
     and 4 and forms later, 20.1 s against 17.8 s)."""
+    return from_dict(default_data(n, formation, duration, **overrides),
+                     name=f"{formation}-{n}")
+
+
+def default_data(n: int = 6, formation: str = "hexagon", duration: float | None = None,
+                 **overrides) -> dict:
+    """`default`'s scenario as the TOML data a file would hold."""
     reach = 0.4 * (duration or 250.0) * 1.2 + 5.0
     data = {"assign": "fixed", "team": [{"formation": formation, "robots": list(range(1, n + 1)),
                       "target": [round(reach, 1), 0.0],
@@ -529,7 +545,75 @@ def default(n: int = 6, formation: str = "hexagon", duration: float | None = Non
     if duration is not None:
         data["duration"] = duration
     data.update({k: v for k, v in overrides.items() if v is not None})
-    return from_dict(data, name=f"{formation}-{n}")
+    return data
+
+
+# --- one field of the data set from outside (`swarm sweep --set KEY=V`) ----------------------
+
+_STEP = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
+_TABLES = {"team": "[[team]]", "obstacle": "[[obstacle]]", "event": "[[event]]"}
+
+
+def with_field(data: dict, key: str, value: Any) -> dict:
+    """A copy of scenario data with the field `key` set: `params.t_delta`, `duration`,
+    `team[1].start.spacing` (lists of tables counted from 1, as errors name them). Only the
+    path is checked here (ScenarioError naming it); `from_dict` then checks the value."""
+    out = copy.deepcopy(data)
+    steps = key.split(".")
+    node: Any = out
+    where = ""
+    for k, step in enumerate(steps):
+        m_ = _STEP.match(step)
+        if not m_:
+            raise ScenarioError(f"{key}: not a field name (like params.t_delta or "
+                                f"team[1].start.spacing)")
+        name, index = m_.group(1), m_.group(2)
+        last = k == len(steps) - 1
+        if not isinstance(node, dict):
+            raise ScenarioError(f"{key}: {where} is not a table")
+        where = f"{where}.{name}" if where else name
+        if index is not None:
+            items = node.get(name)
+            if not isinstance(items, list) or not 1 <= int(index) <= len(items):
+                have = len(items) if isinstance(items, list) else 0
+                raise ScenarioError(f"{key}: no {name}[{index}], the scenario has {have} "
+                                    f"{_TABLES.get(name, name)}")
+            if last:
+                items[int(index) - 1] = value
+            else:
+                node = items[int(index) - 1]
+            where += f"[{index}]"
+        elif last:
+            node[name] = value
+        else:
+            node = node.setdefault(name, {})
+    return out
+
+
+def to_toml(data: dict) -> str:
+    """Scenario data as a TOML file `load` reads back the same (tables inline)."""
+    return "".join(f"{_toml_key(k)} = {_toml_value(v)}\n" for k, v in data.items())
+
+
+def _toml_key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")) if not math.isfinite(v) \
+            else repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
+    raise ScenarioError(f"cannot write {type(v).__name__} {_short(v)} as TOML")
 
 
 # --- what depends on several fields ----------------------------------------------------------

@@ -106,6 +106,8 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         # "ends formed": every follower in place at every sample of the piece's last 10 s
         tail = sel & (s.t >= min(stop, end_t) - END_WINDOW - 1e-9)
         seg["good_last_10s"] = bool(tail.any() and s.good[tail].all())
+        last = s.error[tail][~np.isnan(s.error[tail])]
+        seg["mean_error_last_10s"] = float(last.mean()) if len(last) else None
         # the error once the piece is half over, formed or not (vision runs: the band it
         # stays in)
         half = sel & (s.t >= seg["t_start"] + (min(stop, end_t) - seg["t_start"]) / 2)

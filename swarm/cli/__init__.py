@@ -253,6 +253,32 @@ def build_parser() -> argparse.ArgumentParser:
                      help="runs at a time (default 2: a run's start-up, report and figures "
                           "leave the cores idle; results do not depend on it)")
 
+    sw = sub.add_parser(
+        "sweep", help="run a grid of seeds x scenario values; CSV, JSON and figures",
+        description="Run a scenario over seeds and values of its fields (a grid), every core "
+                    "busy, with a progress bar; Ctrl-C stops it, keeping what finished. Each "
+                    "run is recorded and analysed as `swarm report` does. Writes DIR/runs.csv "
+                    "(a row per run: seed, values, formed, time to formation, errors at the "
+                    "end and over the last 10 s, closest approach, collisions, failures, wall "
+                    "time), DIR/summary.json and a figure per swept field (success rate and "
+                    "time to formation against its values).")
+    _scenario_args(sw)
+    sw.add_argument("--duration", type=float, metavar="S",
+                    help="simulated seconds of each run (default: the scenario's)")
+    sw.add_argument("--seeds", required=True, metavar="A-B",
+                    help="seeds to run: A-B, K, or a list A,B,C")
+    sw.add_argument("--set", action="append", metavar="KEY=V1,V2",
+                    help="a scenario field and its values, repeatable (the grid is every "
+                         "combination): params.t_delta=1.5,4.0, team[1].start.spacing=1,1.5, "
+                         "dt=0.01,0.02; values as in TOML, each checked as in a scenario file")
+    sw.add_argument("--engine", choices=("inproc", "distributed"), default="inproc",
+                    help="inproc (default): each run in one process, byte for byte a lockstep "
+                         "run; distributed: each run a whole `swarm up`")
+    sw.add_argument("--jobs", type=int, metavar="J",
+                    help="runs at a time (default: every core)")
+    sw.add_argument("--out", required=True, metavar="DIR",
+                    help="folder for runs.csv, summary.json, the figures and the recordings")
+
     from tools.bench import add_arguments as bench_arguments
 
     bench_arguments(sub.add_parser("bench", help="benchmarks: lockstep throughput, realtime "
@@ -287,6 +313,7 @@ COMMANDS = {
     "report": "tools.report:main",
     "recover": "tools.recover:main",
     "reproduce": "tools.reproduce:main",
+    "sweep": "tools.sweep:main",
     "bench": "tools.bench:main",
 }
 

@@ -1,0 +1,88 @@
+"""`swarm sweep`: a grid of inproc runs whose rows are those of distributed lockstep runs of
+the same seeds (real processes over Zenoh), its figures per swept value, its errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import pytest
+
+from swarm.recording import samples
+from tests.conftest import find_free_port
+from tools import report
+
+DURATION = "6"  # s: enough for the seeds' runs to differ in their errors
+
+
+def _sweep(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "swarm.cli", "sweep", *args],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _rows(out) -> list[dict]:
+    with open(out / "runs.csv") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.e2e
+@pytest.mark.timing  # the distributed runs repeat only if no bounded wait runs out
+def test_sweep_rows_equal_distributed_runs(spawn, tmp_path):
+    out = tmp_path / "sweep"
+    r = _sweep("--n", "6", "--formation", "hexagon", "--duration", DURATION, "--seeds", "1-4",
+               "--jobs", "1", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = _rows(out)
+    assert [int(x["seed"]) for x in sorted(rows, key=lambda x: int(x["run"]))] == [1, 2, 3, 4]
+    finals = {}
+    for seed in (1, 2, 3, 4):
+        rec = tmp_path / f"d{seed}.mcap"
+        child = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "6", "--formation",
+                       "hexagon", "--clock", "lockstep", "--duration", DURATION, "--seed",
+                       str(seed), "--quiet", "--record", str(rec), "--listen",
+                       f"tcp/127.0.0.1:{find_free_port()}"])
+        assert child.wait(timeout=120) == 0, child.err[-10:]
+        seg = report.analyse(rec)["teams"][0]["segments"][-1]
+        finals[seed] = repr(seg["final_error"])
+        row = next(x for x in rows if int(x["seed"]) == seed)
+        mine = out / row["recording"]
+        assert [s.data for s in samples(mine, ["swarm/world/truth"])] == \
+            [s.data for s in samples(rec, ["swarm/world/truth"])], seed
+    assert {int(x["seed"]): x["final_error"] for x in rows} == finals
+    assert len(set(finals.values())) == 4  # the seeds' runs differ: the equality means something
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and len(summary["runs"]) == 4
+    assert (out / "all.png").stat().st_size > 0
+
+
+def test_sweep_over_a_value_plots_each_value(tmp_path):
+    out = tmp_path / "sweep"
+    r = _sweep("--n", "3", "--formation", "triangle", "--duration", "4", "--seeds", "1-2",
+               "--set", "params.t_delta=1.5,4.0", "--out", str(out))
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = _rows(out)
+    assert sorted((x["seed"], x["params.t_delta"]) for x in rows) == [
+        ("1", "1.5"), ("1", "4.0"), ("2", "1.5"), ("2", "4.0")]
+    summary = json.loads((out / "summary.json").read_text())
+    assert [g["value"] for g in summary["by_value"]["params.t_delta"]] == [1.5, 4.0]
+    assert all(g["runs"] == 2 for g in summary["by_value"]["params.t_delta"])
+    assert (out / "params.t_delta.png").stat().st_size > 0
+    # the value is the scenario's: the two values' runs differ
+    assert len({x["final_error"] for x in rows}) == 4
+
+
+@pytest.mark.parametrize("setting, named", [
+    ("params.nonsense=1,2", "params.nonsense"),
+    ("params.t_delta=1.5,-1", "params.t_delta"),
+    ("team[2].start.spacing=1", "team[2]"),
+    ("wrong=1", "wrong"),
+])
+def test_sweep_bad_set_is_one_line_exit_2(tmp_path, setting, named):
+    r = _sweep("--n", "3", "--formation", "triangle", "--duration", "1", "--seeds", "1",
+               "--set", setting, "--out", str(tmp_path / "o"), timeout=60)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0], lines
+    assert not (tmp_path / "o" / "runs.csv").exists()

@@ -19,7 +19,9 @@ from swarm.bodies import Body
 from swarm.formation import row_kind
 
 
-@dataclass(frozen=True)
+# slots, not frozen: a frozen dataclass's __init__ sets each field through object.__setattr__,
+# five times slower, and a robot builds one of each every cycle
+@dataclass(slots=True)
 class Inputs:
     phi: float  # own heading in the frame the robot uses (its dead-reckoning frame, or 0)
     ir: tuple[float, ...] | np.ndarray  # distance-sensor readings, m
@@ -33,7 +35,7 @@ class Inputs:
     leader_phi: float | None = None
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Output:
     speed: float  # path velocity v, m/s (the command)
     omega: float  # heading rate, rad/s (the command)

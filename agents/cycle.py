@@ -139,8 +139,14 @@ def newest_usable(scenario: sc.Scenario, leader: int, follower: int, poses, newe
     """Lockstep: of a leader's broadcasts `poses` (tick -> Pose), the newest that reached the
     follower by the time it acts on `newest_tick`'s: heard, and its delay in ticks passed.
     It depends on ticks alone, never on arrival times, so a lossy, slow radio repeats."""
-    window = pose_window(scenario)
     radio = scenario.radio
+    if not (radio.loss or radio.delay or radio.jitter):
+        # a perfect radio: the newest broadcast up to newest_tick, which is nearly always
+        # that very tick's (the search below would find it first)
+        p = poses.get(newest_tick)
+        if p is not None:
+            return p
+    window = pose_window(scenario)
     for k in sorted((k for k in poses if newest_tick - window < k <= newest_tick), reverse=True):
         if not heard(scenario, leader, follower, k):
             continue

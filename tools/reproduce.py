@@ -4,13 +4,12 @@ DIR/REPORT.md: for each one the figures (`swarm plot`) and the measured metrics
 
 from __future__ import annotations
 
+import functools
 import json
 import math
-import socket
 import subprocess
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -233,52 +232,24 @@ def _s(x) -> str:
     return "never" if x is None else f"{x:.1f} s"
 
 
-def _free_ports(n: int) -> list[int]:
-    """n distinct free ports, all held open until chosen, so that no two runs share one."""
-    socks = [socket.socket() for _ in range(n)]
-    try:
-        for s in socks:
-            s.bind(("127.0.0.1", 0))
-        return [s.getsockname()[1] for s in socks]
-    finally:
-        for s in socks:
-            s.close()
-
-
-def _bar(done: float, total: float, label: str, t0: float) -> None:
-    frac = min(1.0, done / total) if total else 1.0
-    n = int(frac * 30)
-    el = time.monotonic() - t0
-    left = f"~{el / frac - el:4.0f} s left" if frac > 0 else "time left unknown"
-    tty = sys.stderr.isatty()  # a log gets one line per finished run, not a redraw a second
-    line = f"[{'#' * n}{'.' * (30 - n)}] {frac * 100:5.1f}%  {label:<34} {el:5.0f} s elapsed, "
-    print(("\r" if tty else "") + line + f"{left:<17}", end="" if tty else "\n",
-          file=sys.stderr, flush=True)
-
-
 def _swarm(*args: str, timeout: float) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "swarm.cli", *args], capture_output=True,
                           text=True, timeout=timeout)
 
 
-def _job(e: Experiment, seed: int, dur: float, out: Path, port: int, first: int) -> dict:
-    """One experiment and seed: the run, its report and (first seed) its figures."""
-    tag = f"{e.name}-seed{seed}"
-    rec = out / f"{tag}.mcap"
-    r = _swarm("up", "--scenario", str(SCENARIOS / f"{e.name}.toml"), "--seed", str(seed),
-               "--duration", str(dur), "--record", str(rec), "--quiet",
-               "--listen", f"tcp/127.0.0.1:{port}", timeout=60 + 10 * dur)
-    if r.returncode != 0:
-        raise RuntimeError(f"{tag}: swarm up exited {r.returncode}: {r.stderr.strip()[-300:]}")
-    rep = json.loads(_swarm("report", str(rec), "--json", timeout=300).stdout)
+def _finish(job, res: dict, rec: Path, firsts: frozenset = frozenset()) -> dict:
+    """After one experiment's run (in the sweep's worker): the checks' own measures, its
+    report as DIR/NAME-seedK.json and, for its first seed, its figures (`swarm plot`)."""
+    e = next(x for x in EXPERIMENTS if x.name == job.name)
+    out, rep = Path(job.out), res["report"]
     if "spikes_at_barriers" in e.checks:
         rep["barriers"] = barrier_passes(rec, _segments(rep)[0]["threshold"])
     if "under_through_switch" in e.checks:
         rep["switch"] = after_switch(rec)
-    (out / f"{tag}.json").write_text(json.dumps(rep, indent=1))
-    if seed == first:
+    (out / f"{job.tag}.json").write_text(json.dumps(rep, indent=1))
+    if job.index in firsts:
         _swarm("plot", str(rec), "--out", str(out / "figures" / e.name), timeout=300)
-    return rep
+    return res
 
 
 def seeds_of(e: Experiment, s: sc.Scenario, k: int | None, quick: bool) -> tuple[int, ...]:
@@ -307,36 +278,25 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
         e_seeds = seeds_of(e, s, seeds, quick)
         for seed in e_seeds:
             todo.append((e, seed, dur, e_seeds[0]))
-    total = sum(j[2] for j in todo)
-    done, t0 = 0.0, time.monotonic()
-    reports: dict[tuple[str, int], dict] = {}
-    # a lockstep run uses every core while it steps, but its start-up, report and figures
-    # do not: two at a time fill those gaps (and each run repeats exactly however loaded).
-    # Longest first, so that the last to finish is a short one.
-    ports = _free_ports(len(todo))
-    pool = ThreadPoolExecutor(max_workers=jobs)
-    try:
-        futs = {pool.submit(_job, e, seed, dur, out, port, first): (e, seed, dur)
-                for (e, seed, dur, first), port in zip(sorted(todo, key=lambda j: -j[2]), ports,
-                                                       strict=True)}
-        pending, label = set(futs), f"{len(todo)} runs, {jobs} at a time"
-        redrawn = False
-        while pending:
-            if sys.stderr.isatty() or not redrawn:
-                _bar(done, total, label, t0)  # on a terminal, redrawn each second
-                redrawn = True
-            finished, pending = wait(pending, timeout=1.0, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                e, seed, dur = futs[fut]
-                reports[(e.name, seed)] = fut.result()  # a failed run raises, naming itself
-                done += dur
-                label, redrawn = f"{e.name}-seed{seed} done", False
-        _bar(done, total, "done", t0)
-    finally:
-        # on Ctrl-C or a failed run, start no more: the runs under way end with their
-        # `swarm up` (Ctrl-C reaches it too), the queued ones are dropped
-        pool.shutdown(wait=True, cancel_futures=True)
-    print(file=sys.stderr)
+    # the sweep's machinery (tools/sweep.py): each run in one process (--engine inproc,
+    # byte for byte a lockstep swarm's) where the experiment allows it, else a `swarm up`;
+    # longest first, so that the last to finish is a short one
+    from swarm.engine.inproc import unsupported
+    from tools import sweep
+
+    runs, firsts = [], set()
+    for k, (e, seed, dur, first) in enumerate(todo):
+        path = SCENARIOS / f"{e.name}.toml"
+        engine = "inproc" if unsupported(sc.load(path)) is None else "distributed"
+        runs.append(sweep.Job(k, seed, (), sc.load_data(path), e.name, dur, engine, str(out),
+                              label=f"{e.name}-seed{seed}", folder=".", path=str(path)))
+        if seed == first:
+            firsts.add(k)
+    t0 = time.monotonic()
+    got, _ = sweep.run_all(runs, min(jobs, len(runs)), weight=lambda j: j.duration,
+                           post=functools.partial(_finish, firsts=frozenset(firsts)),
+                           interrupt=False)
+    reports = {(todo[r["job"]][0].name, todo[r["job"]][1]): r["report"] for r in got}
     results = {e.name: [(seed, reports[(e.name, seed)]) for ee, seed, _, _ in todo if ee is e]
                for e in exps}
     path = out / "REPORT.md"

@@ -49,9 +49,14 @@ class Job:
     engine: str
     out: str  # the sweep's folder
     port: int = 0  # distributed: where its router listens
+    label: str = ""  # its file names instead of the number, seed and values
+    folder: str = "runs"  # of its recording, in `out`
+    path: str = ""  # distributed: the scenario file, when no --set value changed it
 
     @property
     def tag(self) -> str:
+        if self.label:
+            return self.label
         vals = "".join(f"-{k.rsplit('.', 1)[-1]}{_short(v)}" for k, v in self.values)
         return f"{self.index:04d}-seed{self.seed}{vals}"
 
@@ -180,22 +185,26 @@ def grid(args, out: Path) -> list[Job]:
 
 # --- one run ------------------------------------------------------------------------------
 
-def run_job(job: Job) -> dict:
-    """Run one job, analyse its recording as `swarm report` does: its row."""
+def run_job(job: Job, post=None) -> dict:
+    """Run one job, analyse its recording as `swarm report` does: its row (and report).
+    `post(job, result, recording)`, in the worker, may add to the result."""
     out = Path(job.out)
-    rec = out / "runs" / f"{job.tag}.mcap"
+    rec = out / job.folder / f"{job.tag}.mcap"
     t0 = time.monotonic()
     if job.engine == "inproc":
         record_inproc(job.scenario(), rec)
     else:
-        path = out / "scenarios" / f"{job.tag}.toml"
-        path.write_text(sc.to_toml({**job.data, "name": job.name}))
+        path = Path(job.path) if job.path else out / "scenarios" / f"{job.tag}.toml"
+        if not job.path:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(sc.to_toml({**job.data, "name": job.name}))
         run_distributed(path, job.seed, job.duration, rec, job.port)
     wall = time.monotonic() - t0
     from tools import report
 
     rep = report._clean(report.analyse(rec))
-    return {"job": job.index, "row": row_of(rep, job, wall, rec), "report": rep}
+    res = {"job": job.index, "row": row_of(rep, job, wall, rec), "report": rep}
+    return res if post is None else post(job, res, rec)
 
 
 def record_inproc(s: sc.Scenario, rec: Path) -> dict:
@@ -267,7 +276,16 @@ def row_of(rep: dict, job: Job, wall: float, rec: Path) -> dict:
 # --- the pool -------------------------------------------------------------------------------
 
 def _quiet_worker() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops us (pool.terminate)
+    """A pool process: Ctrl-C is the parent's to handle; its SIGTERM (pool.terminate) also
+    stops a `swarm up` this worker is running."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    def stop(*_):
+        for p in list(_children):
+            p.send_signal(signal.SIGTERM)
+        os._exit(1)
+
+    signal.signal(signal.SIGTERM, stop)
 
 
 def free_ports(n: int) -> list[int]:
@@ -294,10 +312,13 @@ def bar(done: float, total: float, label: str, t0: float) -> None:
           file=sys.stderr, flush=True)
 
 
-def run_all(jobs: list[Job], n_jobs: int, on_done=None, weight=None) -> tuple[list[dict], bool]:
+def run_all(jobs: list[Job], n_jobs: int, on_done=None, weight=None, post=None,
+            interrupt: bool = True) -> tuple[list[dict], bool]:
     """Every job on `n_jobs` workers (processes for inproc, threads around `swarm up` for
-    distributed), a progress bar on stderr; `on_done(result)` as each ends. Ctrl-C stops
-    the workers and the runs under way: (the results so far, False)."""
+    distributed), a progress bar on stderr; `on_done(result)` as each ends, `post` as in
+    `run_job`. Ctrl-C stops the workers and the runs under way: (the results so far, False);
+    with `interrupt=False` it is raised again once they are stopped."""
+    import functools
     import multiprocessing as mp
     from multiprocessing.pool import ThreadPool
 
@@ -319,7 +340,7 @@ def run_all(jobs: list[Job], n_jobs: int, on_done=None, weight=None) -> tuple[li
         bar(0, total, label, t0)
         # longest first, so that the last to finish is a short one
         order = sorted(jobs, key=lambda j: -weight(j))
-        for res in pool.imap_unordered(run_job, order):
+        for res in pool.imap_unordered(functools.partial(run_job, post=post), order):
             results.append(res)
             done += weight(by_index[res["job"]])
             if on_done is not None:
@@ -328,8 +349,9 @@ def run_all(jobs: list[Job], n_jobs: int, on_done=None, weight=None) -> tuple[li
         complete = True
     except KeyboardInterrupt:
         print(file=sys.stderr)
-        print(f"swarm sweep: stopped; {len(results)} of {len(jobs)} runs finished",
-              file=sys.stderr)
+        print(f"stopped: {len(results)} of {len(jobs)} runs finished", file=sys.stderr)
+        if not interrupt:
+            raise
     finally:
         for p in list(_children):  # distributed runs under way: their launchers stop all
             p.send_signal(signal.SIGTERM)
@@ -439,8 +461,6 @@ def sweep(args) -> int:
     jobs = grid(args, out)
     sets = parse_sets(args.set)
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    if args.engine == "distributed":
-        (out / "scenarios").mkdir(exist_ok=True)
     n_jobs = min(args.jobs or os.cpu_count() or 1, len(jobs))
     cols = ["run", "seed", *(k for k, _ in sets), *COLUMNS[2:]]
     t0 = time.monotonic()

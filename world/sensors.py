@@ -9,6 +9,8 @@ for concave and overlapping solids alike and needs no edge within range.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from swarm.bodies import Body
@@ -79,6 +81,19 @@ def ray_offsets(width: float, k: int) -> np.ndarray:
     return ((np.arange(k) + 0.5) / k - 0.5) * width
 
 
+@functools.lru_cache(maxsize=64)
+def _rays(angles: tuple[float, ...], width: float, r: float, k: int):
+    """A body's rays in its own frame, computed once: each ray's start on the rim
+    (r cos, r sin of its sensor's angle) and its direction (cos, sin), (S * k,) each."""
+    theta = np.asarray(angles, float)
+    ray_ang = (theta[:, None] + ray_offsets(width, k)).reshape(-1)
+    mount = np.repeat(theta, k)  # each ray starts at its sensor
+    out = (r * np.cos(mount), r * np.sin(mount), np.cos(ray_ang), np.sin(ray_ang))
+    for a in out:
+        a.flags.writeable = False  # shared by every call
+    return out
+
+
 def _pair_min(rows, vals, n):
     """(n, Q) row-wise minimum of vals (P, Q) grouped by rows (P,), which must be sorted;
     inf where a row has no pairs."""
@@ -125,8 +140,7 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
     segments = np.asarray(segments, float).reshape(-1, 4)
     circles = np.asarray(circles, float).reshape(-1, 3)
     n, r, reach = len(poses), body.radius, body.range_max
-    theta = np.asarray(body.sensor_angles, float)
-    s_count, k = len(theta), int(rays_per_sensor)
+    s_count, k = len(body.sensor_angles), int(rays_per_sensor)
     if k < 1:
         raise ValueError("rays_per_sensor: must be >= 1")
     here = np.ones(n, bool) if active is None else np.asarray(active, bool).reshape(n)
@@ -135,11 +149,8 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
 
     # Rays by the angle-addition formulas: two trig calls per robot, not per ray.
     cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
-    ray_ang = (theta[:, None] + ray_offsets(body.sensor_width, k)).reshape(-1)
-    mount = np.repeat(theta, k)  # each ray starts at its sensor
-    mc, ms = r * np.cos(mount), r * np.sin(mount)
+    mc, ms, rc, rs = _rays(tuple(body.sensor_angles), body.sensor_width, r, k)
     ox, oy = cx[:, None] + cphi * mc - sphi * ms, cy[:, None] + sphi * mc + cphi * ms  # (n', Q)
-    rc, rs = np.cos(ray_ang), np.sin(ray_ang)
     dx, dy = cphi * rc - sphi * rs, sphi * rc + cphi * rs
 
     # Broad phase: anything hit lies within r + range_max of the robot's centre, so only

@@ -25,6 +25,14 @@ class WorldSim:
         self.poses = np.array([start[i] for i in self.ids], float)
         self.speed = np.zeros(len(self.ids))
         self.obstacles = obs.parse_obstacles(list(scenario.obstacles))
+        # obstacles that never move: the arena of t = 0 is the arena of every tick (the same
+        # numbers: a centre plus 0.0 * t), so it is flattened once, not twice a tick
+        self._still = None
+        if all(o.velocity == (0.0, 0.0) for o in self.obstacles):
+            segs, circs = obs.geometry(self.obstacles, 0.0)
+            segs.flags.writeable = circs.flags.writeable = False
+            self._still = (segs, circs), tuple(tuple(map(float, o.center_at(0.0)))
+                                               for o in self.obstacles)
         seed = scenario.seed
         self.rng_ir = np.random.default_rng([seed, 101])
         self.rng_odom = np.random.default_rng([seed, 102])
@@ -47,8 +55,11 @@ class WorldSim:
         self.present[self.index[rid]] = False
         self.speed[self.index[rid]] = 0.0
 
-    def geometry(self):
-        return obs.geometry(self.obstacles, self.t)
+    def geometry(self, t: float | None = None):
+        """Segments and circles of the arena at t (default: now)."""
+        if self._still is not None:
+            return self._still[0]
+        return obs.geometry(self.obstacles, self.t if t is None else t)
 
     def sense(self, leaders: dict[int, int] | None = None):
         """(ir (N, S), vision {id: (distance, bearing)}) at the current tick. `leaders` maps
@@ -71,7 +82,7 @@ class WorldSim:
                             self.body.wheel_base, self.body.max_speed)
         new = kin.unicycle_step(self.poses, v, w, dt)
         t_next = self.t + dt
-        segs, circs = obs.geometry(self.obstacles, t_next)
+        segs, circs = self.geometry(t_next)
         here = self.present
         new[~here] = self.poses[~here]
         new, hit = kin.resolve_contacts(self.poses, new, self.body.radius, segs, circs,
@@ -89,11 +100,14 @@ class WorldSim:
         return [self.ids[k] for k in np.flatnonzero(hit)]
 
     def truth_robots(self) -> dict[int, tuple[float, float, float, float]]:
-        return {i: (float(p[0]), float(p[1]), float(p[2]), float(v))
-                for i, p, v, here in zip(self.ids, self.poses, self.speed, self.present,
-                                         strict=True) if here}
+        # tolist(): the same Python floats as float() of each element, in one call
+        return {i: (p[0], p[1], p[2], v)
+                for i, p, v, here in zip(self.ids, self.poses.tolist(), self.speed.tolist(),
+                                         self.present.tolist(), strict=True) if here}
 
     def obstacle_centres(self) -> tuple[tuple[float, float], ...]:
+        if self._still is not None:
+            return self._still[1]
         return tuple(tuple(map(float, o.center_at(self.t))) for o in self.obstacles)
 
     def clearances(self) -> tuple[float, float]:

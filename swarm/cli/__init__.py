@@ -242,7 +242,10 @@ def build_parser() -> argparse.ArgumentParser:
     rpr = sub.add_parser("reproduce", help="run the paper's experiments and write REPORT.md",
                          description="Run every experiment of the paper's Sect. 5 (scenarios/) "
                                      "in lockstep and write DIR/REPORT.md with figures and "
-                                     "metrics beside the paper's claims.")
+                                     "metrics beside the paper's claims. Runs go through "
+                                     "`swarm sweep`'s machinery, each in one process (--engine "
+                                     "inproc, byte for byte a lockstep swarm) where the "
+                                     "experiment allows, else as a `swarm up`.")
     rpr.add_argument("--out", metavar="DIR", default="reproduction", help="output folder")
     rpr.add_argument("--only", nargs="+", metavar="NAME", help="only these experiments")
     rpr.add_argument("--quick", action="store_true", help="3 s of each, one seed (a smoke test)")
@@ -250,8 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="K seeds of every experiment: the scenario's seed and the K - 1 after "
                           "it (default: each experiment's own seeds)")
     rpr.add_argument("--jobs", type=int, default=2, metavar="J",
-                     help="runs at a time (default 2: a run's start-up, report and figures "
-                          "leave the cores idle; results do not depend on it)")
+                     help="runs at a time (default 2; results do not depend on it)")
 
     sw = sub.add_parser(
         "sweep", help="run a grid of seeds x scenario values; CSV, JSON and figures",

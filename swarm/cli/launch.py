@@ -20,15 +20,18 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from swarm import formation as fm
 from swarm import messages as m
 from swarm import scenario as sc
-from swarm.bus import Bus, BusError
 from swarm.decoding import Decoder
 from swarm.errors import InputError
 from swarm.formation_intake import FormationIntake
 from swarm.topics import Topics
+
+if TYPE_CHECKING:  # imported where used: `--engine inproc` needs no bus (start-up time)
+    from swarm.bus import Bus
 
 PY = sys.executable
 
@@ -176,6 +179,8 @@ class Children:
     def run(self, start, watch) -> int:
         """start(), then watch() until the end or a signal; the children stopped in any case.
         BusError: one line, exit 1."""
+        from swarm.bus import BusError
+
         def on_signal(signum, frame):
             self.stop_reason = "signal"
             self.stopping.set()
@@ -232,6 +237,8 @@ class Launcher(Children):
             router = self.spawn("router", router_argv, subprocess.PIPE)
             line = _readline(router, 15.0)
             if "listening" not in line:
+                from swarm.bus import BusError
+
                 raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
         if getattr(a, "view", False):
             self.start_view()
@@ -291,6 +298,8 @@ class Launcher(Children):
         """The launcher's session: truth, S and events for the progress line, from the
         start of the run (S goes out once, when the supervisor starts)."""
         if self.monitor is None:
+            from swarm.bus import Bus
+
             bus = self.monitor = Bus(self.endpoint, **self.login("monitor"))
             bus.subscribe(self.topics.truth, self.on_truth)
             bus.watch_liveliness(self.topics.alive_role("supervisor"), self.on_supervisor)

@@ -17,15 +17,19 @@ import signal
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from swarm import formation as fm
 from swarm import messages as m
 from swarm import scenario as sc
-from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
 from swarm.scenario import Scenario
-from swarm.supervisor.recorder import Recorder
 from swarm.topics import Topics
+
+if TYPE_CHECKING:  # the bus and the recorder are imported where used: the one-process
+    # engine (swarm/engine/inproc.py) runs this class with neither
+    from swarm.bus import Bus
+    from swarm.supervisor.recorder import Recorder
 
 log = logging.getLogger("swarm.supervisor")
 RECHECK = 1.0  # s between two presence re-checks
@@ -251,6 +255,8 @@ class Supervisor:
 
     def recheck(self) -> None:
         """Presence by query: catches a return that the liveliness subscriber missed."""
+        from swarm.bus import BusError
+
         asked = time.monotonic()
         try:
             keys = self.bus.alive_now(self.t.alive_role("robot"), timeout=0.5)
@@ -613,6 +619,9 @@ def _import_replan() -> None:
 
 
 def main(args) -> int:
+    from swarm.bus import Bus, BusError, session_extra
+    from swarm.supervisor.recorder import Recorder
+
     scenario = sc.from_args(args)
     on_failure = args.on_failure or scenario.on_failure
     rec = sup = None

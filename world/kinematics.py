@@ -81,9 +81,11 @@ def resolve_contacts(old, new, radius: float, segments, circles, active_mask=Non
     out = new.copy()
     collided = np.zeros(n, bool)
 
-    gap_new = disc_clearance(new[:, :2], radius, segments, circles)
-    hit = active & (gap_new < 0)
-    if hit.any():  # only these need their old clearance
+    # no obstacles: nothing to hit but each other
+    gap_new = (disc_clearance(new[:, :2], radius, segments, circles)
+               if len(segments) or len(circles) else None)
+    hit = active & (gap_new < 0) if gap_new is not None else None
+    if hit is not None and hit.any():  # only these need their old clearance
         idx = np.flatnonzero(hit)
         gap_old = disc_clearance(old[idx, :2], radius, segments, circles)
         bad = idx[gap_new[idx] < np.minimum(gap_old, 0.0) - _TOL]

@@ -173,7 +173,8 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
         t_seg = np.minimum(t_seg, t_disc)
 
     d = np.minimum(t_seg, reach).reshape(len(idx), s_count, k).min(axis=2)
-    d[_buried(cx, cy, ox[:, ::k], oy[:, ::k], r, segments)] = 0.0
+    if len(segments):  # no solid to be buried in otherwise
+        d[_buried(cx, cy, ox[:, ::k], oy[:, ::k], r, segments)] = 0.0
     d = np.clip(d, body.range_min, reach)
     if rng is not None and body.noise > 0:
         z = rng.standard_normal(d.shape)  # drawn for every reading, so the stream is stable

@@ -84,9 +84,11 @@ class WorldSim:
         t_next = self.t + dt
         segs, circs = self.geometry(t_next)
         here = self.present
-        new[~here] = self.poses[~here]
+        everyone = bool(here.all())
+        if not everyone:
+            new[~here] = self.poses[~here]
         new, hit = kin.resolve_contacts(self.poses, new, self.body.radius, segs, circs,
-                                        active_mask=None if here.all() else here)
+                                        active_mask=None if everyone else here)
         moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
         ds_true = np.where(hit, 0.0, v * dt)
         ds_true = np.where(hit, np.sign(v) * moved, ds_true)

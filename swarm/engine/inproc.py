@@ -160,8 +160,9 @@ class InProc:
                 if ev.action == "remove":
                     self.sim.remove(rid)
 
-    def tick(self) -> bytes:
-        """One lockstep tick; its truth payload."""
+    def tick(self, encode: bool = True) -> bytes | None:
+        """One lockstep tick; its truth payload (None without `encode` and a recording:
+        nobody reads it)."""
         if not self.started:
             self.start()
         sim, sc = self.sim, self.sc
@@ -178,7 +179,7 @@ class InProc:
         ir, vision = sim.sense(leaders)
         robots = sim.truth_robots()
         truth = m.Truth(k, sim.t, robots, sim.obstacle_centres())
-        wire = truth.to_wire()
+        wire = truth.to_wire() if encode or self.rec is not None else None
         if self.rec is not None:
             self.rec.write(self.t.truth, wire)
         # the supervisor's view of the truth (Supervisor.on_sample), for re-plans and stalls
@@ -190,13 +191,14 @@ class InProc:
         n = len(self.ids)
         speed, omega = np.zeros(n), np.zeros(n)
         out = []
-        dead, halted, odom = self.dead, self.halted, sim.odom
+        dead, halted = self.dead, self.halted
+        ir, odom = ir.tolist(), sim.odom.tolist()  # the Python floats a robot decodes
         for rid, j in sim.index.items():
             if rid in dead:
                 continue
             stopped = rid in halted
-            s = m.Sensors(k, sim.t, sim.dt, tuple(ir[j].tolist()),
-                          (float(odom[j, 0]), float(odom[j, 1])), vision.get(rid), fver, stopped)
+            s = m.Sensors(k, sim.t, sim.dt, tuple(ir[j]), tuple(odom[j]), vision.get(rid),
+                          fver, stopped)
             rc = self.robots[rid]
             team, row = rc.begin(s, form)
             p = (newest_usable(sc, row[0], rid, self.poses[row[0]], k - 1)
@@ -228,7 +230,7 @@ class InProc:
         if not self.started:
             self.start()
         while not self.done() and not (stopping is not None and stopping()):
-            self.tick()
+            self.tick(encode=False)
             if on_tick is not None:
                 on_tick(self)
         return self.finish()

@@ -39,8 +39,11 @@ class DeadReckoning:
 
 
 class RobotCycle:
-    def __init__(self, rid: int, scenario: sc.Scenario):
+    def __init__(self, rid: int, scenario: sc.Scenario, states: bool = True):
         self.id, self.sc = rid, scenario
+        # without `states` (a one-process run nobody records) no state is built, nor the
+        # fixed points it carries, a fifth of a cycle: they never reach the command
+        self.states = states
         self.body = body(scenario.robot)
         self.vision = scenario.sensing == "vision"
         self.ctl = Controller(self._params(scenario.dt), self.body,
@@ -99,12 +102,12 @@ class RobotCycle:
         self.fp_count += 1
         search = self.fp_count % FIXED_POINTS_EVERY == 1
         out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target,
-                                   leader_phi), fixed_points=search)
+                                   leader_phi), fixed_points=search and self.states)
         pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
                                                out.speed)
         mode, lead = "stopped" if s.halt else out.mode, row[0] if row else -1
         state = None
-        if search or (mode, lead, out.obstacle) != self.state_key:
+        if self.states and (search or (mode, lead, out.obstacle) != self.state_key):
             self.state_key = (mode, lead, out.obstacle)
             state = m.State(s.tick, s.t, phi, out.speed, out.omega, mode, lead, out.obstacle,
                             out.u_obs, out.v_des, out.attractors, out.repellers, out.psi, out.l)

@@ -68,7 +68,8 @@ class InProc:
         self.rec = recorder
         self.sim = WorldSim(sc)
         self.ids = self.sim.ids
-        self.robots = {rid: RobotCycle(rid, sc) for rid in self.ids}
+        # the states (and the fixed points in them) are only built to be recorded
+        self.robots = {rid: RobotCycle(rid, sc, states=recorder is not None) for rid in self.ids}
         self.poses: dict[int, dict[int, m.Pose]] = {rid: {} for rid in self.ids}
         self.window = pose_window(sc)
         self.vision = sc.sensing == "vision"

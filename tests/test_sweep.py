@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import csv
 import json
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -86,3 +88,30 @@ def test_sweep_bad_set_is_one_line_exit_2(tmp_path, setting, named):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and named in lines[0], lines
     assert not (tmp_path / "o" / "runs.csv").exists()
+
+
+def test_sweep_ctrl_c_keeps_what_finished(tmp_path):
+    out = tmp_path / "sweep"
+    p = subprocess.Popen([sys.executable, "-m", "swarm.cli", "sweep", "--n", "3", "--formation",
+                          "triangle", "--duration", "2", "--seeds", "1-200", "--jobs", "2",
+                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (
+                not (out / "runs.csv").exists() or len(_rows(out)) < 2):
+            time.sleep(0.2)
+        assert len(_rows(out)) >= 2, "no run finished"
+        p.send_signal(signal.SIGINT)  # what Ctrl-C sends the command (its workers ignore it)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130, err[-2000:]
+    rows = _rows(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["complete"] and summary["runs_planned"] == 200
+    assert 2 <= len(summary["runs"]) < 200
+    assert sorted(r["run"] for r in summary["runs"]) == sorted(int(r["run"]) for r in rows)
+    assert "stopped:" in err

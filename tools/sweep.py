@@ -168,7 +168,7 @@ def grid(args, out: Path) -> list[Job]:
 
             why = unsupported(s)
             if why:
-                raise InputError(why)
+                raise InputError(f"--set {label}: {why}" if combo else why)
         variants.append((combo, d))
     jobs, k = [], 0
     for combo, d in variants:

@@ -143,9 +143,13 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
     s_count, k = len(body.sensor_angles), int(rays_per_sensor)
     if k < 1:
         raise ValueError("rays_per_sensor: must be >= 1")
-    here = np.ones(n, bool) if active is None else np.asarray(active, bool).reshape(n)
-    idx = np.flatnonzero(here)
-    cx, cy, phi = poses[idx, 0], poses[idx, 1], poses[idx, 2]
+    if active is None:  # everyone: the columns themselves, not copies picked row by row
+        idx = None
+        cx, cy, phi = poses[:, 0], poses[:, 1], poses[:, 2]
+    else:
+        idx = np.flatnonzero(np.asarray(active, bool).reshape(n))
+        cx, cy, phi = poses[idx, 0], poses[idx, 1], poses[idx, 2]
+    m = len(cx)
 
     # Rays by the angle-addition formulas: two trig calls per robot, not per ray.
     cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
@@ -161,24 +165,26 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
         ex, ey = segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1]
         i, j = np.nonzero(_within(cx, cy, mx, my, r + reach + np.sqrt(ex * ex + ey * ey) / 2))
         t_seg = _pair_min(i, _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :]),
-                          len(idx))
-    discs = np.vstack([circles, np.column_stack([cx, cy, np.full(len(idx), r)])])
+                          m)
+    discs = np.vstack([circles, np.column_stack([cx, cy, np.full(m, r)])])
     near = _within(cx, cy, discs[:, 0], discs[:, 1], r + reach + discs[:, 2])
     if exclude_self:
-        near[np.arange(len(idx)), len(circles) + np.arange(len(idx))] = False
+        near[np.arange(m), len(circles) + np.arange(m)] = False
     i, j = np.nonzero(near)
     if len(i):
         t_disc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :],
-                                           reach), len(idx))
+                                           reach), m)
         t_seg = np.minimum(t_seg, t_disc)
 
-    d = np.minimum(t_seg, reach).reshape(len(idx), s_count, k).min(axis=2)
+    d = np.minimum(t_seg, reach).reshape(m, s_count, k).min(axis=2)
     if len(segments):  # no solid to be buried in otherwise
         d[_buried(cx, cy, ox[:, ::k], oy[:, ::k], r, segments)] = 0.0
     d = np.clip(d, body.range_min, reach)
     if rng is not None and body.noise > 0:
         z = rng.standard_normal(d.shape)  # drawn for every reading, so the stream is stable
         d = np.where(d < reach, np.clip(d * (1 + body.noise * z), body.range_min, reach), d)
+    if idx is None:
+        return d
     out = np.full((n, s_count), reach)
     out[idx] = d
     return out

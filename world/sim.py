@@ -89,17 +89,19 @@ class WorldSim:
             new[~here] = self.poses[~here]
         new, hit = kin.resolve_contacts(self.poses, new, self.body.radius, segs, circs,
                                         active_mask=None if everyone else here)
-        moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
-        ds_true = np.where(hit, 0.0, v * dt)
-        ds_true = np.where(hit, np.sign(v) * moved, ds_true)
+        touched = bool(hit.any())
+        ds_true = v * dt
+        if touched:  # a robot held back moved only as far as it got
+            moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
+            ds_true = np.where(hit, np.sign(v) * moved, ds_true)
         dphi_true = kin.wrap_angle(new[:, 2] - self.poses[:, 2])
         scale_err, bias = self.sc.odometry_drift
         ds, dphi = kin.odometry(ds_true, dphi_true, self.rng_odom, scale_err, bias)
         self.odom = np.column_stack([ds, dphi])
-        self.poses, self.speed = new, np.where(hit, 0.0, v)
+        self.poses, self.speed = new, np.where(hit, 0.0, v) if touched else v
         self.t, self.tick = t_next, self.tick + 1
         self.dt = self._next_dt()
-        return [self.ids[k] for k in np.flatnonzero(hit)]
+        return [self.ids[k] for k in np.flatnonzero(hit)] if touched else []
 
     def truth_robots(self) -> dict[int, tuple[float, float, float, float]]:
         # tolist(): the same Python floats as float() of each element, in one call

@@ -82,14 +82,14 @@ class InProc:
         self.next_event = 0
         self.every = 0  # ticks between two stall checks (assign = auto), as the world's
         if sc.assign == "auto":
-            from swarm.assign import STALL_EVERY  # scipy: only when it is used
+            from swarm.assign import STALL_EVERY  # only when it is used (start-up time)
 
             self.every = max(1, round(STALL_EVERY / sc.dt))
-        self.keys = {rid: (t.state(rid), t.control(rid)) for rid in self.ids}
+        self.state_key = {rid: t.state(rid) for rid in self.ids}
         self.control_of = {t.control(rid): rid for rid in self.ids}
         self.sup = Supervisor(sc, LocalBus(self._on_put), t, on_failure or sc.on_failure)
         self.started = False
-        self.wall = 0.0
+        self.wall0 = 0.0  # monotonic time of the first tick
 
     # --- what the supervisor's logic publishes --------------------------------------------
     def _on_put(self, key: str, payload: bytes) -> None:
@@ -208,7 +208,7 @@ class InProc:
             if pose is not None:
                 out.append((rid, pose))
             if state is not None and self.rec is not None:
-                self.rec.write(self.keys[rid][0], state.to_wire())
+                self.rec.write(self.state_key[rid], state.to_wire())
             if not stopped:
                 speed[j], omega[j] = cmd.speed, cmd.omega
         window = self.window

@@ -20,7 +20,9 @@ from swarm.params import Params
 from swarm.plugins import PluginError, TermContext, describe_error
 
 
-@dataclass(frozen=True)
+# slots, not frozen: a frozen dataclass's __init__ sets each field through object.__setattr__,
+# five times slower, and a robot builds one of each every cycle
+@dataclass(slots=True)
 class Inputs:
     phi: float  # own heading in the frame the robot uses (its dead-reckoning frame, or 0)
     ir: tuple[float, ...] | np.ndarray  # distance-sensor readings, m
@@ -35,7 +37,7 @@ class Inputs:
     t: float | None = None  # s, simulated time of the cycle (for the plugins' terms only)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Output:
     speed: float  # path velocity v, m/s (the command)
     omega: float  # heading rate, rad/s (the command)

@@ -40,8 +40,11 @@ class DeadReckoning:
 
 
 class RobotCycle:
-    def __init__(self, rid: int, scenario: sc.Scenario):
+    def __init__(self, rid: int, scenario: sc.Scenario, states: bool = True):
         self.id, self.sc = rid, scenario
+        # without `states` (a one-process run nobody records) no state is built, nor the
+        # fixed points it carries, a fifth of a cycle: they never reach the command
+        self.states = states
         self.body = body(scenario.robot)
         self.vision = scenario.sensing == "vision"
         # each robot its own instances of the scenario's terms: a term may keep state
@@ -103,12 +106,12 @@ class RobotCycle:
         self.fp_count += 1
         search = self.fp_count % FIXED_POINTS_EVERY == 1
         out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target,
-                                   leader_phi, s.t), fixed_points=search)
+                                   leader_phi, s.t), fixed_points=search and self.states)
         pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
                                                out.speed)
         mode, lead = "stopped" if s.halt else out.mode, row[0] if row else -1
         state = None
-        if search or (mode, lead, out.obstacle) != self.state_key:
+        if self.states and (search or (mode, lead, out.obstacle) != self.state_key):
             self.state_key = (mode, lead, out.obstacle)
             state = m.State(s.tick, s.t, phi, out.speed, out.omega, mode, lead, out.obstacle,
                             out.u_obs, out.v_des, out.attractors, out.repellers, out.psi, out.l)
@@ -143,8 +146,14 @@ def newest_usable(scenario: sc.Scenario, leader: int, follower: int, poses, newe
     """Lockstep: of a leader's broadcasts `poses` (tick -> Pose), the newest that reached the
     follower by the time it acts on `newest_tick`'s: heard, and its delay in ticks passed.
     It depends on ticks alone, never on arrival times, so a lossy, slow radio repeats."""
-    window = pose_window(scenario)
     radio = scenario.radio
+    if not (radio.loss or radio.delay or radio.jitter):
+        # a perfect radio: the newest broadcast up to newest_tick, which is nearly always
+        # that very tick's (the search below would find it first)
+        p = poses.get(newest_tick)
+        if p is not None:
+            return p
+    window = pose_window(scenario)
     for k in sorted((k for k in poses if newest_tick - window < k <= newest_tick), reverse=True):
         if not heard(scenario, leader, follower, k):
             continue

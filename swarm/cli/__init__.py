@@ -76,6 +76,12 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--no-robots", action="store_true",
                     help="with --connect: start no robots; wait for the scenario's robots to "
                          "join from other hosts (`swarm robots`), then start the world")
+    up.add_argument("--engine", choices=("distributed", "inproc"), default="distributed",
+                    help="distributed (default): every robot, the world and the supervisor "
+                         "their own process on Zenoh; inproc: the same code stepped in this "
+                         "one process, lockstep only, its truth byte for byte a lockstep "
+                         "run's, much faster (its recording lacks the per-tick sensors, "
+                         "commands and pose broadcasts)")
     up.add_argument("--quiet", action="store_true", help="no progress line")
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",
@@ -247,7 +253,10 @@ def build_parser() -> argparse.ArgumentParser:
     rpr = sub.add_parser("reproduce", help="run the paper's experiments and write REPORT.md",
                          description="Run every experiment of the paper's Sect. 5 (scenarios/) "
                                      "in lockstep and write DIR/REPORT.md with figures and "
-                                     "metrics beside the paper's claims.")
+                                     "metrics beside the paper's claims. Runs go through "
+                                     "`swarm sweep`'s machinery, each in one process (--engine "
+                                     "inproc, byte for byte a lockstep swarm) where the "
+                                     "experiment allows, else as a `swarm up`.")
     rpr.add_argument("--out", metavar="DIR", default="reproduction", help="output folder")
     rpr.add_argument("--only", nargs="+", metavar="NAME", help="only these experiments")
     rpr.add_argument("--quick", action="store_true", help="3 s of each, one seed (a smoke test)")
@@ -255,8 +264,33 @@ def build_parser() -> argparse.ArgumentParser:
                      help="K seeds of every experiment: the scenario's seed and the K - 1 after "
                           "it (default: each experiment's own seeds)")
     rpr.add_argument("--jobs", type=int, default=2, metavar="J",
-                     help="runs at a time (default 2: a run's start-up, report and figures "
-                          "leave the cores idle; results do not depend on it)")
+                     help="runs at a time (default 2; results do not depend on it)")
+
+    sw = sub.add_parser(
+        "sweep", help="run a grid of seeds x scenario values; CSV, JSON and figures",
+        description="Run a scenario over seeds and values of its fields (a grid), every core "
+                    "busy, with a progress bar; Ctrl-C stops it, keeping what finished. Each "
+                    "run is recorded and analysed as `swarm report` does. Writes DIR/runs.csv "
+                    "(a row per run: seed, values, formed, time to formation, errors at the "
+                    "end and over the last 10 s, closest approach, collisions, failures, wall "
+                    "time), DIR/summary.json and a figure per swept field (success rate and "
+                    "time to formation against its values).")
+    _scenario_args(sw)
+    sw.add_argument("--duration", type=float, metavar="S",
+                    help="simulated seconds of each run (default: the scenario's)")
+    sw.add_argument("--seeds", required=True, metavar="A-B",
+                    help="seeds to run: A-B, K, or a list A,B,C")
+    sw.add_argument("--set", action="append", metavar="KEY=V1,V2",
+                    help="a scenario field and its values, repeatable (the grid is every "
+                         "combination): params.t_delta=1.5,4.0, team[1].start.spacing=1,1.5, "
+                         "dt=0.01,0.02; values as in TOML, each checked as in a scenario file")
+    sw.add_argument("--engine", choices=("inproc", "distributed"), default="inproc",
+                    help="inproc (default): each run in one process, byte for byte a lockstep "
+                         "run; distributed: each run a whole `swarm up`")
+    sw.add_argument("--jobs", type=int, metavar="J",
+                    help="runs at a time (default: every core)")
+    sw.add_argument("--out", required=True, metavar="DIR",
+                    help="folder for runs.csv, summary.json, the figures and the recordings")
 
     from tools.bench import add_arguments as bench_arguments
 
@@ -292,6 +326,7 @@ COMMANDS = {
     "report": "tools.report:main",
     "recover": "tools.recover:main",
     "reproduce": "tools.reproduce:main",
+    "sweep": "tools.sweep:main",
     "bench": "tools.bench:main",
 }
 

@@ -11,8 +11,8 @@ import pytest
 
 from swarm import messages as m
 from swarm.recording import load, samples
-from tests.conftest import find_free_port
-from tests.test_lockstep_leaders import why_runs_differ
+from tests.helpers import find_free_port
+from tests.helpers.recordings import why_runs_differ
 
 SCENARIO = """
 duration = 8.0

@@ -17,10 +17,12 @@ SCEN = ROOT / "scenarios"
 
 @pytest.mark.parametrize("path", sorted(SCEN.glob("*.toml")), ids=lambda p: p.stem)
 def test_scenario_loads_and_names_its_figure(path):
+    """Each scenario says in its first line what it is: the paper's figure or section it
+    reproduces, a radio case, or a benchmark."""
     s = sc.load(path)
     assert s.robots and s.duration
     first = path.read_text().splitlines()[0]
-    assert first.startswith("#") and ("Fig" in first or "Sect" in first or "radio" in first)
+    assert first.startswith("#") and any(w in first for w in ("Fig", "Sect", "radio", "benchmark"))
 
 
 def test_every_experiment_has_a_scenario():

@@ -13,7 +13,7 @@ import time
 import pytest
 
 from swarm.recording import samples
-from tests.conftest import find_free_port
+from tests.helpers import find_free_port
 from tools import report
 
 DURATION = "6"  # s: enough for the seeds' runs to differ in their errors

@@ -58,7 +58,7 @@ def test_bench_tiny_run_writes_json(tmp_path):
     assert len(got) == 7 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
     assert got["world step, 100 robots and 20 obstacles"] is not None
     assert got["memory"] is not None
-    assert "targets (issue 7):" in proc.stdout
+    assert "targets:" in proc.stdout
 
 
 @pytest.mark.parametrize("args, named", [(["--window", "-1"], "--window"),

@@ -9,6 +9,10 @@ Sections (all by default, or those named with --sections):
             time to the first tick; whether the recording holds every sample
   realtime  `swarm up --clock realtime` at 50 Hz: share of late ticks, sensor -> command
             latency p50 and p99, CPU and resident memory per robot process
+  engine    whole commands, side by side: `swarm up --engine inproc` (N = 6 hexagon, 60 s;
+            100 robots and 20 obstacles), the README's distributed lockstep command, and a
+            peer: Robotarium's simulator stepping a six-robot formation (tools/bench_peer.py,
+            installed on first use; else the one-process floor), as ratios, wall and CPU
   micro     one controller step; one world step with N robots and 20 obstacles
   recorder  messages per second the recorder writes, alone and behind Zenoh, none dropped
 
@@ -27,7 +31,7 @@ import time
 from tools import bench_targets  # pure Python, no imports of its own
 from tools.bench_targets import dig as _g
 
-SECTIONS = ("floor", "lockstep", "realtime", "micro", "recorder")
+SECTIONS = ("floor", "engine", "lockstep", "realtime", "micro", "recorder")
 LOCKSTEP_N = [6, 12, 24, 48, 96]
 REALTIME_N = [6, 12, 24, 48, 96, 128]
 QUICK_LOCKSTEP_N = [6, 24]
@@ -137,6 +141,59 @@ def floor_section(ns: list[int], quick: bool) -> dict:
     return {"round_trip": rtt, "single_process": single}
 
 
+def engine_section(quick: bool) -> dict:
+    """Whole commands, start-up included, as a user runs them."""
+    import tempfile
+    from pathlib import Path
+
+    from tools import bench_peer
+    from tools.bench_floor import single_process
+
+    root = Path(__file__).resolve().parent.parent
+    dur = "10" if quick else "60"
+    hexagon = ["--n", "6", "--formation", "hexagon", "--clock", "lockstep", "--duration", dur,
+               "--seed", "1", "--quiet"]
+    runs = {"inproc_hexagon": [*hexagon, "--engine", "inproc"],
+            "inproc_100_obstacles": ["--scenario", str(root / "scenarios/bench-100-obstacles.toml"),
+                                     "--engine", "inproc", "--quiet"]
+            + (["--duration", "2"] if quick else [])}
+    out: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        runs["distributed_readme"] = [*hexagon, "--record", str(Path(tmp) / "run.mcap")]
+        for name, argv in runs.items():
+            print(f"  engine {name} ...", file=sys.stderr, flush=True)
+            done, wall, cpu = bench_peer.timed([sys.executable, "-m", "swarm.cli", "up", *argv])
+            ticks = _closing_ticks(done.stderr)
+            out[name] = ({"error": (done.stderr.strip().splitlines() or ["failed"])[-1]}
+                         if done.returncode != 0 or not ticks else
+                         {"ticks": ticks, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+                          "ticks_per_s": round(ticks / wall, 1),
+                          "ticks_per_cpu_s": round(ticks / cpu, 1)})
+    print("  engine peer (Robotarium) ...", file=sys.stderr, flush=True)
+    try:
+        out["peer"] = {"name": "Robotarium formation loop", **bench_peer.run(600 if quick else 3000)}
+    except (RuntimeError, OSError) as e:
+        out["peer"] = {"name": "one-process floor (Robotarium not available: " + str(e) + ")",
+                       **single_process(6, ticks=150 if quick else 500, budget_s=3 if quick else 10)}
+    peer = out["peer"]
+    inproc = out.get("inproc_hexagon", {})
+    if "ticks_per_s" in inproc and peer.get("steps_per_s"):
+        out["ratio_wall"] = round(inproc["ticks_per_s"] / peer["steps_per_s"], 2)
+        out["ratio_cpu"] = round(inproc["ticks_per_cpu_s"] / peer["steps_per_cpu_s"], 2)
+    return out
+
+
+def _closing_ticks(stderr: str) -> int | None:
+    """The tick count of `swarm up`'s closing line ("swarm up: 3000 ticks, ...")."""
+    for line in stderr.splitlines():
+        if line.startswith("swarm up: ") and " ticks, " in line:
+            try:
+                return int(line.split()[2])
+            except ValueError:
+                return None
+    return None
+
+
 def swarm_section(clock: str, ns: list[int], args) -> dict:
     from tools.bench_swarm import run
 
@@ -194,6 +251,22 @@ def table(res: dict) -> str:
     if rtt:
         lines.append(f"floor: round trip p50 {rtt['p50_us']} us (p99 {rtt['p99_us']} us) -> at most "
                      f"{rtt['ticks_per_s_bound']:.0f} ticks/s")
+    eng = res.get("engine")
+    if eng:
+        lines.append("")
+        lines.append("engine (whole commands)        ticks   wall s   ticks/s   CPU s  ticks/CPU s")
+        for name in ("inproc_hexagon", "inproc_100_obstacles", "distributed_readme"):
+            r = eng.get(name, {})
+            lines.append(f"  {name:<27}" + (f" ERROR {r['error']}" if "error" in r else
+                         f" {r.get('ticks', '-'):>6} {_f(r.get('wall_s')):>8} {_f(r.get('ticks_per_s')):>9} "
+                         f"{_f(r.get('cpu_s')):>7} {_f(r.get('ticks_per_cpu_s')):>12}"))
+        peer = eng.get("peer", {})
+        rate = peer.get("steps_per_s") or peer.get("ticks_per_s")
+        lines.append(f"  peer: {peer.get('name')}: {_f(rate)} steps/s"
+                     + (f", {_f(peer['steps_per_cpu_s'])} per CPU s" if peer.get("steps_per_cpu_s") else ""))
+        if "ratio_wall" in eng:
+            lines.append(f"  inproc N = 6 against the peer: x{eng['ratio_wall']} by wall time, "
+                         f"x{eng['ratio_cpu']} by CPU time")
     if "lockstep" in res:
         lines.append("")
         lines.append("lockstep   N  ticks/s   RTF  1-proc ticks/s  ratio  vs RTT  start s  "
@@ -276,6 +349,8 @@ def main(args: argparse.Namespace) -> int:
         try:
             if section == "floor":
                 res["floor"] = floor_section(lock_n, quick)
+            elif section == "engine":
+                res["engine"] = engine_section(quick)
             elif section == "lockstep":
                 res["lockstep"] = swarm_section("lockstep", lock_n, args)
             elif section == "realtime":

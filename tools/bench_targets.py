@@ -1,5 +1,5 @@
-"""The performance targets of issue 7, checked against one `swarm bench` result: what was
-measured for each and whether it is met. A summary for people, not a test: a target whose
+"""The performance targets (of issues 7 and 16), checked against one `swarm bench` result:
+what was measured for each and whether it is met. A summary for people, not a test: a target whose
 section was not run reads "not measured"."""
 
 from __future__ import annotations
@@ -84,6 +84,23 @@ def evaluate(res: dict) -> list[dict]:
     start = dig(lock, "6", "startup_s") or dig(res, "realtime", "6", "startup_s")
     add("start-up, N = 6, to the first tick: under 2 s",
         None if start is None else f"{start:.1f} s", start is not None and start < 2.0)
+
+    eng = res.get("engine") or {}
+    ratio, ratio_cpu = eng.get("ratio_wall"), eng.get("ratio_cpu")
+    add("inproc N = 6 hexagon: at least 3 x the peer's steps/s, whole commands",
+        None if ratio is None else f"x{ratio} by wall time, x{ratio_cpu} by CPU time",
+        ratio is not None and ratio >= 3.0)
+    for key, goal, what in (("inproc_100_obstacles", 300, "inproc, 100 robots and 20 obstacles"),
+                            ("distributed_readme", 500, "the README's lockstep command, whole")):
+        r = dig(eng, key, "ticks_per_s")
+        add(f"{what}: at least {goal} ticks/s", None if r is None else f"{r:.1f} ticks/s",
+            r is not None and r >= goal)
+    w48 = dig(res, "realtime", "48", "world") or {}
+    ticks, late, p99 = w48.get("ticks"), w48.get("late_ticks"), w48.get("latency_p99_ms")
+    add("realtime 50 Hz, 48 robots: under 1 % late and p99 under 20 ms",
+        None if not ticks or late is None or p99 is None
+        else f"{100 * late / ticks:.2f} % late, p99 {p99:.1f} ms",
+        bool(ticks) and late is not None and p99 is not None and late / ticks < 0.01 and p99 < 20)
     return out
 
 
@@ -91,5 +108,5 @@ def lines(res: dict) -> list[str]:
     rows = evaluate(res)
     width = max(len(r["target"]) for r in rows)
     verdict = {True: "met", False: "MISSED", None: "-"}
-    return ["targets (issue 7):"] + [
+    return ["targets:"] + [
         f"  {r['target']:<{width}}  {r['measured']:<46} {verdict[r['met']]}" for r in rows]

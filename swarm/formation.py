@@ -241,12 +241,20 @@ def preset(name: str) -> Formation:
     return from_rows(rows, robots, name)
 
 
-def generate(kind: str, n: int, spacing: float = 1.5, stop: float = 0.2) -> Formation:
-    """A regular shape for any n, lead robot 1, each robot following a near robot ahead."""
+def generate(kind: str, n: int, spacing: float = 1.5, stop: float = 0.2,
+             reach: int = 1) -> Formation:
+    """A regular shape for any n, lead robot 1, each robot following a near robot ahead.
+    With `reach` k > 1 the same slots get a shallower leader tree: the shape is walked as
+    arms out from the lead robot (a column is one arm, a line, wedge or polygon two), and the
+    robot k places out along an arm follows the one k places nearer the lead, or the lead."""
     if n < 1:
         raise FormationError("n: a formation needs at least one robot")
     if not spacing > 0:
         raise FormationError("spacing: must be > 0")
+    if not isinstance(reach, int) or reach < 1:
+        raise FormationError(f"reach: must be a whole number >= 1 (got {reach!r})")
+    if reach > 1:
+        return _reaching(generate(kind, n, spacing, stop), kind, reach)
     if kind == "column":
         rows = [[0, 0, stop]] + [[i, 0, spacing] for i in range(1, n)]
     elif kind == "line":
@@ -275,6 +283,26 @@ def generate(kind: str, n: int, spacing: float = 1.5, stop: float = 0.2) -> Form
     else:
         raise FormationError(f"formation: unknown generator {kind!r} (known: {', '.join(GENERATORS)})")
     return from_rows(rows, None, f"{kind}-{n}")
+
+
+def _arms(kind: str, n: int) -> list[list[int]]:
+    """The generators' arms, ids from the lead robot outward: a column one arm (2, 3, ...),
+    the others two, the even ids on one side and the odd on the other (as they are built)."""
+    if kind == "column" or n < 3:
+        return [list(range(2, n + 1))]
+    return [list(range(2, n + 1, 2)), list(range(3, n + 1, 2))]
+
+
+def _reaching(f: Formation, kind: str, reach: int) -> Formation:
+    """f's slots with each robot following the one `reach` places nearer the lead robot on
+    its arm (the lead robot itself within `reach` of it)."""
+    slots = f.slots()
+    rows = {f.lead: f.rows[f.lead]}
+    for arm in _arms(kind, len(slots)):
+        for k, i in enumerate(arm):
+            rows[i] = row_between(i, arm[k - reach] if k >= reach else f.lead, slots)
+    name = f.name.rsplit("-", 1)
+    return Formation({i: rows[i] for i in f.rows}, f"{name[0]}-r{reach}-{name[1]}")
 
 
 def from_slots(slots: dict[int, tuple[float, float]], lead: int, stop: float = 0.2,
@@ -315,10 +343,17 @@ def row_between(i: int, j: int, slots) -> Row:
 
 
 def resolve(spec, robots: list[int] | None = None, scale: float = 1.0) -> Formation:
-    """A formation from a preset name, a generator name ("wedge" or "wedge-5", sized by robots)
-    or inline rows, renumbered to `robots` when given; distances multiplied by `scale`."""
+    """A formation from a preset name, a generator name ("wedge" or "wedge-5", sized by robots;
+    "wedge-r2-9" with a shallower tree, see `generate`) or inline rows, renumbered to `robots`
+    when given; distances multiplied by `scale`."""
     if isinstance(spec, str):
         base, _, num = spec.partition("-")
+        reach = 1
+        if num.startswith("r"):  # a shallower tree: "wedge-r2-9" or "wedge-r2"
+            tree, _, num = num.partition("-")
+            if not tree[1:].isdigit() or int(tree[1:]) < 1:
+                raise FormationError(f"formation: bad reach in {spec!r} (e.g. {base}-r2-9)")
+            reach = int(tree[1:])
         if spec in PRESETS and (robots is None or len(robots) == len(PRESETS[spec][1])):
             f = preset(spec)
         elif base in GENERATORS:
@@ -327,7 +362,7 @@ def resolve(spec, robots: list[int] | None = None, scale: float = 1.0) -> Format
             n = int(num) if num else (len(robots) if robots else 0)
             if not n:
                 raise FormationError(f"formation: {spec!r} needs a size, e.g. {base}-6")
-            f = generate(base, n)
+            f = generate(base, n, reach=reach)
         elif spec in PRESETS:
             raise FormationError(f"formation: {spec!r} is for {len(PRESETS[spec][1])} robots, "
                                  f"the team has {len(robots or [])}")

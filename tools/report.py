@@ -13,6 +13,13 @@ Rules, so that the numbers mean one thing:
 - A failure is a robot_lost event before the world's end (later ones are the shutdown). It
   failed at its kill event if there is one, else at its last truth movement; it is detected
   at the robot_lost event; the team has recovered once its error is good again (same rule).
+- Re-formed after the obstacles: the way is the line from the lead robot's position at the
+  start of a piece to the team's target; the *last obstacle* is the static one reaching
+  farthest along it short of the target (a circle's centre plus its radius, a polygon's or
+  rect's farthest corner). The team is *past* it at the first tick at which every robot of
+  the team has its whole body beyond that reach; it has *re-formed* at the first tick from
+  then on from which it is formed (the rule above, held 1 s), and `reformed_after_obstacles`
+  is the time between the two (0 if it is formed as it comes out).
 """
 
 from __future__ import annotations
@@ -48,6 +55,65 @@ def formed_at(t: np.ndarray, ok: np.ndarray, start: float, stop: float) -> float
     return None
 
 
+def obstacle_reach(obstacles, origin, target) -> float | None:
+    """How far along the way from `origin` to `target` (m, from origin) the static obstacle
+    reaching farthest short of the target reaches; None if no obstacle lies ahead, short of
+    the target (moving ones are left out: they have no place to be past)."""
+    o, g = np.asarray(origin, float)[:2], np.asarray(target, float)[:2]
+    length = float(np.linalg.norm(g - o))
+    if not length > 0:
+        return None
+    u = (g - o) / length
+    best = None
+    for ob in obstacles:
+        if any(ob.velocity):
+            continue
+        if ob.kind == "circle":
+            reach = float((np.asarray(ob.center) - o) @ u) + ob.radius
+        else:
+            reach = float(((ob.outline(0.0) - o) @ u).max())
+        if 0.0 < reach < length and (best is None or reach > best):
+            best = reach
+    return best
+
+
+def passed_at(t: np.ndarray, pts: np.ndarray, origin, target, reach: float,
+              radius: float) -> float | None:
+    """First time in `t` at which every robot (pts: ticks x robots x 2, nan where absent) is
+    with its whole body (radius) beyond `reach` along the way from origin to target."""
+    o, g = np.asarray(origin, float)[:2], np.asarray(target, float)[:2]
+    u = (g - o) / np.linalg.norm(g - o)
+    along = (pts - o) @ u - radius
+    past = np.where(np.isnan(along), np.inf, along).min(axis=1) >= reach
+    past &= ~np.isnan(along).all(axis=1)
+    return float(t[np.argmax(past)]) if past.any() else None
+
+
+def after_obstacles(run: Run, seg: dict, target, t: np.ndarray, good: np.ndarray,
+                    stop: float) -> tuple[float | None, float | None]:
+    """(past the last obstacle at, re-formed so many seconds later) for one piece of a
+    team's time line (module docstring); (None, None) where there is no obstacle ahead."""
+    if target is None or run.info is None or not run.truth:
+        return None, None
+    ticks = [tr for tr in run.truth if seg["t_start"] - 1e-9 <= tr.t < stop - 1e-9]
+    start = next((tr for tr in ticks if seg["lead"] in tr.robots), None)
+    if start is None:
+        return None, None
+    origin = start.robots[seg["lead"]][:2]
+    reach = obstacle_reach(obs.parse_obstacles(list(run.info.obstacles)), origin, target)
+    if reach is None:
+        return None, None
+    nan = (math.nan, math.nan)
+    pts = np.array([[tr.robots[r][:2] if r in tr.robots else nan for r in seg["robots"]]
+                    for tr in ticks], float)
+    t_past = passed_at(np.array([tr.t for tr in ticks]), pts, origin, target, reach,
+                       run.info.diameter / 2)
+    if t_past is None:
+        return None, None
+    t0 = formed_at(t, good, t_past, stop)
+    return t_past, None if t0 is None else t0 - t_past
+
+
 def _team_key(team: dict) -> tuple:
     return (team["lead"], team.get("target"), tuple(sorted(team["rows"].items())))
 
@@ -81,8 +147,9 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         out.append({"_key": _team_key(team), "_shape": _shape_key(team), "version": f.version,
                     "formation": team.get("name"), "lead": team["lead"],
                     "robots": sorted(team["rows"]), "t_start": at, "t_end": end_t,
-                    "reassigned": 0})
+                    "reassigned": 0, "_target": team.get("target")})
     for i, seg in enumerate(out):
+        target = seg.pop("_target")
         del seg["_key"], seg["_shape"]
         stop = out[i + 1]["t_start"] if i + 1 < len(out) else math.inf  # half-open pieces
         sel = (s.t >= seg["t_start"] - 1e-9) & (s.t < stop - 1e-9)
@@ -95,6 +162,8 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         # row distance (nan compares False: an undefined error is not good)
         tm = formed_at(s.t, s.relative < GOOD, seg["t_start"], stop)
         seg["time_to_formation_mean_rule"] = None if tm is None else tm - seg["t_start"]
+        seg["past_obstacles_at"], seg["reformed_after_obstacles"] = after_obstacles(
+            run, seg, target, s.t, s.good, stop)
         after = sel & (s.t >= (t0 if t0 is not None else math.inf))
         e = s.error[after]
         e = e[~np.isnan(e)]
@@ -267,6 +336,17 @@ def render(r: dict) -> str:
                        f"{g['t_start']:>7.2f}s{g['t_end']:>7.2f}s{_f(g['spacing'], '.2f', ' m'):>9}"
                        f"{_f(g['formed_at'], '.2f', ' s'):>11}{_f(g['time_to_formation'], '.2f', ' s'):>10}"
                        f"{rel(g['mean_error'], sp):>20}{rel(g['max_error'], sp):>20}")
+    passes = [(team["team"], g) for team in r["teams"] for g in team["segments"]
+              if g.get("past_obstacles_at") is not None]
+    if passes:
+        out += ["", "After the obstacles (the whole team past the one reaching farthest toward "
+                "its target; re-formed: formed from then on, the rule above)"]
+    for k, g in passes:
+        tr = g["reformed_after_obstacles"]
+        out.append(f"  team {k} S{g['version']}: past the last obstacle at "
+                   f"{g['past_obstacles_at']:.2f} s; " + (
+                       "never re-formed" if tr is None else
+                       f"re-formed {tr:.2f} s later, at {g['past_obstacles_at'] + tr:.2f} s"))
     c = r["clearance"]
     rr, ro = c["robot_robot"], c["robot_obstacle"]
     out += ["", "Clearance (surface to surface)",

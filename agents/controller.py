@@ -140,11 +140,30 @@ class Controller:
                 v_d, alpha = rule(psi, u.phi, v_ref, p.k_v), p.alpha_lin
             else:
                 v_d, alpha = dyn.v_column(l, l_d, v_ref, p.t_delta), p.alpha_obl
+        if p.track > 0 and u.leader_phi is not None:
+            f, v_d = self._tracking(u, f, v_d, v_ref, lam, dpsi, l_d)
         w = (dyn.standing_weight(v_ref, p.v_stand)
              if p.standing == "slot" and u.leader_phi is not None else 0.0)
         if w > 0:
             f, v_d = self._standing(u, f, v_d, w, lam, dpsi, l_d)
         return kind, f, v_d, alpha, psi, l
+
+    def _tracking(self, u: Inputs, f_paper, v_paper: float, v_ref: float, lam: float,
+                  dpsi: float, l_d: float):
+        """The row's terms blended with slot tracking, weight `track` (beyond the paper): a
+        heading attractor at the direction of dyn.v_track, and its length along the heading
+        as the speed (lambda the row's). At the slot, in step with the leader, both agree
+        with the row's."""
+        p = self.params
+        l, psi = u.leader
+        ex, ey = dyn.slot_offset(l, psi, u.leader_phi, dpsi, l_d)
+        vx, vy = dyn.v_track(ex, ey, v_ref, u.leader_phi, p.t_delta, p.v_max)
+        psi_v, k = math.atan2(vy, vx), p.track
+
+        def f(ph):
+            return (1.0 - k) * f_paper(ph) + k * dyn.f_column(ph, psi_v, lam)
+
+        return f, (1.0 - k) * v_paper + k * math.hypot(vx, vy) * math.cos(u.phi - psi_v)
 
     def _standing(self, u: Inputs, f_paper, v_paper: float, w: float, lam: float, dpsi: float,
                   l_d: float):

@@ -203,6 +203,18 @@ def v_slot(d: float, psi_slot: float, phi: float, v_max: float, t_delta: float) 
     return max(-v_max, min(v_max, d * math.cos(phi - psi_slot) / t_delta))
 
 
+def v_track(ex: float, ey: float, v_leader: float, phi_leader: float, t_delta: float,
+            v_max: float) -> tuple[float, float]:
+    """Slot tracking in motion (beyond the paper): the velocity (x, y) that keeps pace with
+    the leader (its speed along its heading) and closes the slot offset (ex, ey) in T_Delta,
+    limited to v_max. Its direction is the heading attractor, its length the speed."""
+    vx = v_leader * math.cos(phi_leader) + ex / t_delta
+    vy = v_leader * math.sin(phi_leader) + ey / t_delta
+    n = math.hypot(vx, vy)
+    k = v_max / n if n > v_max else 1.0
+    return vx * k, vy * k
+
+
 def standing_weight(v_ref: float, v_stand: float) -> float:
     """1 when the leader stands still, falling linearly to 0 at a reference speed v_stand:
     the paper's dynamics in motion, the slot dynamics at rest, blended in between."""

@@ -51,11 +51,19 @@ class Params:
     slot_align: float = 0.04  # d_align / l_d: where the heading turns from the slot to the leader's
     slot_reverse: float = 0.1  # / l_d: a slot behind and nearer than this is backed into
     arrival_radius: float = 0.05  # m: the lead robot stops this near its target
+    # Beyond the paper, off (0) by default: in motion, the weight of the slot-tracking terms
+    # (agents/dynamics.py v_track) against the row's own. In the oblique dynamics (6)-(11) a
+    # follower off its bearing drifts back at about v_j / l_i per second, which behind a long
+    # chain after obstacles is slower than the 15 s the deep-chain scenarios allow
+    # (docs/reproduction.md, "Deep chains"); tracking closes the slot at 1 / T_Delta.
+    track: float = 0.0
 
     def __post_init__(self):
         if self.standing not in STANDING:
             raise ValueError(f"params.standing: expected one of {', '.join(STANDING)}, "
                              f"got {self.standing!r}")
+        if not 0.0 <= self.track <= 1.0:
+            raise ValueError(f"params.track: must be in [0, 1], got {self.track!r}")
 
 
 STANDING = ("slot", "paper")

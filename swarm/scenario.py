@@ -483,6 +483,7 @@ _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delt
              "alpha_col", "alpha_lin", "alpha_obl", "mu", "k_v", "t2c_obs", "v_cruise", "v_max",
              "lambda_tar", "leader_timeout", "v_stand", "v_approach", "slot_align")
 _NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "arrival_radius")
+_UNIT = ("track",)  # in [0, 1]
 
 
 def _params(p: Any) -> dict:
@@ -507,6 +508,9 @@ def _params(p: Any) -> dict:
                 raise ScenarioError(f"{name}: expected one of {', '.join(STANDING)}, got {_short(v)}")
         elif k == "v_reverse_max" and v == math.inf:
             pass  # no limit, as the paper's eq. (4)
+        elif k in _UNIT:
+            if not 0 <= _number(v, name) <= 1:
+                raise ScenarioError(f"{name}: must be in [0, 1], got {v!r}")
         elif k == "gamma":
             if not 0 < _number(v, name) < math.pi:
                 raise ScenarioError(f"{name}: must be in (0, pi) rad, got {v!r}")

@@ -5,6 +5,8 @@ lockstep swarm."""
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +14,8 @@ import pytest
 from swarm import formation as fm
 from tools import report
 from world.obstacles import Obstacle
+
+SCEN = Path(__file__).resolve().parent.parent / "scenarios"
 
 # --- the trees ------------------------------------------------------------------------------
 
@@ -104,3 +108,72 @@ def test_reformed_counts_from_the_team_past_the_last_obstacle():
     past, after = report.after_obstacles(run, seg, (30.0, 0.0), t, t < 4.0, math.inf)
     assert past == pytest.approx(6.65) and after is None
     assert report.after_obstacles(run, seg, (3.0, 0.0), t, t < 4.0, math.inf) == (None, None)
+
+
+# --- slot tracking in motion (params.track) -------------------------------------------------
+
+def behind_moving_lead(params, seconds=20.0, dt=0.02, row=(1, math.pi / 4, 1.5)):
+    """A follower 1.5 m straight behind a leader driving at 0.4 m/s along +x (heading 0),
+    where its row wants it 45 deg to the side: its slot error at every step, the leader's
+    pose as the radio gives it."""
+    from agents.controller import Controller, Inputs
+    from swarm.bodies import body
+
+    c = Controller(params, body("paper-sim"), np.random.default_rng(5), with_fixed_points=False)
+    x, y, phi, out = -1.5, 0.0, 0.0, []
+    for k in range(int(seconds / dt)):
+        lx = 0.4 * k * dt
+        o = c.step(Inputs(phi, (0.6,) * 9, dt, row, leader=(math.hypot(lx - x, -y),
+                                                             math.atan2(-y, lx - x)),
+                          v_ref=0.4, leader_phi=0.0))
+        x, y = x + o.speed * math.cos(phi) * dt, y + o.speed * math.sin(phi) * dt
+        phi += o.omega * dt
+        sx, sy = lx - 1.5 * math.cos(math.pi / 4), 1.5 * math.sin(math.pi / 4)
+        out.append(math.hypot(x - sx, y - sy))
+    return np.array(out)
+
+
+def test_tracking_closes_a_bearing_error_in_motion_sooner():
+    from dataclasses import replace
+
+    from agents.params import for_platform
+
+    p = for_platform("paper-sim", 0.02)
+    assert p.track == 0.0  # off by default: the paper's dynamics in motion
+    paper, tracked = behind_moving_lead(p), behind_moving_lead(replace(p, track=1.0))
+    assert paper[0] > 1.0 and tracked[0] > 1.0
+    good = 0.1 * 1.5
+    t_paper = np.argmax(paper < good) * 0.02 if (paper < good).any() else math.inf
+    t_tracked = np.argmax(tracked < good) * 0.02
+    assert (tracked[-250:] < good).all()  # in place over the last 5 s, and held
+    assert t_tracked < t_paper
+    print(f"bearing error in motion: under 10 % after {t_paper:.1f} s (paper), "
+          f"{t_tracked:.1f} s (track = 1)")
+    with pytest.raises(ValueError, match="params.track"):
+        replace(p, track=1.5)
+
+
+# --- a deep chain in a lockstep swarm -------------------------------------------------------
+
+@pytest.mark.e2e
+@pytest.mark.timeout(1200)
+def test_wedge9_reforms_after_the_forest_in_a_lockstep_swarm(spawn, free_port, tmp_path):
+    """forest-wedge9 through the real processes (world, supervisor, nine robots, lockstep):
+    the report finds the whole team past the last post and formed again within 15 s of it,
+    with no collision. The run stops 20 s after the team is out of the forest (at 95 s of the
+    scenario's 120)."""
+    rec = tmp_path / "w9.mcap"
+    child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen",
+                   f"tcp/127.0.0.1:{free_port}", "--quiet", "--scenario",
+                   str(SCEN / "forest-wedge9.toml"), "--seed", "2", "--duration", "95",
+                   "--record", str(rec)])
+    assert child.wait(timeout=1100) == 0, child.err[-10:]
+    r = report.analyse(rec)
+    (seg,) = r["teams"][0]["segments"]
+    assert seg["past_obstacles_at"] is not None and 70.0 < seg["past_obstacles_at"] < 78.0
+    assert seg["reformed_after_obstacles"] is not None
+    assert seg["reformed_after_obstacles"] <= 15.0
+    assert r["collisions"] == {"events": [], "overlaps": []}
+    print(f"wedge-9, seed 2: past the last post at {seg['past_obstacles_at']:.2f} s, re-formed "
+          f"{seg['reformed_after_obstacles']:.2f} s later; closest robot-post "
+          f"{r['clearance']['robot_obstacle']['min']:.3f} m")

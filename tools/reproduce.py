@@ -19,6 +19,7 @@ from swarm.errors import InputError
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 SWITCH_WINDOW = 20.0  # s after a change of S in which "the error stays low through the switch"
+REFORM_AFTER_OBSTACLES = 15.0  # s: deep chains re-form this soon after the last obstacle
 
 
 @dataclass(frozen=True)
@@ -88,8 +89,14 @@ EXPERIMENTS = [
                "lead robot arrives before its team has formed, which then forms round it", (1,),
                ("formed_end", "no_collision")),
     Experiment("forest-wedge9", "(beyond Sect. 5.1.3)", "wedge-9, chains four deep, through a "
-               "sparse forest of posts: re-formed at the target", (1,),
-               ("formed_end", "no_collision")),
+               "sparse forest of posts: re-formed within 15 s of the last post, and at the "
+               "target", (1,), ("reformed_15_after_obstacles", "formed_end", "no_collision")),
+    Experiment("forest-polygon12", "(beyond Sect. 5.1.3)", "polygon-12, chains six deep, "
+               "through the same forest: re-formed within 15 s of the last post, and at the "
+               "target", (1,), ("reformed_15_after_obstacles", "formed_end", "no_collision")),
+    Experiment("forest-column12", "(beyond Sect. 5.1.3)", "column-12, 16.5 m long, through the "
+               "same forest: re-formed within 15 s of the last post, and at the target", (1,),
+               ("reformed_15_after_obstacles", "formed_end", "no_collision")),
     Experiment("late-failure", "(beyond Sect. 5.1.4)", "S_hex1, a mid-chain robot fails 6 s "
                "before the lead robot stops: the re-planned team re-forms round it", (1,),
                ("formed_end", "no_collision")),
@@ -199,6 +206,12 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         txt = "; ".join(f"x = {p['x']:g} m: {_m(p['before'])} before, peak {_m(p['peak'])}"
                         for p in passes)
         return ok, f"{txt}; under 10 % for good from {_s(b.get('back_under_at'))}"
+    if name == "reformed_15_after_obstacles":  # tools/report.py, "re-formed after the obstacles"
+        seg = next((s for s in segs if s.get("past_obstacles_at") is not None), None)
+        tt = None if seg is None else seg.get("reformed_after_obstacles")
+        return tt is not None and tt <= REFORM_AFTER_OBSTACLES, (
+            f"whole team past the last obstacle at {_s(seg and seg['past_obstacles_at'])}; "
+            f"re-formed {_s(tt)} after it (aim: {REFORM_AFTER_OBSTACLES:g} s)")
     if name == "reformed_20":
         last = max(segs, key=lambda s: s["version"])
         tt = last.get("time_to_formation")

@@ -150,20 +150,21 @@ class Controller:
 
     def _tracking(self, u: Inputs, f_paper, v_paper: float, v_ref: float, lam: float,
                   dpsi: float, l_d: float):
-        """The row's terms blended with slot tracking, weight `track` (beyond the paper): a
-        heading attractor at the direction of dyn.v_track, and its length along the heading
-        as the speed (lambda the row's). At the slot, in step with the leader, both agree
-        with the row's."""
+        """The row's terms blended with slot tracking (beyond the paper): a heading attractor
+        at dyn.v_track's heading (lambda the row's), and its speed along the robot's heading.
+        At the slot, in step with the leader, both agree with the row's. The weight, `track`
+        at cruise speed, fades with the leader's speed: as the leader stops, the row's terms
+        and the standing extension take over, as without tracking."""
         p = self.params
         l, psi = u.leader
         ex, ey = dyn.slot_offset(l, psi, u.leader_phi, dpsi, l_d)
-        vx, vy = dyn.v_track(ex, ey, v_ref, u.leader_phi, p.t_delta, p.v_max)
-        psi_v, k = math.atan2(vy, vx), p.track
+        psi_v, v_v = dyn.v_track(ex, ey, v_ref, u.leader_phi, p.t_delta, p.v_max)
+        k = p.track * min(1.0, max(0.0, v_ref) / p.v_cruise)
 
         def f(ph):
             return (1.0 - k) * f_paper(ph) + k * dyn.f_column(ph, psi_v, lam)
 
-        return f, (1.0 - k) * v_paper + k * math.hypot(vx, vy) * math.cos(u.phi - psi_v)
+        return f, (1.0 - k) * v_paper + k * v_v * math.cos(u.phi - psi_v)
 
     def _standing(self, u: Inputs, f_paper, v_paper: float, w: float, lam: float, dpsi: float,
                   l_d: float):

@@ -205,14 +205,20 @@ def v_slot(d: float, psi_slot: float, phi: float, v_max: float, t_delta: float) 
 
 def v_track(ex: float, ey: float, v_leader: float, phi_leader: float, t_delta: float,
             v_max: float) -> tuple[float, float]:
-    """Slot tracking in motion (beyond the paper): the velocity (x, y) that keeps pace with
-    the leader (its speed along its heading) and closes the slot offset (ex, ey) in T_Delta,
-    limited to v_max. Its direction is the heading attractor, its length the speed."""
-    vx = v_leader * math.cos(phi_leader) + ex / t_delta
-    vy = v_leader * math.sin(phi_leader) + ey / t_delta
+    """Slot tracking in motion (beyond the paper): (heading, speed) from the velocity that
+    keeps pace with the leader (its speed along its heading) and closes the slot offset
+    (ex, ey) in T_Delta, limited to v_max. Where that velocity points backwards (a follower
+    ahead of its slot, as its leader slows) the heading stays the leader's and the speed is
+    its component along it: turning round would swing every slot behind it round too."""
+    c, s = math.cos(phi_leader), math.sin(phi_leader)
+    vx, vy = v_leader * c + ex / t_delta, v_leader * s + ey / t_delta
     n = math.hypot(vx, vy)
-    k = v_max / n if n > v_max else 1.0
-    return vx * k, vy * k
+    if n > v_max:
+        vx, vy, n = vx * v_max / n, vy * v_max / n, v_max
+    along = vx * c + vy * s
+    if along <= 0.0:
+        return phi_leader, along
+    return math.atan2(vy, vx), n
 
 
 def standing_weight(v_ref: float, v_stand: float) -> float:

@@ -133,6 +133,22 @@ def behind_moving_lead(params, seconds=20.0, dt=0.02, row=(1, math.pi / 4, 1.5))
     return np.array(out)
 
 
+def test_tracking_never_turns_a_follower_round():
+    from agents.dynamics import v_track
+
+    # in place, in step: the leader's heading and speed
+    assert v_track(0.0, 0.0, 0.4, 0.3, 1.5, 1.0) == pytest.approx((0.3, 0.4))
+    # 0.3 m to the left: heading to the left of the leader's, faster
+    phi, v = v_track(0.0, 0.3, 0.4, 0.0, 1.5, 1.0)
+    assert phi == pytest.approx(math.atan2(0.2, 0.4)) and v == pytest.approx(math.hypot(0.2, 0.4))
+    # 0.9 m ahead of its slot behind a leader slowing to 0.2 m/s: the velocity points back,
+    # so the heading stays the leader's and the speed is negative (backing up, limited later)
+    phi, v = v_track(-0.9, 0.1, 0.2, 1.0, 1.5, 1.0)
+    assert phi == 1.0 and v < 0
+    # limited to v_max
+    assert v_track(3.0, 0.0, 0.4, 0.0, 1.5, 1.0)[1] == pytest.approx(1.0)
+
+
 def test_tracking_closes_a_bearing_error_in_motion_sooner():
     from dataclasses import replace
 

@@ -1,8 +1,10 @@
-"""Deep chains through obstacles over many seeds, in one process (tools.assign_sweep's loop,
-whose truth equals a lockstep swarm's): for each seed when the whole team is past the last
-obstacle and how long after that it is formed again (tools/report.py, "Re-formed after the
-obstacles"), whether it ends formed (every follower good over the last 10 s), the closest
-robot-robot and robot-obstacle surfaces, and the world's contacts.
+"""Deep chains through obstacles over many seeds, in one process.
+
+The loop is tools.assign_sweep's, whose truth equals a lockstep swarm's. For each seed: when
+the whole team is past the last obstacle and how long after that it is formed again
+(tools/report.py, "Re-formed after the obstacles"), whether it ends formed (every follower
+good over the last 10 s), the closest robot-robot and robot-obstacle surfaces, and the
+world's contacts.
 
     python -m tools.chains_sweep scenarios/forest-wedge9.toml --seeds 10
         [--formation wedge-r2-9] [--param NAME=VALUE ...] [--stop-after S] [--json FILE]
@@ -104,16 +106,18 @@ def _param(text: str) -> tuple[str, float | str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario")
-    ap.add_argument("--seeds", type=int, default=10)
-    ap.add_argument("--first", type=int, default=1)
+    ap.add_argument("--seeds", type=int, default=10, help="how many seeds (default 10)")
+    ap.add_argument("--first", type=int, default=1, help="the first seed (default 1)")
     ap.add_argument("--formation", help="another formation for team 1 (a name, e.g. wedge-r2-9)")
     ap.add_argument("--param", type=_param, action="append", default=[],
                     help="a behaviour parameter over the scenario's, NAME=VALUE")
     ap.add_argument("--stop-after", type=float, metavar="S",
                     help="end each run S s after the team is past the last obstacle")
-    ap.add_argument("--json")
+    ap.add_argument("--json", help="write every run's figures to this file")
     a = ap.parse_args(argv)
     base = sc.load(a.scenario)
+    if base.teams[0].target is None:
+        ap.error(f"{a.scenario}: team 1 has no target, so no obstacle to be past")
     if a.formation:
         t = base.teams[0]
         t = dataclasses.replace(t, formation=fm.resolve(a.formation, list(t.robots)))

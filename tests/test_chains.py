@@ -193,3 +193,19 @@ def test_wedge9_reforms_after_the_forest_in_a_lockstep_swarm(spawn, free_port, t
     print(f"wedge-9, seed 2: past the last post at {seg['past_obstacles_at']:.2f} s, re-formed "
           f"{seg['reformed_after_obstacles']:.2f} s later; closest robot-post "
           f"{r['clearance']['robot_obstacle']['min']:.3f} m")
+
+
+def test_reproduce_check_reformed_after_obstacles():
+    from tools.reproduce import _check
+
+    def rep(past, after):
+        seg = {"spacing": 1.5, "version": 1, "past_obstacles_at": past,
+               "reformed_after_obstacles": after}
+        return {"teams": [{"segments": [seg]}]}
+
+    ok, text = _check("reformed_15_after_obstacles", rep(72.0, 3.5))
+    assert ok and "past the last obstacle at 72.0 s; re-formed 3.5 s after it" in text
+    assert not _check("reformed_15_after_obstacles", rep(72.0, 15.2))[0]
+    assert not _check("reformed_15_after_obstacles", rep(72.0, None))[0]
+    ok, text = _check("reformed_15_after_obstacles", rep(None, None))
+    assert not ok and "never past" in text

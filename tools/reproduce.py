@@ -209,8 +209,10 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
     if name == "reformed_15_after_obstacles":  # tools/report.py, "re-formed after the obstacles"
         seg = next((s for s in segs if s.get("past_obstacles_at") is not None), None)
         tt = None if seg is None else seg.get("reformed_after_obstacles")
+        if seg is None:
+            return False, "the team was never past the last obstacle (or none lay ahead)"
         return tt is not None and tt <= REFORM_AFTER_OBSTACLES, (
-            f"whole team past the last obstacle at {_s(seg and seg['past_obstacles_at'])}; "
+            f"whole team past the last obstacle at {_s(seg['past_obstacles_at'])}; "
             f"re-formed {_s(tt)} after it (aim: {REFORM_AFTER_OBSTACLES:g} s)")
     if name == "reformed_20":
         last = max(segs, key=lambda s: s["version"])

@@ -69,6 +69,7 @@ class World:
         self.got = 0  # lockstep: robots whose command for this tick has come
         self.expect = 0  # ... and how many the tick waits for (wake the loop only then)
         self.next_event = 0
+        self.token = None  # our liveliness token, declared by declare_token
 
     # --- callbacks ---------------------------------------------------------------------------
     def on_cmd(self, key, payload, attachment):
@@ -161,6 +162,8 @@ class World:
         deadline = time.monotonic() + START_WAIT
         asked = -1.0
         while not self.stopping.is_set() and time.monotonic() < deadline:
+            if self.supervisor_up.is_set():
+                self.declare_token()
             with self.cond:
                 ready = self.intake.newest() is not None and self.supervisor_up.is_set()
                 if ready and (not self.lockstep or self.alive >= set(self.sim.index)):
@@ -172,9 +175,19 @@ class World:
             # the supervisor is up but its S went out before we subscribed: ask for it
             asked = time.monotonic()
             self.fetch_formation()
+        self.declare_token()
         if not self.stopping.is_set():
             missing = sorted(set(self.sim.index) - self.alive)
             log.warning("world: starting without robots %s after %.0f s", missing, START_WAIT)
+
+    def declare_token(self) -> None:
+        """Our liveliness token, once (before the first tick). Not before a supervisor is
+        there: a supervisor that starts beside a world's token looks for that world's sensors
+        for half a second, in case it joins a running swarm, and a world still waiting for
+        its first S sends none, so a token declared at once cost most starts that half
+        second (the world is often up before the supervisor)."""
+        if self.token is None:
+            self.token = self.bus.token(self.t.alive("world", 0))
 
     def ask_new_supervisor(self) -> None:
         """A live supervisor we hold no S of (its S came before its token, or junk pushed
@@ -312,8 +325,8 @@ class World:
         # not express: a tick's sensor messages leave batched (docs/performance.md)
         pubs = {rid: bus.publisher(t.sensors(rid), block=self.lockstep)
                 for rid in self.sim.ids}
-        bus.token(t.alive("world", 0))
         self.wait_start()
+        self.declare_token()
         self.publish_info()
         wall0 = time.monotonic()
         next_wall = wall0

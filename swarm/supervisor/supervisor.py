@@ -199,7 +199,7 @@ class Supervisor:
                 active = self.alive & members
                 if active == set(cur.rows) & active and set(cur.rows) <= active:
                     continue  # nobody of this team came or went
-                from swarm.supervisor import replan  # imported in the background after start (run())
+                from swarm.supervisor import replan  # realtime: imported in the background (run())
 
                 if active == members:
                     # the whole team is back (after a router restart every token goes and
@@ -357,6 +357,7 @@ class Supervisor:
     def finish(self) -> None:
         """After the bus is closed (no more samples): the writer's backlog, all of it."""
         self.stopping.set()
+        self.inbox_ready.set()  # the writer may be in its 0.2 s wait: end it now
         if self.writer is not None:
             self.writer.join(10.0)
         self.drain()
@@ -617,8 +618,14 @@ class Supervisor:
         self.assign_start()
         self.publish("start")
         # swarm.supervisor.replan imports scipy (half a second): not on the way to the first tick, but
-        # ready before a robot fails (a re-plan must follow a loss within 100 ms)
-        threading.Thread(target=_import_replan, name="import-replan", daemon=True).start()
+        # in realtime ready before a robot fails (a re-plan must follow a loss within 100 ms).
+        # Lockstep imports it at the first re-plan: the world waits for that answer, so a late
+        # import changes no tick, and a run without a loss (the README's) saves the half second
+        # of CPU that the robots and the world would otherwise lose to it in the first ticks
+        # (a scenario that kills a robot has it ready all the same)
+        if self.sc.clock == "realtime" or any(ev.action in ("kill", "remove")
+                                              for ev in self.sc.events):
+            threading.Thread(target=_import_replan, name="import-replan", daemon=True).start()
         while not self.stopping.wait(RECHECK):
             self.recheck()
         return 0

@@ -148,10 +148,14 @@ class Children:
         """A line of its own, clear of the progress line."""
         print(f"{chr(13) if self.tty else ''}{self.prog}: {text}", file=sys.stderr, flush=True)
 
+    def line_due(self) -> bool:
+        """Whether `show` would print now (so the line is made only then)."""
+        return time.monotonic() - self.last_shown >= (0.5 if self.tty else 5.0)
+
     def show(self, line: str, force: bool = False) -> None:
         """The progress line: rewritten twice a second on a terminal, every 5 s in a log."""
         now = time.monotonic()
-        if force or now - self.last_shown >= (0.5 if self.tty else 5.0):
+        if force or self.line_due():
             print(("\r" + line) if self.tty else line, end="" if self.tty and not force else "\n",
                   file=sys.stderr, flush=True)
             self.last_shown = now
@@ -199,13 +203,14 @@ class Launcher(Children):
         self.sc = scenario
         self.topics = Topics(args.prefix)
         self.truth: m.Truth | None = None
-        self.truth_raw: bytes | None = None  # the newest truth sample, decoded when shown
+        self.truth_rx = None  # a ring of the newest truth sample, read when the line is shown
         self.formation: m.FormationMsg | None = None
         # the S shown is the one the robots follow (the same rule), silently: they log drops
         self.intake = FormationIntake(Decoder("swarm up", log_every=math.inf), scenario.robots)
         self.s_lock = threading.Lock()
         self.stats: dict | None = None
-        self.first_tick_wall: float | None = None
+        self.first_seen: tuple[float, int, float] | None = None  # (monotonic, tick, t) of the
+        # first truth read: the rate shown is counted from there
         self.lost: list[int] = []
         self.supervisor_lost = False
         self.monitor: Bus | None = None  # the launcher's own session, once open
@@ -230,6 +235,8 @@ class Launcher(Children):
             if getattr(a, "secure", False):
                 router_argv += self.make_secrets()
             router = self.spawn("router", router_argv, subprocess.PIPE)
+            # before the others: started beside nine importing processes, the router took
+            # over 2 s to accept a session on a loaded machine (tests/test_control_e2e.py)
             line = _readline(router, 15.0)
             if "listening" not in line:
                 raise BusError(f"router did not start on {a.listen}: {line.strip() or 'no output'}")
@@ -292,7 +299,9 @@ class Launcher(Children):
         start of the run (S goes out once, when the supervisor starts)."""
         if self.monitor is None:
             bus = self.monitor = Bus(self.endpoint, **self.login("monitor"))
-            bus.subscribe(self.topics.truth, self.on_truth)
+            # a ring that zenoh fills, not a callback: the line needs the newest truth twice a
+            # second at most, and a callback woke a thread of ours at every tick
+            self.truth_rx = bus.channel(self.topics.truth, keep="newest", size=1)
             bus.watch_liveliness(self.topics.alive_role("supervisor"), self.on_supervisor)
             bus.subscribe(self.topics.formation, self.on_formation)
             bus.subscribe(self.topics.event, self.on_event)
@@ -336,23 +345,15 @@ class Launcher(Children):
               "without it", file=sys.stderr, flush=True)
 
     # --- watching ----------------------------------------------------------------------------
-    def on_truth(self, key, payload, attachment):
-        # every tick comes here: keep it raw, decode only what the progress line shows
-        if self.first_tick_wall is None:
-            try:
-                m.Truth.from_wire(payload)
-            except m.DecodeError:
-                return
-            self.first_tick_wall = time.monotonic()
-        self.truth_raw = payload
-
     def latest_truth(self) -> m.Truth | None:
-        raw, self.truth_raw = self.truth_raw, None
-        if raw is not None:
+        msg = self.truth_rx.try_recv() if self.truth_rx is not None else None
+        if msg is not None:
             try:
-                self.truth = m.Truth.from_wire(raw)
+                self.truth = m.Truth.from_wire(msg.payload)
             except m.DecodeError:
-                pass
+                return self.truth
+            if self.first_seen is None:
+                self.first_seen = (time.monotonic(), self.truth.tick, self.truth.t)
         return self.truth
 
     def on_formation(self, key, payload, attachment):
@@ -393,11 +394,12 @@ class Launcher(Children):
 
     def progress(self, t0: float, tty: bool) -> str:
         tr = self.latest_truth()
-        if tr is None:
+        if tr is None or self.first_seen is None:
             return "waiting for the first tick..."
-        wall = time.monotonic() - (self.first_tick_wall or t0)
-        rate = tr.tick / wall if wall > 0 else 0.0
-        rtf = tr.t / wall if wall > 0 else 0.0
+        wall0, tick0, sim0 = self.first_seen
+        wall = time.monotonic() - wall0
+        rate = (tr.tick - tick0) / wall if wall > 0 else 0.0
+        rtf = (tr.t - sim0) / wall if wall > 0 else 0.0
         alive = len(self.sc.robots) - len(set(self.lost))
         dur = f"/{self.sc.duration:.0f}" if self.sc.duration else ""
         return (f"t {tr.t:7.1f}{dur} s | tick {tr.tick:6d} | {rate:6.0f} ticks/s "
@@ -409,7 +411,8 @@ class Launcher(Children):
             return 0 if self.stop_reason in (None, "signal") else 1
         t0 = time.monotonic()
         with self.open_monitor():
-            while not self.stopping.wait(0.2):
+            # 20 polls a second: the end of the run is seen within 50 ms (a poll is cheap)
+            while not self.stopping.wait(0.05):
                 world = self.procs["world"]
                 if world.poll() is not None:
                     if world.returncode == 0:
@@ -430,9 +433,14 @@ class Launcher(Children):
                     self.supervisor_lost = True
                     self.say(f"the supervisor died ({how_ended(sup)}); the robots keep their "
                              "last S, without re-planning or recording")
-                if not self.args.quiet:
+                self.latest_truth()  # 20 a second: where the rate shown counts from
+                if not self.args.quiet and self.line_due():
                     self.show(self.progress(t0, self.tty))
-            time.sleep(0.3)  # let the world's last events arrive
+            # let the world's last events arrive: its closing report goes out before it exits,
+            # so it is nearly always here already; a world that died sends none
+            deadline = time.monotonic() + 0.3
+            while self.stats is None and time.monotonic() < deadline:
+                time.sleep(0.01)
             if not self.args.quiet:
                 self.show(self.progress(t0, self.tty), force=True)
         if self.supervisor_lost and self.stop_reason in (None, "done", "signal"):

@@ -98,21 +98,28 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     base = sc.load(a.scenario)
     base = dataclasses.replace(base, duration=a.duration, **({"assign": a.assign} if a.assign else {}))
-    out = []
-    for seed in range(a.first, a.first + a.seeds):
-        r = run_one(dataclasses.replace(base, seed=seed), not a.no_stall)
-        out.append(r)
-        print(json.dumps(r), flush=True)
+    out = over_seeds(base, a.first, a.seeds, lambda s: run_one(s, not a.no_stall), a.json)
     t = sorted(r["formed_at"] for r in out if r["formed_at"] is not None)
     n40 = sum(1 for x in t if x <= 40.0)
     coll = sum(1 for r in out if r["contacts"])
     print(f"formed {len(t)}/{len(out)} (by 40 s: {n40}); p50 "
           f"{np.percentile(t, 50) if t else math.nan:.1f} s, p90 "
           f"{np.percentile(t, 90) if t else math.nan:.1f} s; runs with contact: {coll}")
-    if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(out, fh)
     return 0
+
+
+def over_seeds(base: sc.Scenario, first: int, count: int, run, json_path: str | None) -> list[dict]:
+    """run(scenario) for seeds first..first+count-1, each result printed as a JSON line as it
+    comes, and all of them written to json_path if given."""
+    out = []
+    for seed in range(first, first + count):
+        r = run(dataclasses.replace(base, seed=seed))
+        out.append(r)
+        print(json.dumps(r), flush=True)
+    if json_path:
+        with open(json_path, "w") as fh:
+            json.dump(out, fh)
+    return out
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
 
 import numpy as np
@@ -23,7 +22,7 @@ from swarm import formation as fm
 from swarm import messages as m
 from swarm import scenario as sc
 from tools import report
-from tools.assign_sweep import AssignedLoop
+from tools.assign_sweep import AssignedLoop, over_seeds
 from world import obstacles as obs
 
 WITHIN = 15.0  # s: the aim, re-formed this soon after the last obstacle
@@ -124,15 +123,8 @@ def main(argv=None) -> int:
         base = dataclasses.replace(base, teams=(t, *base.teams[1:]))
     if a.param:
         base = dataclasses.replace(base, params={**base.params, **dict(a.param)})
-    out = []
-    for seed in range(a.first, a.first + a.seeds):
-        r = run_one(dataclasses.replace(base, seed=seed), a.stop_after)
-        out.append(r)
-        print(json.dumps(r), flush=True)
+    out = over_seeds(base, a.first, a.seeds, lambda s: run_one(s, a.stop_after), a.json)
     print(summary(out, a.stop_after))
-    if a.json:
-        with open(a.json, "w") as fh:
-            json.dump(out, fh)
     return 0
 
 

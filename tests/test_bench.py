@@ -33,7 +33,9 @@ def test_bench_tiny_run_writes_json(tmp_path):
     out = tmp_path / "bench.json"
     proc = subprocess.run(
         [sys.executable, "-m", "tools.bench", "--quick", "--lockstep-n", "2", "--realtime-n", "2",
-         "--window", "1", "--warmup", "0.2", "--startup-timeout", "40", "--json", str(out)],
+         "--window", "1", "--warmup", "0.2", "--startup-timeout", "40", "--json", str(out),
+         # all but the engines' whole commands (a minute, and a peer installed from PyPI)
+         "--sections", "floor,lockstep,realtime,micro,recorder"],
         capture_output=True, text=True, timeout=110)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(out.read_text())
@@ -52,10 +54,12 @@ def test_bench_tiny_run_writes_json(tmp_path):
     assert res["micro"]["world_step_20_obstacles"]["100"]["step_us"] > 0
     assert res["recorder"]["over_zenoh"]["dropped"] == 0
     assert "lockstep" in proc.stdout and "realtime" in proc.stdout
-    # the summary against issue 7's targets: those for N = 6 and 24 are not measured by a
-    # run of 2 robots; the world step and the memory are
+    # the summary against the targets: those for N = 6 and 24 are not measured by a run of 2
+    # robots, nor the engines' whole commands (section not run); the world step and the
+    # memory are
     got = {t["target"].split(":")[0]: t["met"] for t in res["targets"]}
-    assert len(got) == 7 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
+    assert len(got) == 11 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
+    assert got["inproc N = 6 hexagon"] is None and got["the README's lockstep command, whole"] is None
     assert got["world step, 100 robots and 20 obstacles"] is not None
     assert got["memory"] is not None
     assert "targets:" in proc.stdout

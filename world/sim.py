@@ -8,12 +8,14 @@ import math
 
 import numpy as np
 
+from swarm import messages as m
 from swarm.bodies import body
 from swarm.scenario import Scenario
 from world import kinematics as kin
 from world import obstacles as obs
 from world import sensors as sen
 
+INFO_EVERY = 250  # ticks between two world info messages
 
 class WorldSim:
     def __init__(self, scenario: Scenario):
@@ -102,6 +104,12 @@ class WorldSim:
         self.t, self.tick = t_next, self.tick + 1
         self.dt = self._next_dt()
         return [self.ids[k] for k in np.flatnonzero(hit)] if touched else []
+
+    def info(self) -> m.WorldInfo:
+        """What the world says of itself on `world/info` (every INFO_EVERY ticks)."""
+        sc = self.sc
+        return m.WorldInfo(self.t, sc.robot, self.body.diameter, sc.sensing, sc.clock, sc.dt,
+                           tuple(self.ids), tuple(o.to_dict() for o in self.obstacles))
 
     def truth_robots(self) -> dict[int, tuple[float, float, float, float]]:
         # tolist(): the same Python floats as float() of each element, in one call

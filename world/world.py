@@ -26,7 +26,7 @@ from swarm.decoding import Decoder
 from swarm.formation_intake import FormationIntake
 from swarm.scenario import Scenario
 from swarm.topics import Topics
-from world.sim import WorldSim
+from world.sim import INFO_EVERY, WorldSim
 
 log = logging.getLogger("swarm.world")
 # s a lockstep tick waits for a live robot before counting it failed; a dead or frozen one
@@ -151,10 +151,7 @@ class World:
         self.bus.put(self.t.event, m.Event(self.sim.t, kind, robot, info).to_wire(), block=True)
 
     def publish_info(self) -> None:
-        self.bus.put(self.t.world_info, m.WorldInfo(
-            self.sim.t, self.sc.robot, self.sim.body.diameter, self.sc.sensing, self.sc.clock,
-            self.sc.dt, tuple(self.sim.ids), tuple(o.to_dict() for o in self.sim.obstacles),
-        ).to_wire(), block=True)
+        self.bus.put(self.t.world_info, self.sim.info().to_wire(), block=True)
 
     def wait_start(self) -> None:
         """Lockstep: start only when the supervisor (and its recorder), S and every robot are
@@ -350,7 +347,7 @@ class World:
                 if overrun or self.missed():
                     self.late += 1
             self.step()
-            if self.sim.tick % 250 == 0:
+            if self.sim.tick % INFO_EVERY == 0:
                 self.publish_info()
             if self.sim.tick % 50 == 0:
                 self.ask_new_supervisor()

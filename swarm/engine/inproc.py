@@ -34,9 +34,7 @@ from swarm.errors import InputError
 from swarm.scenario import Scenario
 from swarm.supervisor.supervisor import Supervisor
 from swarm.topics import Topics
-from world.sim import WorldSim
-
-INFO_EVERY = 250  # ticks between two world info messages, as world.World.run
+from world.sim import INFO_EVERY, WorldSim
 
 
 class LocalBus:
@@ -118,12 +116,8 @@ class InProc:
         self._on_put(self.t.event, m.Event(self.sim.t, kind, robot, info).to_wire())
 
     def world_info(self) -> None:
-        sim = self.sim
         if self.rec is not None:
-            self.rec.write(self.t.world_info, m.WorldInfo(
-                sim.t, self.sc.robot, sim.body.diameter, self.sc.sensing, self.sc.clock,
-                self.sc.dt, tuple(self.ids), tuple(o.to_dict() for o in sim.obstacles),
-            ).to_wire())
+            self.rec.write(self.t.world_info, self.sim.info().to_wire())
 
     def ask(self, request: dict) -> None:
         """A lockstep request to the supervisor, as the world sends it (its reply's S is the

@@ -21,7 +21,7 @@ from swarm import messages as m
 from swarm.decoding import Decoder
 
 PENDING = 4  # epochs whose S waits for their token; junk with random epochs pushes out old ones
-KEEP = 16  # versions kept of the epoch followed (lockstep looks up the one the world names)
+KEEP = 16  # S kept of the epoch followed (lockstep looks up the one the world names)
 
 
 def epoch_of_token(key: str) -> int | None:
@@ -35,7 +35,10 @@ class FormationIntake:
         self.decoder = decoder
         self.robots = None if robots is None else frozenset(robots)
         self.epoch: int | None = None  # the epoch followed
-        self.held: dict[int, m.FormationMsg] = {}  # version -> S, of that epoch (and older)
+        # first version of a run of the same S -> the newest of that run, of the epoch followed:
+        # an override republishes the S it holds under a new version, and a burst of them
+        # (a flood of foreign S) must not push out the version a lockstep world still names
+        self.held: dict[int, m.FormationMsg] = {}
         self.live: dict[int, int] = {}  # epoch -> order its token came in
         self.pending: OrderedDict[int, m.FormationMsg] = OrderedDict()
         self.foreign = 0  # valid S not taken: no epoch, or not the live supervisor's
@@ -46,10 +49,11 @@ class FormationIntake:
         return self.held[max(self.held)] if self.held else None
 
     def newest_version(self) -> int | None:
-        return max(self.held) if self.held else None
+        return self.held[max(self.held)].version if self.held else None
 
     def at_most(self, version: int) -> m.FormationMsg | None:
-        """The newest S held of at most `version` (lockstep: the one the world names)."""
+        """The S in force at `version` (lockstep: the one the world names): the newest held
+        of at most that version, or one with the same teams under a later version."""
         ok = [v for v in self.held if v <= version]
         return self.held[max(ok)] if ok else None
 
@@ -67,7 +71,7 @@ class FormationIntake:
             return None
         e = msg.epoch
         if e is not None and e == self.epoch:
-            if self.held and msg.version <= max(self.held):
+            if self.held and msg.version <= self.newest_version():
                 return None  # a copy, or an older one: normal (reply and subscription)
             return self._take(msg)
         if e is None:
@@ -119,12 +123,18 @@ class FormationIntake:
 
     def _switch(self, msg: m.FormationMsg) -> m.FormationMsg:
         # a new issuer numbers as it will: its versions replace ours unless they go on above
-        if self.held and msg.version <= max(self.held):
+        if self.held and msg.version <= self.newest_version():
             self.held.clear()
         self.epoch = msg.epoch
         return self._take(msg)
 
     def _take(self, msg: m.FormationMsg) -> m.FormationMsg:
+        if self.held:
+            first = max(self.held)
+            top = self.held[first]
+            if top.epoch == msg.epoch and top.teams == msg.teams:  # the same S, renumbered
+                self.held[first] = msg
+                return msg
         self.held[msg.version] = msg
         for v in sorted(self.held)[:-KEEP]:
             del self.held[v]

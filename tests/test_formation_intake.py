@@ -134,3 +134,25 @@ def test_epoch_is_omitted_on_the_wire_when_none():
     assert b"epoch" not in s(1, None).to_wire()
     assert m.FormationMsg.from_wire(s(1, A).to_wire()).epoch == A
     assert m.FormationMsg.from_wire(s(1, None).to_wire()).epoch is None
+
+
+def test_a_burst_of_overrides_keeps_the_version_a_lockstep_world_names():
+    """A flood of foreign S makes the supervisor republish its S under a new version for
+    each: more than KEEP of them between two ticks must not push out the version the world
+    still names (the robots then had no S for a tick and stopped dead)."""
+    from swarm.formation_intake import KEEP
+
+    i = intake()
+    i.token(tok(A), True)
+    i.offer(KEY, wire(s(1)))
+    col = fm.preset("column")
+    assert i.offer(KEY, wire(s(2, A, team(col)))).version == 2  # a real change of S
+    for v in range(3, 3 + 3 * KEEP):  # the same S, renumbered by the overrides
+        assert i.offer(KEY, wire(s(v, A, team(col)))).version == v
+    assert i.newest_version() == 2 + 3 * KEEP
+    assert i.at_most(2).teams == (team(col),)  # the version named: still held, by content
+    assert i.at_most(1).teams == (team(),)  # and the one before the change
+    assert i.offer(KEY, wire(s(5))) is None  # older than the newest: not taken
+    for v in range(100, 100 + 2 * KEEP):  # real changes push old ones out, as before
+        i.offer(KEY, wire(s(v, A, team(col if v % 2 else HEX))))
+    assert i.at_most(2) is None and i.at_most(100 + 2 * KEEP - 1) is not None

@@ -28,6 +28,7 @@ from swarm import scenario as sc
 from swarm.decoding import Decoder
 from swarm.errors import InputError
 from swarm.formation_intake import FormationIntake
+from swarm.tick_course import AHEAD, TickCourse
 from swarm.topics import Topics
 
 if TYPE_CHECKING:  # imported where used: `--engine inproc` needs no bus (start-up time)
@@ -217,6 +218,10 @@ class Launcher(Children):
         self.topics = Topics(args.prefix)
         self.truth: m.Truth | None = None
         self.truth_rx = None  # a ring of the newest truth sample, read when the line is shown
+        # only the world's truth is shown (junk on a plain bus may decode as truth); the
+        # line reads the ring seldom, so a tick off course is confirmed within AHEAD
+        self.truth_course = TickCourse(scenario.clock == "lockstep", follows=AHEAD)
+        self.robot_ids = frozenset(scenario.robots)
         self.formation: m.FormationMsg | None = None
         # the S shown is the one the robots follow (the same rule), silently: they log drops
         self.intake = FormationIntake(Decoder("swarm up", log_every=math.inf), scenario.robots)
@@ -366,9 +371,13 @@ class Launcher(Children):
         msg = self.truth_rx.try_recv() if self.truth_rx is not None else None
         if msg is not None:
             try:
-                self.truth = m.Truth.from_wire(msg.payload)
+                tr = m.Truth.from_wire(msg.payload)
             except m.DecodeError:
                 return self.truth
+            if not (set(tr.robots) <= self.robot_ids and self.truth_course.fits(tr.tick)):
+                return self.truth
+            self.truth = tr
+            self.truth_course.take(tr.tick)
             if self.first_seen is None:
                 self.first_seen = (time.monotonic(), self.truth.tick, self.truth.t)
         return self.truth

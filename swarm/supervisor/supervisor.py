@@ -24,6 +24,7 @@ from swarm import messages as m
 from swarm import scenario as sc
 from swarm.decoding import Decoder
 from swarm.scenario import Scenario
+from swarm.tick_course import TickCourse
 from swarm.topics import Topics
 
 if TYPE_CHECKING:  # the bus and the recorder are imported where used: the one-process
@@ -34,7 +35,6 @@ if TYPE_CHECKING:  # the bus and the recorder are imported where used: the one-p
 log = logging.getLogger("swarm.supervisor")
 RECHECK = 1.0  # s between two presence re-checks
 WORLD_GRACE = 1.0  # s a lost world token waits for the world's closing report
-TRUTH_AHEAD = 5000  # ticks a truth sample may be ahead of the last one
 FOREIGN_EVENTS = 20  # foreign_formation events a second at most (a flood is counted in them)
 
 
@@ -59,7 +59,7 @@ class Supervisor:
         self.poses: dict[int, tuple] = {}
         self.robot_ids = frozenset(scenario.robots)
         self.truth_tick: int | None = None  # the last truth taken
-        self.truth_candidate: int | None = None  # one off course, taken if the next follows
+        self.truth_course = TickCourse(scenario.clock == "lockstep")
         self.sim_t = 0.0
         self.next_event = 0
         self.stopping = threading.Event()
@@ -314,6 +314,7 @@ class Supervisor:
             if msg is not None and self.truth_fits(msg):
                 self.poses, self.sim_t = msg.robots, msg.t
                 self.truth_tick = msg.tick
+                self.truth_course.take(msg.tick)
                 self.note_truth(msg)
             elif msg is not None and self.truth_tick is not None:  # not the first one
                 self.decoder.drop(key, f"truth of tick {msg.tick} after tick {self.truth_tick}")
@@ -329,15 +330,7 @@ class Supervisor:
         (we joined a running world, or a new one started at 0), is taken once the next
         sample follows it; in lockstep a first tick near 0 at once (a kill at the start
         re-plans from it)."""
-        if not set(msg.robots) <= self.robot_ids or msg.tick < 0:
-            return False
-        last, tick = self.truth_tick, msg.tick
-        if last is not None and last < tick <= last + TRUTH_AHEAD:
-            return True
-        if last is None and self.sc.clock == "lockstep" and tick <= TRUTH_AHEAD:
-            return True
-        c, self.truth_candidate = self.truth_candidate, tick
-        return c is not None and c < tick <= c + 50
+        return set(msg.robots) <= self.robot_ids and self.truth_course.fits(msg.tick)
 
     def _handle(self, now_ns: int, key: str, payload: bytes) -> None:
         if self.rec is not None:

@@ -3,7 +3,7 @@
 The supervisor names its epoch in each `formation` event; every other S on the formation
 key is foreign. For each foreign S: how long until the supervisor's next S (the override),
 and whether any robot's state named a leader other than the supervisor's S gives it while
-the foreign one was out. Also: which S has the highest version at the end, the formation
+the foreign one was out. Also: which valid S has the highest version at the end, the formation
 error of the last 10 s against the supervisor's S (on the world's own truth: a run that
 was fuzzed holds junk truth samples too), and what the world says it dropped.
 """
@@ -121,7 +121,10 @@ def analyse(path, last_s: float = 10.0) -> dict:
                 if not math.isnan(e):
                     es.append(e)
         err = sum(es) / len(es) if es else math.nan
-    top_k = max(range(len(forms)), key=lambda k: forms[k][1].version) if forms else None
+    # among the S a process could take (an invalid one, such as junk at version 2^64-1, no
+    # process holds, so it outranks nothing)
+    takeable = [k for k in range(len(forms)) if k in mine or valid(forms[k][1])]
+    top_k = max(takeable, key=lambda k: forms[k][1].version) if takeable else None
     stats = next((e.info for _, e in events if e.ends_run()), {})
     ff = [e for _, e in events if e.kind == "foreign_formation"]
     known = [h for h in held if h is not None]

@@ -152,6 +152,18 @@ def test_feed_makes_the_recording_channels_and_drops_bad_samples():
     assert ff.schema("swarm/robot/4/state")[0] == "State"
 
 
+def test_feed_draws_only_the_worlds_truth():
+    """Junk that decodes as truth (far-future, past or repeated ticks) is not drawn, and does
+    not start a new run."""
+    feed = ff.Feed()
+    for k in range(10):
+        assert feed.feed("swarm/world/truth", _truth(k, k * 0.02), 2)
+    for junk in (_truth(10**12, 1e9), _truth(-1, -0.02), _truth(3, 0.06)):
+        assert feed.feed("swarm/world/truth", junk, 3) == []
+    assert feed.restarts == 0 and feed.bad == 3 and feed.last_truth.tick == 9
+    assert feed.feed("swarm/world/truth", _truth(10, 0.2), 4)
+
+
 def test_feed_starts_a_new_run_afresh_with_its_s():
     feed = ff.Feed()
     feed.feed("swarm/formation", FORMATION, 1)
@@ -160,7 +172,9 @@ def test_feed_starts_a_new_run_afresh_with_its_s():
     # a new run on the same router: its S has a lower version than the old run's last
     old = m.FormationMsg(5, m.FormationMsg.from_wire(FORMATION).teams).to_wire()
     feed.feed("swarm/formation", old, 3)
-    out = dict(feed.feed("swarm/world/truth", _truth(0, 0.0, n=2), 4))
+    # its first tick is taken once the next follows it (junk with one tick never is)
+    assert feed.feed("swarm/world/truth", _truth(0, 0.0, n=2), 4) == [] and feed.restarts == 0
+    out = dict(feed.feed("swarm/world/truth", _truth(1, 0.02, n=2), 4))
     assert feed.restarts == 1 and viz.SCENE in out  # a scene at once: its clock started again
     assert json.loads(out[viz.METRICS])["version"] == 5
     assert {e["id"] for e in json.loads(out[viz.SCENE])["entities"]} >= {"robot/1", "robot/2"}

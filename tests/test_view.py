@@ -398,3 +398,24 @@ def test_page_keeps_20_fps_with_100_robots(browser_tmp, spawn, tmp_path):
     # second (the server's frames stop too), which says nothing about the page.
     assert got["median"] >= 20, got
     assert page.wait(timeout=30) == 0
+
+
+def test_live_view_takes_only_the_worlds_truth():
+    """Junk that decodes as truth on a plain bus (far-future or past ticks) is not drawn and
+    does not reset the tick rate; a new run on the same router is, from its second tick."""
+    from swarm.view.live import Live
+
+    live = Live("tcp/127.0.0.1:1")  # not started: its callbacks alone
+
+    def truth(tick):
+        return m.Truth(tick, tick * 0.02, {1: (float(tick), 0.0, 0.0, 0.3)}).to_wire()
+
+    for k in range(5):
+        live.on_truth("swarm/world/truth", truth(k), None)
+    for junk in (truth(10**12), truth(-1), truth(2), b"\xc1"):
+        live.on_truth("swarm/world/truth", junk, None)
+    assert live.bad == 4 and live.truth_raw == truth(4)
+    assert [k for _, k in live.ticks] == [0, 1, 2, 3, 4]
+    live.on_truth("swarm/world/truth", truth(0), None)  # a new run: confirmed by its next
+    live.on_truth("swarm/world/truth", truth(1), None)
+    assert live.truth_raw == truth(1) and [k for _, k in live.ticks] == [1]

@@ -17,6 +17,7 @@ import msgspec
 
 from swarm import messages as m
 from swarm import viz
+from swarm.tick_course import TickCourse
 
 # Served by default: what a person looks at (the arena, S, events, each robot's state and the
 # supervisor's orders). The 50 Hz per-robot streams (sensors, commands, poses: 150 samples a
@@ -52,6 +53,9 @@ class Feed:
         self.bad = 0  # samples dropped: not what their key says
         self.last_truth: m.Truth | None = None
         self.last_t: float | None = None
+        # only truth on the world's course is drawn (junk on a plain bus decodes as truth); a
+        # new run's first tick is confirmed by its next
+        self.course = TickCourse(lockstep=True)
         self.restarts = 0
         # the newest S and arena heard, whatever their version: a new run's S may have a
         # lower version than the old run's, and it comes before the new run's first tick
@@ -65,7 +69,9 @@ class Feed:
             return []
         out: list[tuple[str, bytes]] = []
         if key.endswith("world/truth"):
-            self._new_run_check(payload, log_ns)
+            if not self._truth_taken(payload, log_ns):
+                self.bad += 1
+                return []
         elif key.endswith(("/formation", "world/info")):
             self.carry[key.rpartition("/")[2]] = (key, payload)
         out += self.viz.feed(key, payload, log_ns)
@@ -77,24 +83,30 @@ class Feed:
                 self.bad += 1
         return out
 
-    def _new_run_check(self, payload: bytes, log_ns: int) -> None:
-        """A truth older than the last: a new run on the same router. The scene starts
-        afresh (trails, robots, the scene clock) with the newest S and arena heard."""
+    def _truth_taken(self, payload: bytes, log_ns: int) -> bool:
+        """Whether a truth sample is the world's. One older than the last: a new run on
+        the same router; the scene starts afresh (trails, robots, the scene clock) with the
+        newest S and arena heard."""
         try:
             tr = m.Truth.from_wire(payload)
         except m.DecodeError:
-            return
+            return False
+        if not self.course.fits(tr.tick):
+            return False
         if self.last_t is not None and tr.t < self.last_t - 1e-9:
             carry = list(self.carry.values())
             self.restart()
             for key, raw in carry:
                 self.viz.feed(key, raw, log_ns)
+        self.course.take(tr.tick)
         self.last_t, self.last_truth = tr.t, tr
+        return True
 
     def restart(self) -> None:
         """Forget the run: a recording about to be played again from its start."""
         self.viz = viz.Viz(self.viz.period)
         self.last_t = self.last_truth = None
+        self.course = TickCourse(lockstep=True)
         self.carry.clear()
         self.restarts += 1
 

@@ -19,6 +19,7 @@ from swarm import messages as m
 from swarm.bus import Bus, BusError
 from swarm.decoding import Decoder
 from swarm.formation_intake import FormationIntake
+from swarm.tick_course import TickCourse
 from swarm.topics import Topics
 from swarm.view import model as vm
 
@@ -42,6 +43,8 @@ class Live:
         self.truth_raw: bytes | None = None
         self.truth_at: float | None = None
         self.ticks: deque[tuple[float, int]] = deque(maxlen=120)
+        # the world's course of ticks: a new run's first tick is confirmed by its next
+        self.course = TickCourse(lockstep=True)
         self.ir_raw: dict[int, bytes] = {}
         self.state_raw: dict[int, bytes] = {}
         # decoded, under self.lock
@@ -84,14 +87,19 @@ class Live:
     # --- zenoh callbacks: keep them short ------------------------------------------------------
     def on_truth(self, key, payload, attachment) -> None:
         now = time.monotonic()
-        self.truth_raw, self.truth_at = payload, now
         try:
-            tick = m.unpack(payload)["tick"]
-            if self.ticks and tick < self.ticks[-1][1]:
-                self.ticks.clear()  # a new run on the same router
-            self.ticks.append((now, int(tick)))
+            tick = int(m.unpack(payload)["tick"])
         except (m.DecodeError, KeyError, TypeError, ValueError):
             self.bad += 1
+            return
+        if not self.course.fits(tick):  # junk that decodes: not the world's
+            self.bad += 1
+            return
+        if self.course.last is not None and tick < self.course.last:
+            self.ticks.clear()  # a new run on the same router
+        self.course.take(tick)
+        self.truth_raw, self.truth_at = payload, now
+        self.ticks.append((now, tick))
 
     def on_robot(self, key, payload, attachment) -> None:
         rid = self.t.robot_id_of(key)

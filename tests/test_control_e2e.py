@@ -182,6 +182,9 @@ def test_failure_detection_times(spawn, free_port):
 
     delays = []
     t_kill = 0.0
+    # the launcher starts its children once its router listens: only then connect (a
+    # loaded machine can take more than the bus's 2 s to bring the router up)
+    wait_for(lambda: swarm_pids(marker), 60, "robot 3", child)
     with Bus(ep) as bus:
         bus.subscribe(Topics().event, on_event)
         alive = Topics().alive("robot", 3)

@@ -203,6 +203,9 @@ print(f"sent {sent} bad samples in {time.monotonic() - t0:.1f} s", flush=True)
 
 
 @pytest.mark.e2e
+# a flood as fast as the machine takes: beside another flood or a realtime run, a link can
+# miss its 1 s lease (docs/reliability.md), so it runs in the group that never runs two
+@pytest.mark.timing
 def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, tmp_path):
     def run(port, rec, fuzz: bool):
         child = up(spawn, port, "--n", "6", "--formation", "hexagon", "--clock", "lockstep",

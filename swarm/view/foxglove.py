@@ -169,6 +169,12 @@ class Live(Source):
     def __init__(self, server: Server, connect: str, prefix: str, everything: bool):
         super().__init__(server, everything)
         self.endpoint, self.t = connect, Topics(prefix)
+        # the channels every run has, made before any client connects, so that a client
+        # finds them in its first advertisement: made as their first sample came, a truth
+        # channel was once subscribed to and delivered nothing for 8 s (the SDK, under load)
+        t = self.t
+        for topic in (ff.viz.SCENE, ff.viz.METRICS, t.truth, t.world_info, t.formation, t.event):
+            server.channel(topic)
         self.q: queue.SimpleQueue = queue.SimpleQueue()
         self.dropped = 0
         self.note = f"connecting to {connect}..."

@@ -179,7 +179,8 @@ class InProc:
             self.rec.write(self.t.truth, wire)
         # the supervisor's view of the truth (Supervisor.on_sample), for re-plans and stalls
         sup = self.sup
-        sup.poses, sup.sim_t, sup.truth_tick = robots, sim.t, k
+        sup.poses, sup.sim_t = robots, sim.t
+        sup.truth_course.take(k)
         sup.note_truth(truth)
         self.truth = truth
         fver = form.version if form is not None else None

@@ -58,8 +58,7 @@ class Supervisor:
         self.killed: set[int] = set()  # killed by us, and no new token seen since
         self.poses: dict[int, tuple] = {}
         self.robot_ids = frozenset(scenario.robots)
-        self.truth_tick: int | None = None  # the last truth taken
-        self.truth_course = TickCourse(scenario.clock == "lockstep")
+        self.truth_course = TickCourse(scenario.clock == "lockstep")  # .last: the last taken
         self.sim_t = 0.0
         self.next_event = 0
         self.stopping = threading.Event()
@@ -313,11 +312,11 @@ class Supervisor:
             msg = self.decoder.decode(m.Truth, key, payload)
             if msg is not None and self.truth_fits(msg):
                 self.poses, self.sim_t = msg.robots, msg.t
-                self.truth_tick = msg.tick
                 self.truth_course.take(msg.tick)
                 self.note_truth(msg)
-            elif msg is not None and self.truth_tick is not None:  # not the first one
-                self.decoder.drop(key, f"truth of tick {msg.tick} after tick {self.truth_tick}")
+            elif msg is not None and self.truth_course.last is not None:  # not the first one
+                self.decoder.drop(key, f"truth of tick {msg.tick} after tick "
+                                       f"{self.truth_course.last}")
         elif key == self.t.event:
             e = self.decoder.decode(m.Event, key, payload)
             if e is not None and e.ends_run():

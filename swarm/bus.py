@@ -212,6 +212,15 @@ class Handle:
 
 
 class Publisher(Handle):
+    @property
+    def matched(self) -> bool:
+        """Whether the router has told us of a subscriber to our key (zenoh's matching
+        status): a client's put sent before that reaches nobody."""
+        try:
+            return bool(self._entity.matching_status.matching)
+        except (AttributeError, zenoh.ZError):  # undeclared, or the bus closed
+            return False
+
     def put(self, payload: bytes, attachment: bytes | None = None) -> None:
         try:
             self._entity.put(payload, attachment=attachment)

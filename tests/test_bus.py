@@ -313,6 +313,18 @@ def test_slow_queryable_times_out_as_bus_error_not_query_error(two):
         release.set()
 
 
+def test_publisher_is_matched_once_a_subscriber_is_known(two):
+    a, b = two
+    pub = b.publisher("match/k", block=True)
+    assert not pub.matched  # nobody subscribes yet: a put now reaches nobody
+    rx = a.subscribe_queue("match/k")
+    wait_for(lambda: pub.matched, 10, "the router to tell of the subscriber")
+    pub.put(b"first")  # the first put after matching is delivered, no retry
+    assert rx.recv(timeout=5) == ("match/k", b"first", None)
+    b.close()
+    assert not pub.matched
+
+
 def test_publisher_after_close_raises_bus_error(router):
     bus = Bus(router)
     pub = bus.publisher("closed/k")

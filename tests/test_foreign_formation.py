@@ -38,12 +38,16 @@ with Bus(ep) as bus:
                 on_s(None, reply, None)
     except BusError:
         pass
+    pub = bus.publisher("swarm/formation", block=True)
+    deadline = time.monotonic() + 20.0  # a client's put before the router has told it of
+    while not pub.matched and time.monotonic() < deadline:  # a subscriber reaches nobody
+        time.sleep(0.05)
     for k in range(n):
         own = [f.epoch for f in heard if f.epoch is not None]
         epoch = own[-1] if mode == "copy" and own and k % 2 else None
         msg = m.FormationMsg(10**6 + k, ({"lead": 1, "target": (30.0, 0.0),
                                          "rows": col.to_wire_rows(), "name": "column-6"},), epoch)
-        bus.put("swarm/formation", msg.to_wire(), block=True)
+        pub.put(msg.to_wire())
         print(f"sent S version {msg.version} epoch {epoch}", flush=True)
         time.sleep(gap)
 '''

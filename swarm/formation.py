@@ -511,6 +511,22 @@ def team_good(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool
     return bool(followers) and len(m) == len(followers) and max(m.values()) < 1.0
 
 
+def shape_good(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool:
+    """The shape as a whole, in the lead robot's frame: the formation error (36), every slot
+    placed through the chain from the lead's pose, under `good` of the median row distance
+    (the paper's own "good formation"). Each link within its 10 % can still add up to a bent
+    chain; this catches it."""
+    sp = f.spacing()
+    e = formation_error(f, poses)
+    return bool(sp) and e == e and e < good * sp
+
+
+def formed(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool:
+    """Formed at this instant: every follower in place by its own row (team_good) and the
+    shape whole in the lead's frame (shape_good)."""
+    return team_good(f, poses, good) and shape_good(f, poses, good)
+
+
 def load_spec(spec: str, n: int | None = None, robots: list[int] | None = None) -> Formation:
     """A NAME|FILE argument: a TOML file if it names one, else a preset or generator."""
     if spec.endswith(".toml") or Path(spec).is_file():

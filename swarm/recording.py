@@ -257,6 +257,8 @@ class Series:
     pos: dict[int, np.ndarray]  # robot id -> position error (34), nan when not in S
     # every follower within 10 % of its own row's distance of its slot (formation.team_good)
     good: np.ndarray | None = None
+    # ... and the shape whole in the lead's frame (formation.formed): what "formed" means
+    formed: np.ndarray | None = None
 
     @property
     def relative(self) -> np.ndarray:
@@ -267,7 +269,7 @@ def team_series(run: Run, team: int = 0) -> Series:
     """Formation and position errors of team `team` (index into S's teams) at every tick."""
     by_time = sorted(run.in_force(), key=lambda x: x[0])
     robots = sorted({r for _, f in by_time if team < len(f.teams) for r in f.teams[team]["rows"]})
-    ts, es, sp, ver, good = [], [], [], [], []
+    ts, es, sp, ver, good, formed = [], [], [], [], [], []
     pos: dict[int, list[float]] = {r: [] for r in robots}
     fi, cur, teams = 0, None, []
     for tr in run.truth:
@@ -281,14 +283,18 @@ def team_series(run: Run, team: int = 0) -> Series:
         f = teams[team]
         pe = fm.position_errors(f, tr.robots)
         ts.append(tr.t)
-        es.append(sum(pe.values()) / len(pe) if pe else math.nan)
-        sp.append(f.spacing() or math.nan)
+        e = sum(pe.values()) / len(pe) if pe else math.nan
+        es.append(e)
+        spacing = f.spacing() or math.nan
+        sp.append(spacing)
         ver.append(cur.version)
         good.append(fm.team_good(f, tr.robots))
+        formed.append(good[-1] and e < fm.GOOD * spacing)  # fm.formed, from what is at hand
         for r in robots:
             pos[r].append(pe.get(r, math.nan))
     return Series(np.array(ts), np.array(es), np.array(sp), np.array(ver, dtype=int),
-                  {r: np.array(v) for r, v in pos.items()}, np.array(good, dtype=bool))
+                  {r: np.array(v) for r, v in pos.items()}, np.array(good, dtype=bool),
+                  np.array(formed, dtype=bool))
 
 
 def team_count(run: Run) -> int:

@@ -3,12 +3,16 @@
 Rules, so that the numbers mean one thing:
 - A team's time line is split where its own S changes (rows, lead or target; a new version
   that leaves the team as it was does not split it, nor one that only matches its followers
-  to its slots again: `reassigned` counts those). In each piece the team is *formed* at
-  the first tick from which every follower stays within GOOD (10 %) of its own row's distance
-  l_i of its slot, the slot placed by its leader's true pose (formation.team_good), for HOLD
-  (1 s) of sim time; errors "once formed" are over the rest of the piece. The formation error
-  (36), the mean of the followers' errors, is reported beside it, with 10 % of the median
-  row distance (`threshold`) as a guide only.
+  to its slots again: `reassigned` counts those). A team is *formed* at a tick when every
+  follower is within GOOD (10 %) of its own row's distance l_i of its slot, the slot placed
+  by its leader's true pose (formation.team_good), and the shape is whole in the lead
+  robot's frame: the formation error (36), each slot placed through the chain from the lead,
+  under 10 % of the median row distance (formation.formed; a chain bent link by link is not
+  formed). In each piece `formed_at` is the first tick from which it stays formed for HOLD
+  (1 s) of sim time; `held_from` the tick from which it stays formed to the end of the piece
+  (at least HOLD): `held` is the verdict, formed and holding when that S ends. Errors "once
+  formed" are over the rest of the piece after `formed_at`. The formation error (36), the
+  mean of the followers' errors, is reported beside it.
 - Clearances are surface to surface, bodies at their real size (WorldInfo diameter).
 - A failure is a robot_lost event before the world's end (later ones are the shutdown). It
   failed at its kill event if there is one, else at its last truth movement; it is detected
@@ -53,6 +57,19 @@ def formed_at(t: np.ndarray, ok: np.ndarray, start: float, stop: float) -> float
         if since is not None and ti - since >= HOLD - 1e-9:
             return float(since)
     return None
+
+
+def held_from(t: np.ndarray, ok: np.ndarray, start: float, stop: float) -> float | None:
+    """The tick time in [start, stop) from which `ok` holds at every tick to the last one of
+    that stretch, if it holds so for at least HOLD seconds; else None (broken at the end, or
+    formed too late to tell)."""
+    sel = (t >= start - 1e-9) & (t < stop - 1e-9)
+    tt, oo = t[sel], ok[sel]
+    if not len(tt) or not oo[-1]:
+        return None
+    bad = np.nonzero(~oo)[0]
+    first = int(bad[-1]) + 1 if len(bad) else 0
+    return float(tt[first]) if tt[-1] - tt[first] >= HOLD - 1e-9 else None
 
 
 def obstacle_reach(obstacles, origin, target) -> float | None:
@@ -155,15 +172,21 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         sel = (s.t >= seg["t_start"] - 1e-9) & (s.t < stop - 1e-9)
         spacing = float(np.nanmedian(s.spacing[sel])) if sel.any() else math.nan
         seg.update(spacing=spacing, threshold=GOOD * spacing)
-        t0 = formed_at(s.t, s.good, seg["t_start"], stop)
+        t0 = formed_at(s.t, s.formed, seg["t_start"], stop)
         seg["formed_at"] = t0
         seg["time_to_formation"] = None if t0 is None else t0 - seg["t_start"]
+        th = held_from(s.t, s.formed, seg["t_start"], stop)
+        seg["held_from"], seg["held"] = th, th is not None
+        seg["time_to_hold"] = None if th is None else th - seg["t_start"]
+        # the per-link rule alone, for comparison with the older reports
+        tl = formed_at(s.t, s.good, seg["t_start"], stop)
+        seg["time_to_formation_link_rule"] = None if tl is None else tl - seg["t_start"]
         # the paper's own rule, for comparison: the mean error (36) under 10 % of the median
         # row distance (nan compares False: an undefined error is not good)
         tm = formed_at(s.t, s.relative < GOOD, seg["t_start"], stop)
         seg["time_to_formation_mean_rule"] = None if tm is None else tm - seg["t_start"]
         seg["past_obstacles_at"], seg["reformed_after_obstacles"] = after_obstacles(
-            run, seg, target, s.t, s.good, stop)
+            run, seg, target, s.t, s.formed, stop)
         after = sel & (s.t >= (t0 if t0 is not None else math.inf))
         e = s.error[after]
         e = e[~np.isnan(e)]
@@ -171,10 +194,10 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         seg["max_error"] = float(e.max()) if len(e) else None
         fin = s.error[sel][~np.isnan(s.error[sel])]
         seg["final_error"] = float(fin[-1]) if len(fin) else None
-        seg["good_at_end"] = bool(s.good[sel][-1]) if sel.any() else False
-        # "ends formed": every follower in place at every sample of the piece's last 10 s
+        seg["good_at_end"] = bool(s.formed[sel][-1]) if sel.any() else False
+        # "ends formed": formed at every sample of the piece's last 10 s
         tail = sel & (s.t >= min(stop, end_t) - END_WINDOW - 1e-9)
-        seg["good_last_10s"] = bool(tail.any() and s.good[tail].all())
+        seg["good_last_10s"] = bool(tail.any() and s.formed[tail].all())
         last = s.error[tail][~np.isnan(s.error[tail])]
         seg["mean_error_last_10s"] = float(last.mean()) if len(last) else None
         # the error once the piece is half over, formed or not (vision runs: the band it
@@ -243,7 +266,7 @@ def failures(run: Run, series: list[Series]) -> list[dict]:
         for k, s in enumerate(series):
             if rid in s.pos:
                 f["team"] = k + 1
-                t0 = formed_at(s.t, s.good, failed, math.inf)
+                t0 = formed_at(s.t, s.formed, failed, math.inf)
                 if t0 is not None:
                     f["recovered_at"], f["recovery_s"] = t0, t0 - failed
         out.append(f)
@@ -294,13 +317,32 @@ def analyse(path) -> dict:
         "wall_s": (run.wall[1] - run.wall[0]) / 1e9,
         "robot": run.info.robot if run.info else None,
         "diameter": run.info.diameter if run.info else None,
-        "rule": {"good": GOOD, "hold_s": HOLD, "per": "follower, of its own row's distance"},
+        "rule": {"good": GOOD, "hold_s": HOLD, "per": "follower, of its own row's distance; and the "
+                 "mean error (36), of the median distance", "held": "formed to the end of the S"},
         "teams": [{"team": k + 1, "segments": segments(run, k, s)} for k, s in enumerate(series)],
         "clearance": {"robot_robot": cl["robot_robot"], "robot_obstacle": cl["robot_obstacle"]},
         "collisions": {"events": events, "overlaps": cl["overlaps"]},
         "failures": failures(run, series),
         "messages": messages(run),
     }
+
+
+def verdict(rep: dict) -> dict:
+    """A run's verdict from its report: `formed`, every team's last S formed and holding at
+    its end (`held`, module docstring); `time_to_formation`, the slowest team's first forming
+    in its first S, from that S's start (None if a team never formed it); `held_from`, the
+    latest sim time from which a team's last S held (None unless formed)."""
+    firsts, lasts = [], []
+    for team in rep["teams"]:
+        segs = [s for s in team["segments"] if s.get("spacing")]
+        if segs:
+            firsts.append(segs[0])
+            lasts.append(segs[-1])
+    ttf = [s.get("time_to_formation") for s in firsts]
+    formed = bool(lasts) and all(s.get("held") for s in lasts)
+    return {"formed": formed,
+            "time_to_formation": max(ttf) if ttf and None not in ttf else None,
+            "held_from": max(s["held_from"] for s in lasts) if formed else None}
 
 
 def _clean(x):
@@ -324,10 +366,11 @@ def render(r: dict) -> str:
     state = "complete" if r["complete"] else f"cut off ({r['read_error']}), read to its last chunk"
     out = [f"{r['file']}: {state}; {r['sim_s']:.2f} s simulated ({r['ticks']} ticks) in "
            f"{r['wall_s']:.2f} s of recording; robots {r['robot']}, {_f(r['diameter'])} m", "",
-           f"Formation (good: every follower within {100 * GOOD:.0f} % of its own row's distance of "
-           f"its slot, held {HOLD:g} s; errors are the mean (36), % of the median distance)",
+           f"Formation (formed: every follower within {100 * GOOD:.0f} % of its own row's distance of "
+           f"its slot and the mean error (36) under {100 * GOOD:.0f} % of the median distance, for "
+           f"{HOLD:g} s; held: formed to the end of that S)",
            f"  {'team':<5}{'S':>3}  {'formation':<12}{'from':>8}{'to':>8}{'spacing':>9}{'formed at':>11}"
-           f"{'to form':>10}{'mean once formed':>20}{'max once formed':>20}"]
+           f"{'to form':>10}{'held from':>11}{'mean once formed':>20}{'max once formed':>20}"]
 
     def rel(e, sp):
         return "-" if e is None else f"{e:.3f} m ({100 * e / sp:.1f} %)"
@@ -337,6 +380,7 @@ def render(r: dict) -> str:
             out.append(f"  {team['team']:<5}{g['version']:>3}  {str(g['formation']):<12}"
                        f"{g['t_start']:>7.2f}s{g['t_end']:>7.2f}s{_f(g['spacing'], '.2f', ' m'):>9}"
                        f"{_f(g['formed_at'], '.2f', ' s'):>11}{_f(g['time_to_formation'], '.2f', ' s'):>10}"
+                       f"{_f(g['held_from'], '.2f', ' s') if g['held'] else 'not held':>11}"
                        f"{rel(g['mean_error'], sp):>20}{rel(g['max_error'], sp):>20}")
     passes = [(team["team"], g) for team in r["teams"] for g in team["segments"]
               if g.get("past_obstacles_at") is not None]

@@ -8,9 +8,12 @@ Each run is recorded (DIR/runs/*.mcap) and analysed by `swarm report`'s own code
 run ends (a Ctrl-C keeps what finished), DIR/summary.json the rows and, for each swept value,
 the success rate and the time to formation; DIR/*.png plots both against each swept field.
 
-A run is "formed" when every team's first S forms by the report's per-follower rule (every
-follower within 10 % of its own row's distance of its slot, held 1 s); its time to
-formation is the slowest team's. The errors are the formation error (36) of each team's
+A run is "formed" when every team's last S is formed and holds to the end of the run by the
+report's rule (tools/report.py: every follower within 10 % of its own row's distance of its
+slot and the formation error (36) under 10 % of the median distance); its time to
+formation is the slowest team's first forming of its first S, and its `held_from` the time
+from which the last S held. Percentiles of the time to formation are over all runs, a run
+that never formed counting as never. The errors are the formation error (36) of each team's
 last S, averaged over the teams: at the last tick, and over the last 10 s.
 """
 
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import signal
 import socket
@@ -32,7 +36,7 @@ from typing import Any
 from swarm import scenario as sc
 from swarm.errors import InputError
 
-COLUMNS = ("run", "seed", "formed", "time_to_formation", "final_error", "error_last_10s",
+COLUMNS = ("run", "seed", "formed", "time_to_formation", "held_from", "final_error", "error_last_10s",
            "closest_robot", "closest_obstacle", "collisions", "failures", "ticks", "wall_s",
            "recording")
 
@@ -248,14 +252,11 @@ def run_distributed(path: Path, seed: int, duration: float | None, rec: Path, po
 
 def row_of(rep: dict, job: Job, wall: float, rec: Path) -> dict:
     """A run's row from its report (tools/report.py: segments, clearance, collisions)."""
-    firsts, lasts = [], []
-    for team in rep["teams"]:
-        segs = [s for s in team["segments"] if s.get("spacing")]
-        if segs:
-            firsts.append(segs[0])
-            lasts.append(segs[-1])
-    ttf = [s.get("time_to_formation") for s in firsts]
-    formed = bool(ttf) and all(t is not None for t in ttf)
+    from tools.report import verdict
+
+    lasts = [segs[-1] for segs in ([s for s in team["segments"] if s.get("spacing")]
+                                   for team in rep["teams"]) if segs]
+    v = verdict(rep)
 
     def mean(key):
         xs = [s.get(key) for s in lasts]
@@ -263,7 +264,8 @@ def row_of(rep: dict, job: Job, wall: float, rec: Path) -> dict:
 
     cl = rep["clearance"]
     row = {"run": job.index, "seed": job.seed, **{k: v for k, v in job.values},
-           "formed": formed, "time_to_formation": max(ttf) if formed else None,
+           "formed": v["formed"], "time_to_formation": v["time_to_formation"],
+           "held_from": v["held_from"],
            "final_error": mean("final_error"), "error_last_10s": mean("mean_error_last_10s"),
            "closest_robot": (cl.get("robot_robot") or {}).get("min"),
            "closest_obstacle": (cl.get("robot_obstacle") or {}).get("min"),
@@ -371,14 +373,27 @@ def _with_port(j: Job, port: int) -> Job:
 # --- the outputs ----------------------------------------------------------------------------
 
 def _pct(xs: list[float], q: float) -> float | None:
+    """The q-th percentile as one of the values (inverted CDF); None for none, or where it
+    falls on a run that never formed (inf)."""
     import numpy as np
 
-    return float(np.percentile(xs, q)) if xs else None
+    if not xs:
+        return None
+    v = float(np.percentile(np.asarray(xs, float), q, method="inverted_cdf"))
+    return v if math.isfinite(v) else None
+
+
+def times_to_formation(rows: list[dict]) -> list[float]:
+    """Every run's time to formation, a run that never formed its first S as never (inf):
+    a percentile over these is one over all runs, not over the lucky ones."""
+    return sorted(math.inf if r["time_to_formation"] is None else r["time_to_formation"]
+                  for r in rows)
 
 
 def aggregate(rows: list[dict], sets: list[tuple[str, list[Any]]]) -> dict:
-    """For each swept field and value (or all runs, with none swept): runs, formed, success
-    rate, time to formation p50 / p90 of the runs that formed, mean error over the last 10 s."""
+    """For each swept field and value (or all runs, with none swept): runs, formed (formed
+    and held to the end), success rate, time to formation p50 / p90 over all runs (None where
+    it falls on a run that never formed), mean error over the last 10 s."""
     groups = {k: [(v, [r for r in rows if r.get(k) == v]) for v in vals] for k, vals in sets}
     if not sets:
         groups = {"all": [("all", rows)]}
@@ -386,10 +401,11 @@ def aggregate(rows: list[dict], sets: list[tuple[str, list[Any]]]) -> dict:
     for key, items in groups.items():
         out[key] = []
         for v, rs in items:
-            ttf = sorted(r["time_to_formation"] for r in rs if r["formed"])
+            ttf = times_to_formation(rs)
+            formed = sum(1 for r in rs if r["formed"])
             errs = [r["error_last_10s"] for r in rs if r["error_last_10s"] is not None]
-            out[key].append({"value": v, "runs": len(rs), "formed": len(ttf),
-                             "success_rate": len(ttf) / len(rs) if rs else None,
+            out[key].append({"value": v, "runs": len(rs), "formed": formed,
+                             "success_rate": formed / len(rs) if rs else None,
                              "time_to_formation_p50": _pct(ttf, 50),
                              "time_to_formation_p90": _pct(ttf, 90),
                              "error_last_10s_mean": sum(errs) / len(errs) if errs else None,
@@ -421,7 +437,8 @@ def figures(rows: list[dict], sets: list[tuple[str, list[Any]]], out: Path) -> l
         a1.set_xlabel(key)
         a1.set_title("success rate")
         for x, v in enumerate(values):
-            ttf = [r["time_to_formation"] for r in rows if pick(v, r) and r["formed"]]
+            ttf = [r["time_to_formation"] for r in rows
+                   if pick(v, r) and r["time_to_formation"] is not None]
             a2.scatter([x] * len(ttf), ttf, color="tab:orange", alpha=0.7, zorder=2)
             if ttf:
                 med = _pct(ttf, 50)

@@ -292,6 +292,24 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", required=True, metavar="DIR",
                     help="folder for runs.csv, summary.json, the figures and the recordings")
 
+    ga = sub.add_parser(
+        "gauntlet", help="many generated scenarios, one set of defaults: pass rates per family",
+        description="Draw one scenario per seed and family (random starts, posts, live "
+                    "switches, failures, crossing teams, Kheperas, vision, radio loss), run "
+                    "each in one process and judge it as `swarm report` does: passed when "
+                    "every team's last S is formed and holds to the end, with no collision. "
+                    "Writes DIR/REPORT.md, DIR/gauntlet.json, DIR/runs.csv and every scenario "
+                    "file (DIR/scenarios/, each rerunnable with `swarm up --scenario`).")
+    ga.add_argument("--seeds", required=True, metavar="A-B",
+                    help="seeds to draw: A-B, K, or a list A,B,C")
+    ga.add_argument("--families", nargs="+", metavar="F",
+                    help="only these families (default: all: random-start posts switch failure "
+                         "crossing khepera vision radio-loss)")
+    ga.add_argument("--jobs", type=int, metavar="J", help="runs at a time (default: every core)")
+    ga.add_argument("--keep-recordings", action="store_true",
+                    help="keep every run's recording (default: the failed runs' only)")
+    ga.add_argument("--out", required=True, metavar="DIR", help="output folder")
+
     from tools.bench import add_arguments as bench_arguments
 
     bench_arguments(sub.add_parser("bench", help="benchmarks: lockstep throughput, realtime "
@@ -327,6 +345,7 @@ COMMANDS = {
     "recover": "tools.recover:main",
     "reproduce": "tools.reproduce:main",
     "sweep": "tools.sweep:main",
+    "gauntlet": "tools.gauntlet:main",
     "bench": "tools.bench:main",
 }
 

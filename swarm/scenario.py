@@ -710,7 +710,8 @@ def _check_events(s: Scenario, events: tuple[Event, ...]) -> None:
 
 
 def _event_formation(e: Event, design: list, dead: set[int], where: str) -> fm.Formation:
-    """The formation the supervisor would make of the event's spec (Supervisor.set_formation)."""
+    """The formation the supervisor would make of the event's spec
+    (swarm/supervisor/authority.py, Authority.set_formation)."""
     k, spec = e.team - 1, e.formation
     team_ids = sorted(design[k].rows)
     alive = sorted(set(team_ids) - dead) or team_ids

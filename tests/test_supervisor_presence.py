@@ -39,48 +39,48 @@ def start(n: int = 4):
     t = Topics("swarm")
     bus = MemoryBus(t)
     sup = Supervisor(scenario.default(n, "column"), bus, t, on_failure="reshape")
-    sup.publish("start")
+    sup.authority.publish("start")
     for rid in range(1, n + 1):
         bus.tokens.add(rid)
-        sup.on_liveliness(t.alive("robot", rid), True)
+        sup.presence.on_liveliness(t.alive("robot", rid), True)
     return sup, bus, t
 
 
 def test_a_killed_robot_whose_token_lingers_is_not_brought_back():
     sup, bus, t = start()
-    sup.kill(2)
-    assert 2 not in sup.alive
+    sup.control.kill(2)
+    assert 2 not in sup.presence.alive
     after_kill = bus.versions()
-    sup.recheck()  # the process is still going down: its token is still there
-    assert 2 not in sup.alive
+    sup.presence.recheck()  # the process is still going down: its token is still there
+    assert 2 not in sup.presence.alive
     assert bus.versions() == after_kill
-    assert all(2 not in team["rows"] for team in sup.msg.teams)
+    assert all(2 not in team["rows"] for team in sup.authority.msg.teams)
 
 
 def test_a_robot_lost_while_the_query_was_out_stays_lost():
     sup, bus, t = start()
-    bus.during_query = lambda: sup.on_liveliness(t.alive("robot", 3), False)
-    sup.recheck()  # its reply was made before the loss, and names robot 3
-    assert 3 not in sup.alive
-    assert all(3 not in team["rows"] for team in sup.msg.teams)
+    bus.during_query = lambda: sup.presence.on_liveliness(t.alive("robot", 3), False)
+    sup.presence.recheck()  # its reply was made before the loss, and names robot 3
+    assert 3 not in sup.presence.alive
+    assert all(3 not in team["rows"] for team in sup.authority.msg.teams)
 
 
 def test_a_killed_robot_started_again_is_back():
     sup, bus, t = start()
-    sup.kill(2)
-    sup.on_liveliness(t.alive("robot", 2), False)
+    sup.control.kill(2)
+    sup.presence.on_liveliness(t.alive("robot", 2), False)
     before = len(bus.versions())
-    sup.on_liveliness(t.alive("robot", 2), True)  # a new process, a new token
-    assert 2 in sup.alive
+    sup.presence.on_liveliness(t.alive("robot", 2), True)  # a new process, a new token
+    assert 2 in sup.presence.alive
     assert len(bus.versions()) == before + 1
-    assert any(2 in team["rows"] for team in sup.msg.teams)
+    assert any(2 in team["rows"] for team in sup.authority.msg.teams)
 
 
 def test_a_lost_robot_found_by_a_later_recheck_is_back():
     sup, bus, t = start()
-    sup.on_liveliness(t.alive("robot", 3), False)
-    sup.recheck()  # a later query that names it: the liveliness subscriber missed its return
-    assert 3 in sup.alive
+    sup.presence.on_liveliness(t.alive("robot", 3), False)
+    sup.presence.recheck()  # a later query that names it: the liveliness subscriber missed its return
+    assert 3 in sup.presence.alive
 
 
 def world_events(bus, t) -> list[str]:
@@ -93,12 +93,12 @@ WORLD = "swarm/alive/world/0"
 
 def world_gone(monkeypatch, grace: float):
     """A supervisor that saw the world's token come, then go."""
-    from swarm.supervisor import supervisor as sv
+    from swarm.supervisor import presence
 
-    monkeypatch.setattr(sv, "WORLD_GRACE", grace)
+    monkeypatch.setattr(presence, "WORLD_GRACE", grace)
     sup, bus, t = start()
-    sup.on_world_liveliness(WORLD, True)
-    sup.on_world_liveliness(WORLD, False)
+    sup.presence.on_world_liveliness(WORLD, True)
+    sup.presence.on_world_liveliness(WORLD, False)
     return sup, bus, t
 
 
@@ -107,7 +107,7 @@ def test_the_world_ending_its_run_is_not_a_world_lost(monkeypatch):
     makes the loss the end of the run."""
     sup, bus, t = world_gone(monkeypatch, 0.2)
     end = m.Event(60.0, m.RUN_END, None, {"ticks": 3000}).to_wire()
-    sup.on_sample(t.event, end, None)
+    sup.intake.on_sample(t.event, end, None)
     threading.Event().wait(0.5)
     assert world_events(bus, t) == ["world_up"]
 
@@ -116,12 +116,12 @@ def test_a_world_that_goes_without_a_closing_report_is_lost(monkeypatch):
     sup, bus, t = world_gone(monkeypatch, 0.2)
     threading.Event().wait(0.5)
     assert world_events(bus, t) == ["world_up", "world_lost"]
-    sup.on_world_liveliness(WORLD, False)  # nothing new: still lost
-    sup.on_world_liveliness(WORLD, True)
+    sup.presence.on_world_liveliness(WORLD, False)  # nothing new: still lost
+    sup.presence.on_world_liveliness(WORLD, True)
     assert world_events(bus, t) == ["world_up", "world_lost", "world_up"]
 
 
 def test_a_world_back_within_the_grace_was_lost_all_the_same(monkeypatch):
     sup, bus, t = world_gone(monkeypatch, 30.0)
-    sup.on_world_liveliness(WORLD, True)  # a lease lapse: recorded at once, not after 30 s
+    sup.presence.on_world_liveliness(WORLD, True)  # a lease lapse: recorded at once, not after 30 s
     assert world_events(bus, t) == ["world_up", "world_lost", "world_up"]

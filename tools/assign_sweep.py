@@ -36,7 +36,7 @@ class AssignedLoop(InProc):
 
     @property
     def teams(self) -> list[fm.Formation]:
-        return self.sup.teams
+        return self.sup.authority.teams
 
     @property
     def last(self) -> m.Truth | None:

@@ -3,8 +3,8 @@ logic stepped in turn, with no transport.
 
 The same code as the distributed run computes each part: world.sim.WorldSim (the world
 process's state and tick), agents.cycle.RobotCycle (a robot process's cycle) and the
-supervisor's own class (swarm/supervisor/supervisor.py: S and its versions, kills, re-plans,
-slot assignment and stall swaps), which publishes through a `LocalBus` straight into this
+supervisor's own roles (swarm/supervisor/: S and its versions, kills, re-plans, slot
+assignment and stall swaps), which publish through a `LocalBus` straight into this
 loop instead of Zenoh. What lockstep orders by messages, the loop orders by calls, tick k:
 
 1. the scenario's events due (the world applies stop and resume itself, the supervisor the
@@ -98,7 +98,7 @@ class InProc:
         elif key == self.t.event:
             ev = m.Event.from_wire(payload)
             self.events.append(ev)
-            if ev.kind == "robot_lost" and ev.robot is not None and not self.sup.run_over:
+            if ev.kind == "robot_lost" and ev.robot is not None and not self.sup.presence.run_over:
                 self.lost.append(ev.robot)
         elif key in self.control_of:
             rid, order = self.control_of[key], m.Control.from_wire(payload).order
@@ -122,17 +122,18 @@ class InProc:
     def ask(self, request: dict) -> None:
         """A lockstep request to the supervisor, as the world sends it (its reply's S is the
         one the supervisor published, which `_on_put` has taken already)."""
-        self.sup.on_control(m.pack(request))
+        self.sup.control.on_control(m.pack(request))
 
     # --- the run ----------------------------------------------------------------------------
     def start(self) -> None:
         """What comes before the first tick: the supervisor's first S (after its start
         assignment), every robot and the world coming up, the world's info."""
-        self.sup.assign_start()
-        self.sup.publish("start")
+        sup = self.sup
+        sup.planning.assign_start()
+        sup.authority.publish("start")
         for rid in self.ids:
-            self.sup.robot_seen(rid, True, "liveliness")
-        self.sup.on_world_liveliness(self.t.alive("world", 0), True)
+            sup.presence.robot_seen(rid, True, "liveliness")
+        sup.presence.on_world_liveliness(self.t.alive("world", 0), True)
         self.world_info()
         self.started = True
         self.wall0 = time.monotonic()
@@ -177,11 +178,9 @@ class InProc:
         wire = truth.to_wire() if encode or self.rec is not None else None
         if self.rec is not None:
             self.rec.write(self.t.truth, wire)
-        # the supervisor's view of the truth (Supervisor.on_sample), for re-plans and stalls
-        sup = self.sup
-        sup.poses, sup.sim_t = robots, sim.t
-        sup.truth_course.take(k)
-        sup.note_truth(truth)
+        # the supervisor's view of the truth (as swarm/supervisor/intake.py takes it), for
+        # re-plans and stalls
+        self.sup.truth.take(truth)
         self.truth = truth
         fver = form.version if form is not None else None
         n = len(self.ids)
@@ -240,9 +239,10 @@ class InProc:
                  "tick_rate": round(ticks / wall, 1) if wall > 0 else 0.0,
                  "late_ticks": 0, "overruns": 0, "bad_samples": 0, "engine": "inproc"}
         self.world_event("world_stats", None, **stats)
-        self.sup.run_over = True
-        self.sup.on_world_liveliness(self.t.alive("world", 0), False)
+        presence = self.sup.presence
+        presence.run_ended()
+        presence.on_world_liveliness(self.t.alive("world", 0), False)
         for rid in self.ids:
-            if rid in self.sup.alive:
-                self.sup.robot_seen(rid, False, "liveliness")
+            if rid in presence.alive:
+                presence.robot_seen(rid, False, "liveliness")
         return stats

@@ -48,14 +48,18 @@ def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float] | None:
     return max(0.0, mid - half), min(1.0, mid + half)
 
 
-def plan(seeds: list[int], families: list[str], out: Path) -> list[sweep.Job]:
-    """Every (family, seed) as a sweep job, its scenario file written."""
+def plan(seeds: list[int], families: list[str], out: Path,
+         sets: list[tuple[str, object]] = ()) -> list[sweep.Job]:
+    """Every (family, seed) as a sweep job, its scenario file written; `sets`, fields put
+    into every draw (trying other defaults: the report says so)."""
     (out / "scenarios").mkdir(parents=True, exist_ok=True)
     jobs = []
     for family in families:
         for seed in seeds:
             data = draw(family, seed)
             data["seed"] = seed
+            for key, value in sets:
+                data = sc.with_field(data, key, value)
             label = f"{family}-{seed}"
             path = out / "scenarios" / f"{label}.toml"
             path.write_text(sc.to_toml(data))
@@ -112,7 +116,11 @@ def _s(x) -> str:
 def render(result: dict) -> str:
     fam = result["families"]
     out = [f"# Gauntlet: seeds {result['seeds']}", "",
-           f"`{result['command']}`", "",
+           f"`{result['command']}`", ""]
+    if result["set"]:
+        out += ["Not the defaults: every draw with " + ", ".join(
+            f"`{k} = {v}`" for k, v in result["set"].items()), ""]
+    out += [
            "A run passes when every team's last S is formed and holds to the end of the run "
            "(every follower within 10 % of its row's distance of its slot, and the formation "
            "error (36) under 10 % of the median distance), with no collision. Time to "
@@ -156,7 +164,13 @@ def gauntlet(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out: {out} is not a folder")
-    jobs = plan(seeds, families, out)
+    sets = []
+    for key, values in sweep.parse_sets(args.set):
+        if len(values) != 1:
+            raise InputError(f"--set {key}: one value (the gauntlet is no grid; run it once "
+                             f"per value), got {len(values)}")
+        sets.append((key, values[0]))
+    jobs = plan(seeds, families, out, sets)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     n_jobs = min(args.jobs or os.cpu_count() or 1, len(jobs))
     t0 = time.monotonic()
@@ -173,7 +187,9 @@ def gauntlet(args) -> int:
     rows = sorted((r["gauntlet"] for r in results),
                   key=lambda r: (families.index(r["family"]), r["seed"]))
     result = {"command": "swarm gauntlet --seeds " + args.seeds
-              + (f" --families {' '.join(families)}" if args.families else ""),
+              + (f" --families {' '.join(families)}" if args.families else "")
+              + "".join(f" --set {k}={v}" for k, v in sets),
+              "set": dict(sets),
               "seeds": args.seeds, "families_run": families, "complete": complete,
               "runs_planned": len(jobs), "jobs": n_jobs, "wall_s": round(time.monotonic() - t0, 1),
               "overall": summarise(rows),

@@ -306,6 +306,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="only these families (default: all: random-start posts switch failure "
                          "crossing khepera vision radio-loss)")
     ga.add_argument("--jobs", type=int, metavar="J", help="runs at a time (default: every core)")
+    ga.add_argument("--set", action="append", metavar="KEY=V",
+                    help="a scenario field put into every draw, repeatable (to try other "
+                         "defaults: params.track=0.5); the report names it")
     ga.add_argument("--keep-recordings", action="store_true",
                     help="keep every run's recording (default: the failed runs' only)")
     ga.add_argument("--out", required=True, metavar="DIR", help="output folder")

@@ -88,9 +88,10 @@ class Authority:
                 return k
         return None
 
-    def set_formation(self, spec, team: int, why: str, alive: set[int]) -> dict:
+    def set_formation(self, spec, team: int, why: str, alive: set[int], fit=None) -> dict:
         """A new S for `team` from a spec (a preset, a generator, a formation file's
-        contents, or rows), fitted to the team's robots `alive` now; validated, then issued."""
+        contents, or rows), fitted to the team's robots `alive` now; validated, then issued.
+        `fit(k, f)`, if given, may hand the rows to other robots (slot assignment)."""
         k = team - 1
         if not 0 <= k < len(self.design):
             raise fm.FormationError(f"--team: there are {len(self.design)} teams, got {team}")
@@ -118,6 +119,8 @@ class Authority:
         if unknown:
             raise fm.FormationError(f"rows: robot {min(unknown)} is not in team {team}")
         with self.lock:
+            if fit is not None:
+                f = fit(k, f)
             self.teams[k] = f
             self.design[k] = f
             msg = self.publish(why)

@@ -41,7 +41,8 @@ class Control:
                 case m.SetFormation(spec=spec, team=team):
                     rows = spec if isinstance(spec, str) else [list(r) for r in spec]
                     reply = self.authority.set_formation(rows, team, "command",
-                                                         self.presence.alive)
+                                                         self.presence.alive,
+                                                         self.planning.assign_switched)
                 case m.Kill(id=rid, remove=remove):
                     reply = self.kill(rid, remove=remove)
                 case m.Stop(id=rid):
@@ -128,4 +129,4 @@ class Control:
                 msg = self.authority.publish(f"scenario event {i}: target")
             return {"ok": True, "version": msg.version, "formation": msg.to_dict()}
         return self.authority.set_formation(ev.formation, ev.team, f"scenario event {i}",
-                                            self.presence.alive)
+                                            self.presence.alive, self.planning.assign_switched)

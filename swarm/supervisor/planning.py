@@ -93,6 +93,20 @@ class Planning:
         self.event("assignment", None, **assign.event_info(k, got, "re-plan"))
         return got.formation
 
+    def assign_switched(self, k: int, new: fm.Formation) -> fm.Formation:
+        """A team switched to a new shape (a formation event or command): its followers
+        matched to the new slots by where they stand, as at the start. Taking the rows by id
+        sends robots across the team to slots others stand beside."""
+        if self.sc.assign != "auto":
+            return new
+        from swarm import assign
+
+        got = assign.assign_followers(new, self.poses.latest()[1], self.authority.targets[k])
+        if got is None or not got.better_by(assign.GAIN):
+            return new
+        self.event("assignment", None, **assign.event_info(k, got, "switch"))
+        return got.formation
+
     def stall_check(self, tick: int | None = None) -> dict:
         """A follower held away from its slot (no progress while its team is not formed):
         the team's followers are matched again and a new S goes out. Lockstep: the world asks

@@ -1,4 +1,4 @@
-"""The robot process: one robot, seeing only what a real robot would see.
+"""A robot: one robot, seeing only what a real robot would see.
 
 It hears its sensors from the world, its leader's pose broadcast (radio mode) or its
 leader's distance and bearing (vision mode, from the world's simulated camera), and the
@@ -6,12 +6,13 @@ formation matrix from the supervisor. It never reads truth. Each sensor message 
 cycle (agents/cycle.py): dead reckoning, the controller, then its own pose broadcast, its
 behaviour variables and the command.
 
-The cycle runs on one thread that reads the sensors straight from zenoh (a channel: no
-Python hand-off between zenoh's receive thread and the cycle) and then drains the ring of
-its leader's broadcasts (no thread woken per broadcast); the main thread only waits for a
-signal. The robot hears only the robot it follows: in lockstep its pose publisher keeps its
-last broadcasts, so that a follower that a new S points at it gets, on subscribing, the
-broadcast of the last tick it needs.
+The cycle runs on its host's one cycle thread (agents/host.py: one robot a process by
+default, or several in one process and session), which reads the sensors straight from
+zenoh (a channel: no Python hand-off between zenoh's receive thread and the cycle) and then
+drains the ring of its leader's broadcasts (no thread woken per broadcast). The robot
+hears only the robot it follows: in lockstep its pose publisher keeps its last broadcasts,
+so that a follower that a new S points at it gets, on subscribing, the broadcast of the
+last tick it needs.
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import sys
 import threading
 import time
 
@@ -90,7 +90,12 @@ class Robot:
         self.arrived: dict[tuple[int, int], float] = {}
         self.window = pose_window(scenario)  # broadcasts searched; twice that kept
         self.leader_alive: dict[int, bool] = {}
+        # set when this robot ends: its host stops, or `swarm kill` retires it from a host
         self.stopping = threading.Event()
+        self.handles: list = []  # what it declared on the (perhaps shared) bus, token first
+        self.rx = None  # the ring its sensors come in
+        # `swarm kill`: as a crash, the whole process; a host replaces it (agents/host.py)
+        self.on_exit = lambda robot: os.kill(os.getpid(), signal.SIGKILL)
         self.leader: int | None = None  # the robot whose broadcast we subscribe to
         self.leader_rx = None  # the ring the leader's broadcasts come in
         self.failure: BaseException | None = None
@@ -117,7 +122,7 @@ class Robot:
             self.decoder.drop(key, f"unknown order {msg.order!r}")
         elif msg is not None and msg.order == "exit":
             # `swarm kill`: fail as a crashed process does, without any goodbye
-            os.kill(os.getpid(), signal.SIGKILL)
+            self.on_exit(self)
 
     def on_event(self, key, payload, attachment):
         e = self.decoder.decode(m.Event, key, payload)
@@ -222,6 +227,9 @@ class Robot:
                     break
                 self.cond.wait(left)
             form = self.formation_for(fver)
+        # a state (and the fixed-point search it carries) only for someone listening: no
+        # command depends on it (swarm up --engine inproc leaves it out, same truth)
+        self.rc.states = self.pub_state.matched
         team, row = self.rc.begin(s, form)
         self._follow(row[0] if row else None, history=self.lockstep)
         p = self.leader_estimate(row[0], s.tick) if self.rc.needs_leader(row, s) else None
@@ -300,55 +308,50 @@ class Robot:
             return None
         return f"tick {tick} after tick {last} (taken if the next follows it)"
 
-    def _cycles(self, rx) -> None:
-        """The cycle thread: every sensor message in lockstep; in realtime the newest only."""
-        try:
-            while not self.stopping.is_set():
-                msg = rx.recv()
-                if msg is None:
-                    return  # the bus closed
-                s = self._sensors(msg)
-                if not self.lockstep:
-                    # act on the newest reading only, but integrate the encoders of every
-                    # one: odometry comes as increments, and one skipped is drift for good
-                    while (newer := rx.try_recv()) is not None:
-                        s_new = self._sensors(newer)
-                        if s_new is not None:
-                            if s is not None:
-                                self.rc.dr.update(*s.odom)
-                            s = s_new
-                if s is not None:
-                    self.cycle(s)
-        except BusError:
-            if not self.stopping.is_set():
-                raise
-        except BaseException as e:  # noqa: BLE001 - reported by run(), in the main thread
-            self.failure = e
-        finally:
-            self.stopping.set()
+    def take(self, msg) -> None:
+        """One sample off our sensors ring: a cycle in lockstep; in realtime a cycle on the
+        newest reading queued, the encoders of every one integrated (odometry comes as
+        increments, and one skipped is drift for good)."""
+        s = self._sensors(msg)
+        if not self.lockstep:
+            while (newer := self.rx.try_recv()) is not None:
+                s_new = self._sensors(newer)
+                if s_new is not None:
+                    if s is not None:
+                        self.rc.dr.update(*s.odom)
+                    s = s_new
+        if s is not None and not self.stopping.is_set():
+            self.cycle(s)
 
-    def run(self) -> int:
-        t, bus = self.t, self.bus
+    def declare(self) -> None:
+        """Publishers, subscriptions, the first S, whom we follow, then our token: after it
+        the world may count on us. Everything declared is kept in `handles`."""
+        t, bus, own = self.t, self.bus, self.handles.append
         block = self.lockstep
         self.pub_cmd = bus.publisher(t.cmd(self.id), block=block, express=True)
+        own(self.pub_cmd)
         if not self.vision:
             self.pub_pose = bus.publisher(t.pose(self.id), block=block,
                                           cache=self.window if self.lockstep else 0)
+            own(self.pub_pose)
         self.pub_state = bus.publisher(t.state(self.id), block=block)
+        own(self.pub_state)
         # the supervisor's token names its epoch: first, so that its S is taken on arrival
-        bus.watch_liveliness(t.alive_role("supervisor"), self.on_supervisor)
-        bus.subscribe(t.formation, self.on_formation)
-        bus.subscribe(t.control(self.id), self.on_control)
+        own(bus.watch_liveliness(t.alive_role("supervisor"), self.on_supervisor))
+        own(bus.subscribe(t.formation, self.on_formation))
+        own(bus.subscribe(t.control(self.id), self.on_control))
         if not self.lockstep:
-            bus.subscribe(t.event, self.on_event)
+            own(bus.subscribe(t.event, self.on_event))
         if not self.vision:
-            bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness)
+            own(bus.watch_liveliness(t.alive_role("robot"), self.on_liveliness))
         # a ring, never a FIFO: anyone can flood our sensors key, and a full FIFO stalls
         # zenoh's receive task, keep-alives included, until our lease runs out (measured
         # under the fuzz test while a BLOCK put waited). A lockstep tick's one sample is
         # never among the oldest 4096.
         # realtime: deep enough to hold a stall of seconds (their odometry is integrated)
-        rx = bus.channel(t.sensors(self.id), keep="newest", size=4096 if self.lockstep else 256)
+        self.rx = bus.channel(t.sensors(self.id), keep="newest",
+                              size=4096 if self.lockstep else 256)
+        own(self.rx)
         self._fetch_formation()
         if self.lockstep:  # the world waits for our token: first know whom we follow
             deadline = time.monotonic() + START_WAIT
@@ -364,20 +367,20 @@ class Robot:
         found = form.row_of(self.id) if form is not None else None
         # subscribe now, before the world starts ticking: nothing to fetch from a cache
         self._follow(found[1][0] if found else None, history=False)
-        bus.token(t.alive("robot", self.id))
-        worker = threading.Thread(target=self._cycles, args=(rx,), name="cycle", daemon=True)
-        worker.start()
-        while not self.stopping.wait(0.05):  # a timed wait lets signal handlers run
-            self.watchdog()
-            self._ask_new_supervisor()
+        self.handles.insert(0, bus.token(t.alive("robot", self.id)))
+
+    def retire(self) -> None:
+        """End this robot alone, as a crash looks from outside: its token first, then
+        everything else it declared; the session and the host's other robots go on."""
+        self.stopping.set()
         with self.cond:
             self.cond.notify_all()
-        bus.close()  # ends the cycle thread's wait for sensors
-        worker.join(5.0)
-        self.closing_stats()
-        if self.failure is not None:
-            raise self.failure
-        return 0
+        handles, self.handles = self.handles, []
+        if self.leader_rx is not None:
+            handles.append(self.leader_rx)
+            self.leader_rx = None
+        for h in handles:
+            h.undeclare()
 
     def _ask_new_supervisor(self) -> None:
         """A live supervisor we hold no S of (its S went out before we heard its token, or
@@ -406,22 +409,3 @@ class Robot:
             pass  # no supervisor yet: the first S arrives by subscription
 
 
-def main(args) -> int:
-    scenario = sc.from_args(args)
-    if args.id not in scenario.robots:
-        raise sc.ScenarioError(f"--id: robot {args.id} is not in the scenario (robots: "
-                               f"{', '.join(map(str, scenario.robots))})")
-    topics = Topics(args.prefix)
-    try:
-        with Bus(args.connect, **bus_options(scenario)) as bus:
-            robot = Robot(args.id, scenario, bus, topics)
-
-            def stop(*_):
-                robot.stopping.set()
-
-            signal.signal(signal.SIGTERM, stop)
-            signal.signal(signal.SIGINT, stop)
-            return robot.run()
-    except BusError as e:
-        print(f"swarm robot {args.id}: {e}", file=sys.stderr)
-        return 1

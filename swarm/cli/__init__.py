@@ -82,6 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "one process, lockstep only, its truth byte for byte a lockstep "
                          "run's, much faster (its recording lacks the per-tick sensors, "
                          "commands and pose broadcasts)")
+    up.add_argument("--robots-per-process", type=int, metavar="K",
+                    help="run K robots in each robot process and Zenoh session (default 1: "
+                         "one process a robot); each keeps its own keys and token")
     up.add_argument("--quiet", action="store_true", help="no progress line")
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",
@@ -126,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     _connect(rs)
     rs.add_argument("--secure-dir", metavar="DIR",
                     help="robot I logs in with DIR/robot-I.cred (a secured router)")
+    rs.add_argument("--per-process", type=int, metavar="K",
+                    help="K robots in each process and Zenoh session (default 1)")
     rs.add_argument("--quiet", action="store_true", help="no progress line")
 
     w = sub.add_parser("world", help="run the world process alone (for several hosts)")
@@ -133,8 +138,13 @@ def build_parser() -> argparse.ArgumentParser:
     _run_args(w)
     _connect(w)
 
-    r = sub.add_parser("robot", help="run one robot process alone (for several hosts)")
-    r.add_argument("--id", type=int, required=True, help="robot id (1..N)")
+    r = sub.add_parser("robot", help="run one robot process alone (for several hosts), or a "
+                                     "host of several robots in one process (--ids)")
+    which = r.add_mutually_exclusive_group(required=True)
+    which.add_argument("--id", type=int, help="robot id (1..N)")
+    which.add_argument("--ids", metavar="IDS",
+                       help="robot ids (1-3,7): these robots in this one process and Zenoh "
+                            "session, each with its own keys, token and subscriptions")
     _scenario_args(r)
     _run_args(r)
     _connect(r)
@@ -311,7 +321,7 @@ COMMANDS = {
     "router": "swarm.cli.router:main",
     "robots": "swarm.cli.robots:main",
     "world": "world.world:main",
-    "robot": "agents.robot:main",
+    "robot": "agents.host:main",
     "supervisor": "swarm.supervisor.supervisor:main",
     "formation": "swarm.cli.formation:main",
     "scenario": "swarm.cli.scenario:main",

@@ -28,6 +28,8 @@ from swarm import scenario as sc
 from swarm.decoding import Decoder
 from swarm.errors import InputError
 from swarm.formation_intake import FormationIntake
+from swarm.ids import hosts, per_process
+from swarm.ids import ranges as _ranges
 from swarm.tick_course import AHEAD, TickCourse
 from swarm.topics import Topics
 
@@ -120,6 +122,18 @@ class Children:
                              start_new_session=True, preexec_fn=_die_with_parent, env=env)
         self.procs[name] = p
         return p
+
+    def spawn_robots(self, ids, k: int, common: list[str]) -> list[str]:
+        """The robots, k to a process (`swarm robot --ids`, agents/host.py); their names."""
+        names = []
+        for group in hosts(ids, k):
+            if len(group) == 1:
+                name, which = f"robot {group[0]}", ["--id", str(group[0])]
+            else:
+                name, which = f"robots {_ranges(group)}", ["--ids", _ranges(group)]
+            self.spawn(name, ["swarm.cli", "robot", *which, *common], user=f"robot-{group[0]}")
+            names.append(name)
+        return names
 
     def use_secure_dir(self, d: str) -> None:
         """Credentials made elsewhere (`swarm router --secure-dir`): DIR/<user>.cred."""
@@ -279,9 +293,7 @@ class Launcher(Children):
             if not self.wait_robots():
                 return
         else:
-            for rid in self.sc.robots:
-                self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common],
-                           user=f"robot-{rid}")
+            self.spawn_robots(self.sc.robots, getattr(a, "robots_per_process", None) or 1, common)
         self.spawn("world", ["swarm.cli", "world", *common], None, user="world")
 
     def wait_robots(self) -> bool:
@@ -552,17 +564,6 @@ def run_inproc(args, s: sc.Scenario, t_start: float) -> int:
     return 0
 
 
-def _ranges(ids: list[int]) -> str:
-    """[1, 2, 3, 7] -> '1-3,7'."""
-    out: list[str] = []
-    for i in sorted(ids):
-        if out and out[-1][1] == i - 1:
-            out[-1][1] = i
-        else:
-            out.append([i, i])
-    return ",".join(f"{a}-{b}" if b > a else str(a) for a, b in out)
-
-
 def _readline(p: subprocess.Popen, timeout: float) -> str:
     out: list[str] = []
     t = threading.Thread(target=lambda: out.append(p.stdout.readline().decode(errors="replace")),
@@ -584,6 +585,10 @@ def main(args) -> int:
     if getattr(args, "no_robots", False) and not args.connect:
         raise InputError("--no-robots: the robots join from elsewhere, so give --connect EP "
                          "(the router they join)")
+    k = per_process(getattr(args, "robots_per_process", None), "--robots-per-process")
+    if k > 1 and (args.secure or args.secure_dir):
+        raise InputError("--robots-per-process: not with --secure (each robot logs in as "
+                         "itself, and a host's robots share one session)")
     launcher = Launcher(args, s)
     t0 = time.monotonic()
     code = launcher.run(launcher.start, launcher.watch)

@@ -15,18 +15,20 @@ import time
 
 from swarm import scenario as sc
 from swarm.bus import Bus
-from swarm.cli.launch import Children, _ranges, child_args, event_of, how_ended
-from swarm.cli.router import parse_ids
+from swarm.cli.launch import Children, child_args, event_of, how_ended
 from swarm.errors import InputError
+from swarm.ids import hosts, parse_ids, per_process
+from swarm.ids import ranges as _ranges
 from swarm.topics import Topics
 
 
 class Robots(Children):
     prog = "swarm robots"
 
-    def __init__(self, args, ids: list[int]):
+    def __init__(self, args, ids: list[int], k: int = 1):
         super().__init__(args)
-        self.ids = ids
+        self.ids, self.k = ids, k
+        self.names: list[str] = []  # one process each: a robot, or a host of k (agents/host.py)
         self.topics = Topics(args.prefix)
         self.over = threading.Event()
         self.world_seen = False
@@ -37,10 +39,7 @@ class Robots(Children):
         if self.args.secure_dir:
             self.use_secure_dir(self.args.secure_dir)
             self.login(f"robot-{self.ids[0]}")  # a missing file: one line, before any start
-        common = child_args(self.args, self.args.connect)
-        for rid in self.ids:
-            self.spawn(f"robot {rid}", ["swarm.cli", "robot", "--id", str(rid), *common],
-                       user=f"robot-{rid}")
+        self.names = self.spawn_robots(self.ids, self.k, child_args(self.args, self.args.connect))
 
     def on_event(self, key, payload, attachment):
         e = event_of(payload)
@@ -58,7 +57,8 @@ class Robots(Children):
 
     def progress(self) -> str:
         # no truth here: it is the largest sample of a tick, and would cross the link
-        running = [i for i in self.ids if self.procs[f"robot {i}"].poll() is None]
+        running = [i for name, group in zip(self.names, hosts(self.ids, self.k), strict=True)
+                   if self.procs[name].poll() is None for i in group]
         world = ("world: running" if self.world_here else
                  "world: gone" if self.world_seen else "waiting for the world")
         clock = f" | {time.monotonic() - self.t0:6.0f} s"
@@ -67,7 +67,7 @@ class Robots(Children):
 
     def watch(self) -> int:
         died = []
-        names = [f"robot {i}" for i in self.ids]
+        names = self.names
         # the first robot's login (under --secure) lets us listen: anyone logged in may
         with Bus(self.args.connect, **self.login(f"robot-{self.ids[0]}")) as bus:
             bus.subscribe(self.topics.event, self.on_event)
@@ -97,7 +97,11 @@ def main(args) -> int:
     if unknown:
         raise InputError(f"--ids: robot(s) {_ranges(unknown)} not in the scenario (robots "
                          f"{_ranges(list(s.robots))})")
-    r = Robots(args, ids)
+    k = per_process(args.per_process, "--per-process")
+    if k > 1 and args.secure_dir:
+        raise InputError("--per-process: not with --secure-dir (each robot logs in as itself, "
+                         "and a host's robots share one session)")
+    r = Robots(args, ids, k)
     code = r.run(r.start, r.watch)
     if r.stop_reason == "done":
         print(f"swarm robots: the run is over; robots {_ranges(ids)} stopped",

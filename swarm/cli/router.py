@@ -20,28 +20,8 @@ from typing import Any
 
 from swarm.bus import BusError, run_router, session_extra
 from swarm.errors import InputError
+from swarm.ids import parse_ids
 from swarm.topics import Topics
-
-
-def parse_ids(spec: str) -> list[int]:
-    """'1-3,7' -> [1, 2, 3, 7]; InputError naming every piece that is not an id or range."""
-    ids: list[int] = []
-    bad: list[str] = []
-    for piece in (p.strip() for p in spec.split(",")):
-        lo, dash, hi = piece.partition("-")
-        try:
-            a = int(lo)
-            b = int(hi) if dash else a
-        except ValueError:
-            bad.append(repr(piece))
-            continue
-        if a < 1 or b < a or b - a > 100_000:
-            bad.append(repr(piece))
-            continue
-        ids.extend(i for i in range(a, b + 1) if i not in ids)
-    if bad:
-        raise InputError(f"--ids: not a robot id or range (1-3,7): {', '.join(bad)}")
-    return ids
 
 
 def secure_items(d: Path, ids: list[int] | None, prefix: str) -> dict[str, Any]:

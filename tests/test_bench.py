@@ -35,8 +35,9 @@ def test_bench_tiny_run_writes_json(tmp_path):
         [sys.executable, "-m", "tools.bench", "--quick", "--lockstep-n", "2", "--realtime-n", "2",
          "--window", "1", "--warmup", "0.2", "--startup-timeout", "40", "--json", str(out),
          # all but the engines' whole commands (a minute, and a peer installed from PyPI)
-         "--sections", "floor,lockstep,realtime,micro,recorder"],
-        capture_output=True, text=True, timeout=110)
+         "--hosts-n", "2", "--per-process", "2",
+         "--sections", "floor,lockstep,realtime,hosts,micro,recorder"],
+        capture_output=True, text=True, timeout=150)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(out.read_text())
     assert not res.get("errors"), res.get("errors")
@@ -51,6 +52,10 @@ def test_bench_tiny_run_writes_json(tmp_path):
         assert run["processes"]["robot"]["rss_mb_mean"] > 0
         assert "stray_processes_killed" not in run
     assert res["lockstep"]["2"]["recording"]["complete"]
+    # the hosts section: one process a robot, then both robots in one host process
+    hosts = res["hosts"]["2"]
+    assert [hosts[k]["processes"]["robot"]["count"] for k in ("1", "2")] == [2, 1], hosts
+    assert all(hosts[k]["world"]["ticks"] > 0 for k in ("1", "2"))
     assert res["micro"]["world_step_20_obstacles"]["100"]["step_us"] > 0
     assert res["recorder"]["over_zenoh"]["dropped"] == 0
     assert "lockstep" in proc.stdout and "realtime" in proc.stdout
@@ -58,10 +63,13 @@ def test_bench_tiny_run_writes_json(tmp_path):
     # robots, nor the engines' whole commands (section not run); the world step and the
     # memory are
     got = {t["target"].split(":")[0]: t["met"] for t in res["targets"]}
-    assert len(got) == 11 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
+    assert len(got) == 14 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
     assert got["inproc N = 6 hexagon"] is None and got["the README's lockstep command, whole"] is None
     assert got["world step, 100 robots and 20 obstacles"] is not None
     assert got["memory"] is not None
+    # 2 robots measure no hosted run of 100, but a one-robot process's memory
+    assert got["robot hosts, realtime 50 Hz, 100 robots"] is None
+    assert got["robot hosts, memory of a one-robot process"] is not None
     assert "targets:" in proc.stdout
 
 

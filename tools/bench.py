@@ -13,6 +13,8 @@ Sections (all by default, or those named with --sections):
             100 robots and 20 obstacles), the README's distributed lockstep command, and a
             peer: Robotarium's simulator stepping a six-robot formation (tools/bench_peer.py,
             installed on first use; else the one-process floor), as ratios, wall and CPU
+  hosts     realtime at 50 Hz with robot hosts (`--robots-per-process K`, tools/bench_hosts.py)
+            against one process per robot: late ticks, start-up, memory per robot
   micro     one controller step; one world step with N robots and 20 obstacles
   recorder  messages per second the recorder writes, alone and behind Zenoh, none dropped
 
@@ -30,8 +32,9 @@ import time
 # only what argparse needs at the top: swarm/cli/__init__.py imports this module for every command
 from tools import bench_targets  # pure Python, no imports of its own
 from tools.bench_targets import dig as _g
+from tools.bench_targets import fmt as _f
 
-SECTIONS = ("floor", "engine", "lockstep", "realtime", "micro", "recorder")
+SECTIONS = ("floor", "engine", "lockstep", "realtime", "hosts", "micro", "recorder")
 LOCKSTEP_N = [6, 12, 24, 48, 96]
 REALTIME_N = [6, 12, 24, 48, 96, 128]
 QUICK_LOCKSTEP_N = [6, 24]
@@ -103,6 +106,10 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
                    help=f"robot counts for lockstep runs (default {','.join(map(str, LOCKSTEP_N))})")
     p.add_argument("--realtime-n", type=_ints, metavar="N,N,...",
                    help=f"robot counts for realtime runs (default {','.join(map(str, REALTIME_N))})")
+    p.add_argument("--hosts-n", type=_ints, metavar="N,N,...",
+                   help="robot counts for the hosts section (default 24,48,100; quick 24)")
+    p.add_argument("--per-process", type=_ints, metavar="K",
+                   help="robots a host process runs in the hosts section (default 25)")
     p.add_argument("--window", type=seconds_arg(True),
                    help="seconds measured per swarm run (default 10, quick 4)")
     p.add_argument("--warmup", type=seconds_arg(False), default=1.0,
@@ -237,10 +244,6 @@ def recorder_section(quick: bool) -> dict:
 
 # --- the table -----------------------------------------------------------------------------
 
-def _f(x, fmt: str = "{:.1f}") -> str:
-    return "-" if x is None else fmt.format(x)
-
-
 def table(res: dict) -> str:
     lines = []
     mc = res["machine"]
@@ -319,6 +322,10 @@ def table(res: dict) -> str:
                      f"{oz['recorded']}/{oz['sent']} recorded ({oz['dropped']} dropped)")
     for section, why in res.get("errors", {}).items():
         lines.append(f"{section}: FAILED {why}")
+    if "hosts" in res:
+        from tools.bench_hosts import table_lines
+
+        lines += table_lines(res["hosts"])
     lines += ["", *bench_targets.lines(res)]
     return "\n".join(lines)
 
@@ -355,6 +362,13 @@ def main(args: argparse.Namespace) -> int:
                 res["lockstep"] = swarm_section("lockstep", lock_n, args)
             elif section == "realtime":
                 res["realtime"] = swarm_section("realtime", real_n, args)
+            elif section == "hosts":
+                from tools import bench_hosts
+
+                hosts_n = args.hosts_n or (bench_hosts.QUICK_HOSTS_N if quick else
+                                           bench_hosts.HOSTS_N)
+                k = args.per_process[0] if args.per_process else bench_hosts.PER_PROCESS
+                res["hosts"] = bench_hosts.section(hosts_n, k, args)
             elif section == "micro":
                 res["micro"] = micro_section(quick)
             elif section == "recorder":

@@ -168,8 +168,9 @@ class _Lines:
 
 def run(n: int, clock: str, window: float, *, warmup: float = 1.0, startup_timeout: float = 120.0,
         record: bool = True, formation: str | None = None, dt: float | None = None,
-        seed: int = 1) -> dict:
-    """One measured `swarm up`; a dict of figures (with "error" if it failed)."""
+        seed: int = 1, per_process: int = 1) -> dict:
+    """One measured `swarm up` (`per_process` robots in each robot process); a dict of
+    figures (with "error" if it failed)."""
     from swarm.bus import Bus, BusError
     from tools.bench_floor import default_formation
 
@@ -184,7 +185,9 @@ def run(n: int, clock: str, window: float, *, warmup: float = 1.0, startup_timeo
         cmd += ["--dt", str(dt)]
     if record:
         cmd += ["--record", str(rec)]
-    result: dict = {"n": n, "clock": clock, "window_s": window}
+    if per_process > 1:
+        cmd += ["--robots-per-process", str(per_process)]
+    result: dict = {"n": n, "clock": clock, "window_s": window, "per_process": per_process}
     first = threading.Event()
     truths = [0]
     t_spawn = time.monotonic()

@@ -21,6 +21,11 @@ def dig(d, *path):
     return d
 
 
+def fmt(x, form: str = "{:.1f}") -> str:
+    """A figure for a table, "-" where it is missing."""
+    return "-" if x is None else form.format(x)
+
+
 def _rate(run: dict | None) -> float | None:
     if not isinstance(run, dict) or run.get("error"):
         return None
@@ -77,6 +82,8 @@ def evaluate(res: dict) -> list[dict]:
     else:
         add("memory: under 40 MB resident per robot process", None, None)
 
+    _hosts(res.get("hosts"), add)
+
     step = dig(res, "micro", "world_step_20_obstacles", "100", "step_us")
     add("world step, 100 robots and 20 obstacles: under 2 ms",
         None if step is None else f"{step / 1000:.2f} ms", step is not None and step < 2000)
@@ -102,6 +109,33 @@ def evaluate(res: dict) -> list[dict]:
         else f"{100 * late / ticks:.2f} % late, p99 {p99:.1f} ms",
         bool(ticks) and late is not None and p99 is not None and late / ticks < 0.01 and p99 < 20)
     return out
+
+
+# issue 24: robot hosts (tools/bench_hosts.py)
+HOSTS_STARTUP_MAX = 10.0  # s, 100 robots to the first tick
+ROBOT_PSS_MAX = 24.0  # MB, a one-robot process: no larger than before hosts
+
+
+def _hosts(hosts: dict | None, add) -> None:
+    """Realtime 100 robots in hosts under 1 % late; 100 robots started within 10 s; a
+    one-robot process's PSS no larger than before."""
+    hosts = hosts or {}
+    runs = [(int(n), int(k), r) for n, by_k in hosts.items() for k, r in by_k.items()
+            if isinstance(r, dict) and not r.get("error")]
+    hosted = [(n, r) for n, k, r in runs if k > 1 and n >= 100]
+    w = hosted[0][1].get("world", {}) if hosted else {}
+    ticks, late = w.get("ticks"), w.get("late_ticks")
+    add(f"robot hosts, realtime 50 Hz, 100 robots: under {LATE_MAX:.0%} late",
+        None if not ticks or late is None else f"{100 * late / ticks:.2f} % late "
+        f"(K = {hosted[0][1].get('per_process')})", bool(ticks) and late / ticks < LATE_MAX)
+    starts = sorted((r["startup_s"], k) for n, k, r in runs if n >= 100 and "startup_s" in r)
+    add(f"robot hosts, start-up of 100 robots to the first tick: under {HOSTS_STARTUP_MAX:.0f} s",
+        None if not starts else ", ".join(f"{s:.1f} s (K = {k})" for s, k in starts),
+        bool(starts) and starts[0][0] < HOSTS_STARTUP_MAX)
+    pss = [dig(r, "processes", "robot", "pss_mb_max") for n, k, r in runs if k == 1]
+    pss = [p for p in pss if p]
+    add(f"robot hosts, memory of a one-robot process: PSS at most {ROBOT_PSS_MAX:.0f} MB",
+        None if not pss else f"PSS {max(pss):.1f} MB", bool(pss) and max(pss) <= ROBOT_PSS_MAX)
 
 
 def lines(res: dict) -> list[str]:

@@ -95,14 +95,21 @@ def event_times(rec, kind: str) -> dict[int, int]:
     return out
 
 
+def hosted_run(spawn, port: int, rec, ids: str):
+    """A realtime run of six robots in hosts of three, every robot alive; the swarm up child
+    and the host of `ids`'s command-line marker."""
+    child = up(spawn, port, *REALTIME, "--duration", "14", "--robots-per-process", "3",
+               "--record", str(rec))
+    marker = f"robot --ids {ids} --connect tcp/127.0.0.1:{port}"
+    wait_for(lambda: swarm_pids(marker), 30, f"the host of robots {ids}")
+    wait_for(lambda: list(alive(port).values()) == [True] * 6, 30, "every robot alive")
+    return child, marker
+
+
 def test_kill_in_a_host_ends_that_robot_alone(spawn, free_port, tmp_path):
     rec = tmp_path / "kill.mcap"
-    child = up(spawn, free_port, *REALTIME, "--duration", "14", "--robots-per-process", "3",
-               "--record", str(rec))
-    marker = f"robot --ids 1-3 --connect tcp/127.0.0.1:{free_port}"
-    wait_for(lambda: swarm_pids(marker), 30, "the host of robots 1-3")
+    child, marker = hosted_run(spawn, free_port, rec, "1-3")
     host = swarm_pids(marker)
-    wait_for(lambda: list(alive(free_port).values()) == [True] * 6, 30, "every robot alive")
     r = subprocess.run(swarm("kill", "2", "--connect", f"tcp/127.0.0.1:{free_port}"),
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 0 and "killed robot 2" in r.stdout, r.stderr
@@ -121,11 +128,7 @@ def test_kill_in_a_host_ends_that_robot_alone(spawn, free_port, tmp_path):
 
 def test_sigkill_of_a_host_is_its_robots_lost_and_a_replan(spawn, free_port, tmp_path):
     rec = tmp_path / "host.mcap"
-    child = up(spawn, free_port, *REALTIME, "--duration", "14", "--robots-per-process", "3",
-               "--record", str(rec))
-    marker = f"robot --ids 4-6 --connect tcp/127.0.0.1:{free_port}"
-    wait_for(lambda: swarm_pids(marker), 30, "the host of robots 4-6")
-    wait_for(lambda: list(alive(free_port).values()) == [True] * 6, 30, "every robot alive")
+    child, marker = hosted_run(spawn, free_port, rec, "4-6")
     for pid in swarm_pids(marker):
         os.kill(pid, signal.SIGKILL)
     wait_for(lambda: alive(free_port) == {1: True, 2: True, 3: True, 4: False, 5: False,

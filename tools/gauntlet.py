@@ -183,7 +183,8 @@ def gauntlet(args) -> int:
             fh.flush()
 
         post = functools.partial(judged, keep=args.keep_recordings)
-        results, complete = sweep.run_all(jobs, n_jobs, on_done, post=post, weight=_weight)
+        results, complete = sweep.run_all(jobs, n_jobs, on_done, post=post, weight=_weight,
+                                          cluster=args.cluster, fetch=args.fetch_recordings)
     rows = sorted((r["gauntlet"] for r in results),
                   key=lambda r: (families.index(r["family"]), r["seed"]))
     result = {"command": "swarm gauntlet --seeds " + args.seeds

@@ -262,8 +262,10 @@ def _finish(job, res: dict, rec: Path, firsts: frozenset = frozenset()) -> dict:
     if "under_through_switch" in e.checks:
         rep["switch"] = after_switch(rec)
     (out / f"{job.tag}.json").write_text(json.dumps(rep, indent=1))
+    res["outputs"] = [f"{job.tag}.json"]  # what REPORT.md needs here, when run on a cluster
     if job.index in firsts:
         _swarm("plot", str(rec), "--out", str(out / "figures" / e.name), timeout=300)
+        res["outputs"] += [str(p.relative_to(out)) for p in (out / "figures" / e.name).glob("*.png")]
     return res
 
 
@@ -276,7 +278,7 @@ def seeds_of(e: Experiment, s: sc.Scenario, k: int | None, quick: bool) -> tuple
 
 
 def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int = 2,
-        seeds: int | None = None) -> Path:
+        seeds: int | None = None, cluster: str | None = None, fetch: bool = False) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     exps = [e for e in EXPERIMENTS if not only or e.name in only]
     if only and len(exps) != len(only):
@@ -310,7 +312,7 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
     t0 = time.monotonic()
     got, _ = sweep.run_all(runs, min(jobs, len(runs)), weight=lambda j: j.duration,
                            post=functools.partial(_finish, firsts=frozenset(firsts)),
-                           interrupt=False)
+                           interrupt=False, cluster=cluster, fetch=fetch)
     reports = {(todo[r["job"]][0].name, todo[r["job"]][1]): r["report"] for r in got}
     results = {e.name: [(seed, reports[(e.name, seed)]) for ee, seed, _, _ in todo if ee is e]
                for e in exps}
@@ -396,6 +398,7 @@ def summary(exps, results) -> list[str]:
 
 
 def main(args) -> int:
-    path = run(Path(args.out), args.only, args.quick, args.jobs, getattr(args, "seeds", None))
+    path = run(Path(args.out), args.only, args.quick, args.jobs, getattr(args, "seeds", None),
+               getattr(args, "cluster", None), getattr(args, "fetch_recordings", False))
     print(f"wrote {path}")
     return 0

@@ -315,11 +315,13 @@ def bar(done: float, total: float, label: str, t0: float) -> None:
 
 
 def run_all(jobs: list[Job], n_jobs: int, on_done=None, weight=None, post=None,
-            interrupt: bool = True) -> tuple[list[dict], bool]:
+            interrupt: bool = True, cluster: str | None = None,
+            fetch: bool = False) -> tuple[list[dict], bool]:
     """Every job on `n_jobs` workers (processes for inproc, threads around `swarm up` for
-    distributed), a progress bar on stderr; `on_done(result)` as each ends, `post` as in
-    `run_job`. Ctrl-C stops the workers and the runs under way: (the results so far, False);
-    with `interrupt=False` it is raised again once they are stopped."""
+    distributed), or as tasks on the Dask `cluster` (tools/cluster.py; `fetch`: their
+    recordings sent back), a progress bar on stderr; `on_done(result)` as each ends, `post`
+    as in `run_job`. Ctrl-C stops the workers and the runs under way: (the results so far,
+    False); with `interrupt=False` it is raised again once they are stopped."""
     import functools
     import multiprocessing as mp
     from multiprocessing.pool import ThreadPool
@@ -332,11 +334,16 @@ def run_all(jobs: list[Job], n_jobs: int, on_done=None, weight=None, post=None,
     total = sum(weight(j) for j in jobs)
     by_index = {j.index: j for j in jobs}
     threads = all(j.engine == "distributed" for j in jobs)
-    pool = (ThreadPool(n_jobs) if threads else
-            mp.get_context("fork").Pool(n_jobs, initializer=_quiet_worker))
+    if cluster:
+        from tools.cluster import Pool
+
+        pool = Pool(cluster, fetch)
+    else:
+        pool = (ThreadPool(n_jobs) if threads else
+                mp.get_context("fork").Pool(n_jobs, initializer=_quiet_worker))
     results: list[dict] = []
     done, t0 = 0.0, time.monotonic()
-    label = f"{len(jobs)} runs, {n_jobs} at a time"
+    label = f"{len(jobs)} runs, " + (pool.where if cluster else f"{n_jobs} at a time")
     complete = False
     try:
         bar(0, total, label, t0)
@@ -489,7 +496,8 @@ def sweep(args) -> int:
             w.writerow({k: _csv_value(v) for k, v in res["row"].items()})
             fh.flush()
 
-        results, complete = run_all(jobs, n_jobs, on_done)
+        results, complete = run_all(jobs, n_jobs, on_done, cluster=args.cluster,
+                                    fetch=args.fetch_recordings)
     rows = sorted((r["row"] for r in results), key=lambda r: r["run"])
     summary = {"engine": args.engine, "jobs": n_jobs, "scenario": jobs[0].name if jobs else None,
                "duration": args.duration, "seeds": parse_seeds(args.seeds),

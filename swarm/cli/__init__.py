@@ -26,6 +26,18 @@ def _plugin(p: argparse.ArgumentParser) -> None:
                         "it too, through SWARM_PLUGINS; docs/extending.md)")
 
 
+def _cluster(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cluster", metavar="ADDRESS",
+                   help="run each run as a task on this Dask distributed scheduler "
+                        "(tcp://HOST:PORT; `dask scheduler` there, `dask worker ADDRESS` on "
+                        "each host), or local:N for N worker processes here; --jobs is then "
+                        "the workers' business. Needs pip install 'swarm[cluster]' "
+                        "(docs/multi-host.md)")
+    p.add_argument("--fetch-recordings", action="store_true",
+                   help="with --cluster: send each run's recording back from its worker and "
+                        "write it here (by default it stays under the out folder on the worker)")
+
+
 def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clock", choices=("realtime", "lockstep"), help="world clock")
     p.add_argument("--seed", type=int, help="seed of every random generator")
@@ -275,6 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "it (default: each experiment's own seeds)")
     rpr.add_argument("--jobs", type=int, default=2, metavar="J",
                      help="runs at a time (default 2; results do not depend on it)")
+    _cluster(rpr)
 
     sw = sub.add_parser(
         "sweep", help="run a grid of seeds x scenario values; CSV, JSON and figures",
@@ -299,6 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "run; distributed: each run a whole `swarm up`")
     sw.add_argument("--jobs", type=int, metavar="J",
                     help="runs at a time (default: every core)")
+    _cluster(sw)
     sw.add_argument("--out", required=True, metavar="DIR",
                     help="folder for runs.csv, summary.json, the figures and the recordings")
 
@@ -319,6 +333,7 @@ def build_parser() -> argparse.ArgumentParser:
     ga.add_argument("--set", action="append", metavar="KEY=V",
                     help="a scenario field put into every draw, repeatable (to try other "
                          "defaults: params.track=0.5); the report names it")
+    _cluster(ga)
     ga.add_argument("--keep-recordings", action="store_true",
                     help="keep every run's recording (default: the failed runs' only)")
     ga.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -367,6 +382,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     modname, func = COMMANDS[args.command].split(":")
     try:
+        if hasattr(args, "cluster"):  # before any run: a bad address, or no extra, is exit 2
+            from tools.cluster import check
+
+            check(args.cluster, args.fetch_recordings)
         if getattr(args, "plugin", None):
             from swarm import plugins
 

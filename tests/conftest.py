@@ -22,11 +22,11 @@ def free_port() -> int:
 
 @pytest.fixture
 def spawn():
-    """spawn(args) -> Child; every child is killed at teardown, pass or fail."""
+    """spawn(args, env, cwd) -> Child; every child is killed at teardown, pass or fail."""
     children: list[Child] = []
 
-    def start(args: list[str], env: dict[str, str] | None = None) -> Child:
-        child = Child([str(a) for a in args], env=env)
+    def start(args: list[str], env: dict[str, str] | None = None, cwd=None) -> Child:
+        child = Child([str(a) for a in args], env=env, cwd=cwd)
         children.append(child)
         return child
 

@@ -86,7 +86,7 @@ def kill_group(p: subprocess.Popen) -> None:
 
 @pytest.mark.e2e
 def test_cluster_rows_equal_jobs_and_a_lost_worker_loses_no_row(baseline, dask_processes,
-                                                                 tmp_path):
+                                                                 spawn, tmp_path):
     import distributed
 
     address = f"tcp://127.0.0.1:{find_free_port()}"
@@ -105,23 +105,16 @@ def test_cluster_rows_equal_jobs_and_a_lost_worker_loses_no_row(baseline, dask_p
     client_dir = tmp_path / "client"
     client_dir.mkdir()
     out, w1_runs = client_dir / "sweep", tmp_path / "w1" / "sweep" / "runs"
-    p = subprocess.Popen(_sweep_args("--duration", DURATION, "--seeds", SEEDS, "--cluster",
-                                     address, "--fetch-recordings", "--out", "sweep"),
-                         cwd=client_dir, env=ENV, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    try:
-        def w1_mid_run():  # a recording begun on w1 whose result has not come back
-            here = {f.name for f in (out / "runs").glob("*.mcap")}
-            return {f.name for f in w1_runs.glob("*.mcap")} - here or p.poll() is not None
-        wait_for(w1_mid_run, 180, "a run under way on worker w1")
-        assert p.poll() is None and len(_rows(out)) < 6, "the sweep ended before w1 was killed"
-        kill_group(workers["w1"])
-        _, err = p.communicate(timeout=240)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode == 0, err[-2000:]
+    p = spawn(_sweep_args("--duration", DURATION, "--seeds", SEEDS, "--cluster", address,
+                          "--fetch-recordings", "--out", "sweep"), env=ENV, cwd=client_dir)
+
+    def w1_mid_run():  # a recording begun on w1 whose result has not come back
+        here = {f.name for f in (out / "runs").glob("*.mcap")}
+        return {f.name for f in w1_runs.glob("*.mcap")} - here or p.proc.poll() is not None
+    wait_for(w1_mid_run, 180, "a run under way on worker w1", p)
+    assert p.proc.poll() is None and len(_rows(out)) < 6, "the sweep ended before w1 was killed"
+    kill_group(workers["w1"])
+    assert p.wait(timeout=240) == 0, p.err[-20:]
     rows, want = _rows(out), _rows(baseline)
     assert len(rows) == 6  # once each: the lost run resubmitted, no row twice
     assert _same(rows) == _same(want)
@@ -149,31 +142,23 @@ def test_cluster_rows_equal_jobs_and_a_lost_worker_loses_no_row(baseline, dask_p
 
 
 @pytest.mark.e2e
-def test_local_cluster_rows_equal_jobs_and_ctrl_c_cancels_the_rest(baseline, tmp_path):
+def test_local_cluster_rows_equal_jobs_and_ctrl_c_cancels_the_rest(baseline, spawn, tmp_path):
     out = tmp_path / "sweep"
-    p = subprocess.Popen(_sweep_args("--duration", DURATION, "--seeds", "1-60", "--cluster",
-                                     "local:2", "--out", str(out)), cwd=ROOT,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for(lambda: len(_rows(out)) >= 2 or p.poll() is not None, 180, "two rows")
-        assert p.poll() is None, p.communicate()[1][-2000:]
-        kids = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True,
-                              text=True).stdout.split()
-        assert kids  # the local cluster's worker processes
-        p.send_signal(signal.SIGINT)  # what Ctrl-C sends the command
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode == 130, err[-2000:]
-    assert "stopped:" in err
+    p = spawn(_sweep_args("--duration", DURATION, "--seeds", "1-60", "--cluster", "local:2",
+                          "--out", str(out)))
+    wait_for(lambda: len(_rows(out)) >= 2 or p.proc.poll() is not None, 180, "two rows", p)
+    assert p.proc.poll() is None, p.err[-20:]
+    kids = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True,
+                          text=True).stdout.split()
+    assert kids  # the local cluster's worker processes
+    p.proc.send_signal(signal.SIGINT)  # what Ctrl-C sends the command
+    assert p.wait(timeout=60) == 130, p.err[-20:]
+    assert any(line.startswith("stopped:") for line in p.err)
     summary = json.loads((out / "summary.json").read_text())
     assert not summary["complete"] and 2 <= len(summary["runs"]) < 60
-    want = _same(_rows(baseline))
-    got = _same(_rows(out))
-    assert {s: row for s, row in got.items() if s in want} == \
-        {s: want[s] for s in got if s in want}
+    got, want = _same(_rows(out)), _same(_rows(baseline))
+    common = set(got) & set(want)  # the first seeds go first
+    assert common and {s: got[s] for s in common} == {s: want[s] for s in common}
     wait_for(lambda: not any(Path(f"/proc/{k}").exists() for k in kids), 30,
              "the local cluster's processes to end")
 

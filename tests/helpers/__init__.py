@@ -58,10 +58,11 @@ class Child:
     """A subprocess whose stdout and stderr lines are collected by threads, so reading with a
     timeout never blocks and a chatty child never fills a pipe."""
 
-    def __init__(self, args: list[str], env: dict[str, str] | None = None):
+    def __init__(self, args: list[str], env: dict[str, str] | None = None,
+                 cwd: Path | None = None):
         self.args = args
         self.proc = subprocess.Popen(
-            args, cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+            args, cwd=cwd or ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
             stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
         self.lines: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.out: list[str] = []

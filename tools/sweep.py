@@ -2,6 +2,7 @@
 
     swarm sweep (--scenario FILE | --n N --formation F) [--duration S] --seeds A-B
                 [--set KEY=V1,V2 ...] [--engine inproc|distributed] [--jobs J] --out DIR
+                [--cluster ADDRESS|local:N [--fetch-recordings]]   (tools/cluster.py)
 
 Each run is recorded (DIR/runs/*.mcap) and analysed by `swarm report`'s own code
 (tools/report.py), so a sweep's numbers are the report's. DIR/runs.csv gets a row as each

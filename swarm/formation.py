@@ -511,13 +511,33 @@ def team_good(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool
     return bool(followers) and len(m) == len(followers) and max(m.values()) < 1.0
 
 
+def shape_error(f: Formation, poses: dict[int, tuple]) -> float:
+    """The shape's error: the mean distance of the followers from their slots, the slots
+    placed through the chain from the lead robot's position and turned about it to fit best
+    (nan without a lead or a follower). The turn leaves the lead's own heading out, which
+    wobbles with its noise and steering and would swing a long chain's tail by metres; a
+    chain bent link by link fits no single turn."""
+    if f.lead not in poses:
+        return float("nan")
+    lx, ly = poses[f.lead][0], poses[f.lead][1]
+    sl = f.slots()
+    ids = [i for i in f.rows if i != f.lead and i in poses]
+    if not ids:
+        return float("nan")
+    s = np.array([sl[i] for i in ids], float) - np.asarray(sl[f.lead], float)
+    q = np.array([(poses[i][0] - lx, poses[i][1] - ly) for i in ids], float)
+    th = math.atan2(float(np.sum(s[:, 0] * q[:, 1] - s[:, 1] * q[:, 0])), float(np.sum(s * q)))
+    c, si = math.cos(th), math.sin(th)
+    fit = s @ np.array([[c, si], [-si, c]])
+    return float(np.linalg.norm(fit - q, axis=1).mean())
+
+
 def shape_good(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool:
-    """The shape as a whole, in the lead robot's frame: the formation error (36), every slot
-    placed through the chain from the lead's pose, under `good` of the median row distance
-    (the paper's own "good formation"). Each link within its 10 % can still add up to a bent
-    chain; this catches it."""
+    """The shape as a whole: its error (shape_error) under `good` of the median row
+    distance, as the paper's "good formation" asks of the formation error (36). Each link
+    within its 10 % can still add up to a bent chain; this catches it."""
     sp = f.spacing()
-    e = formation_error(f, poses)
+    e = shape_error(f, poses)
     return bool(sp) and e == e and e < good * sp
 
 

@@ -283,13 +283,11 @@ def team_series(run: Run, team: int = 0) -> Series:
         f = teams[team]
         pe = fm.position_errors(f, tr.robots)
         ts.append(tr.t)
-        e = sum(pe.values()) / len(pe) if pe else math.nan
-        es.append(e)
-        spacing = f.spacing() or math.nan
-        sp.append(spacing)
+        es.append(sum(pe.values()) / len(pe) if pe else math.nan)
+        sp.append(f.spacing() or math.nan)
         ver.append(cur.version)
         good.append(fm.team_good(f, tr.robots))
-        formed.append(good[-1] and e < fm.GOOD * spacing)  # fm.formed, from what is at hand
+        formed.append(good[-1] and fm.shape_good(f, tr.robots))  # fm.formed
         for r in robots:
             pos[r].append(pe.get(r, math.nan))
     return Series(np.array(ts), np.array(es), np.array(sp), np.array(ver, dtype=int),

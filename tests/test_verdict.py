@@ -93,6 +93,17 @@ def test_breaks_and_forms_again_holds_from_the_second_time(tmp_path):
     assert seg["held_from"] == pytest.approx(11.0, abs=0.021)
 
 
+def test_blips_shorter_than_a_second_break_nothing(tmp_path):
+    """In place from the start; robot 4 out for 0.3 s every 5 s: held from 0; out for 1.2 s
+    at 14 s: a break, held from its end."""
+    blip = record(tmp_path / "b1.mcap", [(0.0, shape("wedge", 5))],
+                  lambda t, i: (0.0, 1.0 if i == 4 and t % 5.0 > 4.7 else 0.0), 1000)
+    assert blip["teams"][0]["segments"][0]["held_from"] == pytest.approx(0.0)
+    brk = record(tmp_path / "b2.mcap", [(0.0, shape("wedge", 5))],
+                 lambda t, i: (0.0, 1.0 if i == 4 and 14.0 <= t < 15.2 else 0.0), 1000)
+    assert brk["teams"][0]["segments"][0]["held_from"] == pytest.approx(15.2, abs=0.021)
+
+
 def test_formed_in_the_last_second_is_not_held(tmp_path):
     """Formed 0.5 s before the end: too late to say it holds (HOLD is 1 s)."""
     rep = record(tmp_path / "d.mcap", [(0.0, shape("wedge", 5))],

@@ -60,16 +60,27 @@ def formed_at(t: np.ndarray, ok: np.ndarray, start: float, stop: float) -> float
 
 
 def held_from(t: np.ndarray, ok: np.ndarray, start: float, stop: float) -> float | None:
-    """The tick time in [start, stop) from which `ok` holds at every tick to the last one of
-    that stretch, if it holds so for at least HOLD seconds; else None (broken at the end, or
-    formed too late to tell)."""
+    """The tick time in [start, stop) from which `ok` holds to the end of that stretch:
+    the first time it is formed for HOLD seconds after the last break, a break being a
+    stretch out of formation that lasts HOLD or more (a shorter blip breaks nothing, as a
+    shorter stretch in formation forms nothing). None if no forming follows the last break."""
     sel = (t >= start - 1e-9) & (t < stop - 1e-9)
     tt, oo = t[sel], ok[sel]
-    if not len(tt) or not oo[-1]:
+    if not len(tt):
         return None
-    bad = np.nonzero(~oo)[0]
-    first = int(bad[-1]) + 1 if len(bad) else 0
-    return float(tt[first]) if tt[-1] - tt[first] >= HOLD - 1e-9 else None
+    after = tt[0]
+    k = 0
+    while k < len(tt):
+        if oo[k]:
+            k += 1
+            continue
+        j = k
+        while j < len(tt) and not oo[j]:
+            j += 1
+        if (tt[j] if j < len(tt) else tt[-1]) - tt[k] >= HOLD - 1e-9:
+            after = tt[j] if j < len(tt) else math.inf
+        k = j
+    return formed_at(tt, oo, after, math.inf) if math.isfinite(after) else None
 
 
 def obstacle_reach(obstacles, origin, target) -> float | None:

@@ -1,14 +1,16 @@
 """The recordings tests share: a synthetic one whose numbers are known by construction, the
-count of truth samples on disk, and why two runs that should repeat differ."""
+count of truth samples on disk, why two runs that should repeat differ, and the report's
+"good formation" rule written again by hand (to check the report and the sweep against)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from swarm import messages as m
 from swarm.errors import InputError
 from swarm.formation import preset, world_slots
-from swarm.recording import samples
+from swarm.recording import Run, samples
 from swarm.supervisor.recorder import Recorder
 
 T0 = 1_800_000_000_000_000_000  # ns: log time of sim time 0 (log time = sim time here)
@@ -96,3 +98,46 @@ def why_runs_differ(a, b, errs=()) -> str:
     for k, err in enumerate(errs):
         out += [f"run {k}: {line}" for line in err[:40] if not line.startswith("swarm up:")]
     return "\n".join(out)
+
+
+# --- "good formation", by hand -----------------------------------------------------------------
+# The rule of docs/recordings.md written again from the paper's geometry, not with
+# swarm.formation (team_good, row_slot) or tools/report.py, so that a test comparing the
+# report's times with these catches a fault in either.
+
+
+def good_by_hand(run: Run, team: int = 0, good: float = 0.10) -> list[tuple[float, bool]]:
+    """(t, good) at every truth tick: every follower of the team stands within `good` of its
+    row's distance l of its slot, l behind its leader's true pose at dpsi off its heading,
+    i.e. at leader - l (cos(phi - dpsi), sin(phi - dpsi)). The S is the highest version
+    received by that tick's sim time (a run with one S per team here)."""
+    out = []
+    for tr in run.truth:
+        s = max((f for at, f in run.formations if at <= tr.t + 1e-9), key=lambda f: f.version,
+                default=None)
+        if s is None or team >= len(s.teams):
+            continue
+        rows = s.teams[team]["rows"]
+        ok = True
+        for rid, (leader, dpsi, dist) in rows.items():
+            if leader == 0:
+                continue
+            if rid not in tr.robots or leader not in tr.robots:
+                ok = False
+                break
+            lx, ly, lphi = tr.robots[leader][:3]
+            sx, sy = lx - dist * math.cos(lphi - dpsi), ly - dist * math.sin(lphi - dpsi)
+            x, y = tr.robots[rid][:2]
+            ok = ok and math.hypot(x - sx, y - sy) < good * dist
+        out.append((tr.t, ok))
+    return out
+
+
+def first_held(good: list[tuple[float, bool]], hold: float = 1.0) -> float | None:
+    """The first time from which `good` is true at every tick for `hold` s of sim time."""
+    since = None
+    for t, ok in good:
+        since = (since if since is not None else t) if ok else None
+        if since is not None and t - since >= hold - 1e-9:
+            return since
+    return None

@@ -24,8 +24,20 @@ from swarm.cli import main as cli
 from swarm.recording import ReadEnd, is_complete, key_matches, load, samples, team_series
 from tests.helpers import wait_for
 from tests.helpers.npm import node_check
-from tests.helpers.recordings import DT, GAP, KILL_AT, T0, TICKS, error_at, synthetic, truth_on_disk
+from tests.helpers.recordings import (
+    DT,
+    GAP,
+    KILL_AT,
+    T0,
+    TICKS,
+    error_at,
+    first_held,
+    good_by_hand,
+    synthetic,
+    truth_on_disk,
+)
 from tools.recover import recover
+from tools.report import formed_at
 
 
 @pytest.fixture(scope="module")
@@ -179,9 +191,36 @@ def test_plot_writes_the_three_figures(synth, tmp_path, capsys):
         assert Path(p).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and Path(p).stat().st_size > 10_000
 
 
+def test_formed_at_on_hand_made_series():
+    """formed_at: the first tick time in [start, stop) from which the team is good for 1 s
+    (held exactly 1 s counts), on series whose answer is known by construction."""
+    t = [round(0.02 * k, 2) for k in range(501)]  # 0 .. 10 s at 20 ms
+
+    def good(*spans):  # good on [a, b) for each span
+        return [any(a <= x < b for a, b in spans) for x in t]
+
+    # good for 0.5 s, broken, then good from 2.0 s on: 2.0
+    assert formed_at(t, good((1.0, 1.5), (2.0, 99)), 0.0, 99) == 2.0
+    # good from 3.0 to 4.0 exactly (ticks 3.00 .. 4.00 all good): held 1 s, formed at 3.0;
+    # one tick short of it (3.00 .. 3.98) is not
+    assert formed_at(t, good((3.0, 4.01)), 0.0, 99) == 3.0
+    assert formed_at(t, good((3.0, 3.99)), 0.0, 99) is None
+    # one bad tick restarts the hold
+    assert formed_at(t, good((1.0, 5.0), (5.02, 99)), 0.0, 99) == 1.0
+    assert formed_at(t, good((1.0, 1.6), (1.62, 99)), 0.0, 99) == 1.62
+    # the window: what came before `start` does not count, the hold must end before `stop`
+    assert formed_at(t, good((0.0, 99)), 4.0, 99) == 4.0
+    assert formed_at(t, good((0.0, 99)), 0.0, 0.9) is None
+    assert formed_at(t, good((6.0, 99)), 0.0, 6.9) is None
+    assert formed_at(t, good((6.0, 99)), 0.0, 7.02) == 6.0
+    assert formed_at(t, good(), 0.0, 99) is None
+
+
 def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
     """A real six-robot hexagon: the figures, and a report whose time to formation is where
-    every follower comes within 10 % of its own row's distance and stays."""
+    every follower comes within 10 % of its own row's distance and stays, as computed by
+    hand from the recording's truth and S (tests/helpers/recordings.good_by_hand: the rule
+    written again, not the report's code)."""
     path = tmp_path / "hex.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "6", "--formation", "hexagon",
                    "--clock", "lockstep", "--duration", "24", "--seed", "1", "--quiet",
@@ -195,19 +234,22 @@ def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
     assert rep.returncode == 0, rep.stderr
     segs = json.loads(rep.stdout)["teams"][0]["segments"]
     print(run_cli("report", str(path)).stdout)
-    assert segs[0]["formed_at"] is not None, "the hexagon did not form in 24 s"
-    s = team_series(load(path))
-    for i, seg in enumerate(segs):  # one piece per S in force (a re-plan would add one)
-        if seg["formed_at"] is None:
-            continue
-        stop = segs[i + 1]["t_start"] if i + 1 < len(segs) else math.inf
-        window = (s.t >= seg["formed_at"] - 1e-9) & (s.t <= seg["formed_at"] + 1.0 + 1e-9)
-        assert s.good[window].all()  # every follower within 10 % of its own l_i for 1 s
-        once = s.error[(s.t >= seg["formed_at"] - 1e-9) & (s.t < stop - 1e-9)]
-        assert seg["mean_error"] == pytest.approx(once.mean())
-        assert seg["max_error"] == pytest.approx(once.max())
-        before = s.good[(s.t >= seg["t_start"] - 1e-9) & (s.t < seg["formed_at"] - 1e-9)]
-        assert not len(before) or not before[-1]  # it was not good the tick before
+    run = load(path)
+    assert len({f.version for _, f in run.formations}) == 1 and len(segs) == 1, \
+        "one S in this run: the hand computation takes the S of each tick as one"
+    (seg,) = segs
+    by_hand = good_by_hand(run)
+    want = first_held(by_hand)
+    assert want is not None, "the hexagon did not form in 24 s (by hand)"
+    assert seg["formed_at"] == pytest.approx(want, abs=1e-6)
+    assert seg["time_to_formation"] == pytest.approx(want - seg["t_start"], abs=1e-6)
+    # the errors once formed: the mean of the followers' distances from their slots (36),
+    # placed by the lead robot's pose (the report's series; checked in
+    # test_report_numbers_are_the_constructed_ones on the synthetic recording)
+    s = team_series(run)
+    once = s.error[s.t >= want - 1e-9]
+    assert seg["mean_error"] == pytest.approx(once.mean())
+    assert seg["max_error"] == pytest.approx(once.max())
 
 
 # --- replay --------------------------------------------------------------------------------

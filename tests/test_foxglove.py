@@ -26,6 +26,7 @@ from tests.helpers import find_free_port, swarm, up, wait_for
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 MESSAGE_DATA = 0x01  # binary opcode: u8 opcode, u32 subscription id, u64 timestamp, payload
+SCENES_PER_SIM_S = 10  # docs/foxglove.md, Channels: /viz/scene "10/s of simulated time"
 
 
 # --- an independent client -------------------------------------------------------------------
@@ -85,9 +86,10 @@ def wait_listening(port: int, child, timeout: float = 30.0) -> None:
     wait_for(listening, timeout, f"a listener on port {port}", child)
 
 
-def check_served(got: dict, robots: set[int], window: float, what: str) -> None:
-    """serverInfo, /viz/scene advertised with its schema, at least a scene a second, one
-    naming the robots; the truth (msgpack on the bus) as JSON."""
+def check_served(got: dict, robots: set[int], what: str, min_sim_s: float) -> None:
+    """serverInfo, /viz/scene advertised with its schema, 10 scenes a second of simulated
+    time (the docs' rate, written here, not read from viz), one naming the robots; the truth
+    (msgpack on the bus) as JSON."""
     assert got["subprotocol"] in SUBPROTOCOLS
     assert got["info"]["op"] == "serverInfo" and got["info"]["name"] == "swarm"
     scene = got["channels"][viz.SCENE]
@@ -99,14 +101,25 @@ def check_served(got: dict, robots: set[int], window: float, what: str) -> None:
     assert json.loads(truth_ch["schema"])["properties"]["robots"]
     frames = [f for f in got["frames"][viz.SCENE] if f[0] >= got["window"]]
     span = time.monotonic() - got["window"]
-    rate = len(frames) / span
     truths = [f for f in got["frames"]["swarm/world/truth"] if f[0] >= got["window"]]
-    print(f"\n{what}: {len(frames)} scenes in {span:.1f} s ({rate:.1f}/s), "
-          f"{len(truths)} truth samples ({len(truths) / span:.1f}/s)")
-    assert len(frames) >= window, f"{len(frames)} scenes in {span:.1f} s"
+    assert truths, "no truth sample"
+    # Counted against simulated time, not the wall clock (a loaded machine makes a realtime
+    # world late and a replay slow): the scenes that came between the first and the last
+    # truth of the window, against the simulated time those truths span. The feed draws a
+    # scene at the first truth 1/10 s of sim time after the last scene's: one more or less
+    # at either end of the window. A looped recording starting again goes back in sim time
+    # (not counted) and draws a scene at once (one more allowed for each)
+    sim = [json.loads(f[2])["t"] for f in truths]
+    steps = [b - a for a, b in zip(sim, sim[1:], strict=False)]
+    sim_span, again = sum(d for d in steps if d > 0), sum(d < 0 for d in steps)
+    between = [f for f in frames if truths[0][0] <= f[0] <= truths[-1][0]]
+    due = sim_span * SCENES_PER_SIM_S
+    print(f"\n{what}: {len(frames)} scenes in {span:.1f} s, {len(between)} over {sim_span:.1f} s "
+          f"of sim time ({due:.0f} due), {len(truths)} truth samples ({len(truths) / span:.1f}/s)")
+    assert sim_span >= min_sim_s, f"the window spans only {sim_span:.2f} s of sim time"
+    assert due - 2 <= len(between) <= due + 2 + again, (len(between), due, again)
     ids = {e["id"] for e in json.loads(frames[-1][2])["entities"]}
     assert {f"robot/{r}" for r in robots} <= ids, ids
-    assert truths, "no truth sample"
     tr = json.loads(truths[-1][2])
     assert {int(k) for k in tr["robots"]} == robots and isinstance(tr["tick"], int)
     m.Truth.from_dict(tr)  # JSON in the wire form, which the schema describes
@@ -195,7 +208,9 @@ def test_serves_a_realtime_swarm(spawn, free_port):
     assert f"ws://127.0.0.1:{port}" in line and "live swarm" in line
     wait_listening(port, fox)
     got = session(port, [viz.SCENE, viz.METRICS, "swarm/world/truth", "swarm/formation"], 8.0)
-    check_served(got, {1, 2, 3, 4}, 8, "realtime swarm")
+    # at least half the 8 s window in sim time: generous, as a loaded machine runs a realtime
+    # world late (the count itself is against sim time)
+    check_served(got, {1, 2, 3, 4}, "realtime swarm", min_sim_s=4.0)
     assert got["frames"][viz.METRICS], "no metrics"
     assert got["frames"]["swarm/formation"], "S is sent again to a client that comes later"
     assert {"swarm/robot/1/state", "swarm/event", "swarm/world/info"} <= set(got["channels"])
@@ -216,7 +231,7 @@ def test_plays_a_recording(spawn, free_port, tmp_path):
     assert "recording" in fox.expect("foxglove at", timeout=30)
     wait_listening(port, fox)
     got = session(port, [viz.SCENE, "swarm/world/truth", "swarm/event"], 6.0)
-    check_served(got, {1, 2, 3, 4, 5}, 6, "recording")
+    check_served(got, {1, 2, 3, 4, 5}, "recording", min_sim_s=3.0)  # of the 6 s, at x1
     stop(fox)
 
 

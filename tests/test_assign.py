@@ -17,6 +17,7 @@ from swarm import formation as fm
 from swarm import scenario as sc
 from swarm.recording import load, samples
 from tests.helpers import ROOT, find_free_port
+from tests.helpers.recordings import good_by_hand
 from tools.assign_sweep import AssignedLoop
 
 P = math.pi
@@ -105,10 +106,37 @@ def test_start_assignment_is_a_function_of_the_scenario():
     assert assign.start_formations(s)[0][0] == f
     (f2, a2), = assign.start_formations(scenario_crossed("fixed"))
     assert a2 is None and f2 == s.teams[0].formation
-    # random starts: same seed, same assignment
+    # random starts: same seed, same assignment; another seed, another start and so another
+    # assignment, each the best there is for its own start
     r = sc.load("scenarios/hexagon-random-ids.toml")
-    one = [assign.start_formations(dataclasses.replace(r, seed=k))[0][0] for k in (3, 3, 4)]
-    assert one[0] == one[1]
+    one = [assign.start_formations(dataclasses.replace(r, seed=k))[0] for k in (3, 3, 4)]
+    assert one[0][0] == one[1][0]
+    assert one[0][1].mapping != one[2][1].mapping  # {3: 2, 4: 3, 2: 4} and {5: 2, 6: 3, ...}
+    for seed, (f, _a) in ((3, one[0]), (4, one[2])):
+        worst, best, fixed = travels_by_hand(dataclasses.replace(r, seed=seed), f)
+        assert worst <= best + assign.SLACK, (seed, worst, best)
+        assert worst < fixed - assign.GAIN, (seed, worst, fixed)
+
+
+def travels_by_hand(s: sc.Scenario, f: fm.Formation) -> tuple[float, float, float]:
+    """From the scenario's start poses, with the slots placed at the lead robot facing the
+    target: the largest travel of any follower to its slot in `f`, the least largest travel
+    over every way of giving the followers the scenario's slots (all 5! of them), and the
+    largest travel with the ids as the scenario writes them."""
+    poses, team = s.initial_poses(), s.teams[0]
+    lead = team.formation.lead
+    x, y = poses[lead][:2]
+    heading = math.atan2(team.target[1] - y, team.target[0] - x)
+    written = fm.world_slots(team.formation, (x, y, heading))
+    mine = fm.world_slots(f, (x, y, heading))
+    followers = [i for i in team.formation.rows if i != lead]
+
+    def largest(slot_of: dict[int, tuple[float, float]]) -> float:
+        return max(math.dist(poses[i][:2], slot_of[i]) for i in followers)
+
+    best = min(largest(dict(zip(p, (written[i] for i in followers), strict=True)))
+               for p in itertools.permutations(followers))
+    return largest(mine), best, largest(written)
 
 
 def test_scenario_assign_field():
@@ -144,7 +172,7 @@ def test_lockstep_swarm_publishes_the_swapped_ids(spawn, free_port, tmp_path):
     swapped, an `assignment` event says so, and robots 2 and 3 end up where the rows want."""
     path = tmp_path / "s.toml"
     path.write_text("""
-duration = 2.0
+duration = 8.0
 clock = "lockstep"
 seed = 4
 [[team]]
@@ -164,6 +192,14 @@ start = { layout = "poses", poses = [[0, 0, 0], [0, -1.5, 0], [0, 1.5, 0]] }
     assert first[2][0] == 1 and first[2][1] == pytest.approx(-P / 2)
     ev = [e for e, _ in run.live_events() if e.kind == "assignment"]
     assert len(ev) == 1 and ev[0].info["mapping"] == "2>3,3>2" and ev[0].info["why"] == "start"
+    # where the rows want them at the end: robot 3 on the lead robot's left (+y, the team
+    # heads along +x), robot 2 on its right, each within 10 % of l = 1.5 m of its slot (by
+    # hand, tests/helpers/recordings.good_by_hand); crossing over would put them the other way
+    end = run.truth[-1].robots
+    print(f"at {run.truth[-1].t:.2f} s: " + ", ".join(f"robot {i} at ({end[i][0]:.2f}, "
+                                                        f"{end[i][1]:.2f})" for i in (1, 2, 3)))
+    assert end[3][1] > end[1][1] + 1.0 and end[2][1] < end[1][1] - 1.0, end
+    assert good_by_hand(run)[-1][1], end
     # the same start with --assign fixed keeps the rows as written
     rec2 = tmp_path / "r2.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen",

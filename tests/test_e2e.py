@@ -62,28 +62,46 @@ def test_sigkill_follower_swarm_keeps_running(spawn, free_port, tmp_path):
     pids = swarm_pids(marker)
     assert pids, "robot 5 never started"
     # kill it only once the supervisor has seen it: a process killed before it has
-    # announced itself was never up, and cannot be lost
+    # announced itself was never up, and cannot be lost; and 4 s into the run, once the
+    # supervisor has its re-planner: it imports it (scipy) in the background from 1 s after
+    # its start (swarm/supervisor/supervisor.py, _import_replan), and a loss before that
+    # waits for the import (seen: the new S 1.9 s after a loss at 1.1 s)
     ep = f"tcp/127.0.0.1:{free_port}"
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         r = subprocess.run(swarm("status", "--json", "--connect", ep), capture_output=True,
                            text=True, timeout=30)
-        if r.returncode == 0 and json.loads(r.stdout)["robots"]["5"]["alive"]:
+        if r.returncode == 0 and (st := json.loads(r.stdout))["robots"]["5"]["alive"] \
+                and st["t"] > 4.0:
             break
         time.sleep(0.3)
-    time.sleep(1.0)
     os.kill(pids[0], signal.SIGKILL)
     assert child.wait(timeout=60) == 0, child.err[-10:]
     run = load(rec)
     lost = [e for e in run.events if e.kind == "robot_lost" and e.robot == 5]
     assert lost, [(e.kind, e.robot) for e in run.events]
     t_lost = lost[0].t
-    assert run.truth[-1].t > t_lost + 2.0  # the rest went on
-    after = [s for s in samples(rec, ["swarm/robot/4/cmd"])]
-    assert len(after) > 0
-    # a new S without robot 5 came right after the loss
-    forms = [f for f in run.formations if all(5 not in team["rows"] for team in f[1].teams)]
-    assert forms
+    end = run.truth[-1]
+    assert end.t > t_lost + 2.0  # the rest went on
+    # robot 4 (following robot 2, not 5) went on commanding to the end: its commands of the
+    # ticks after the loss, against the world's ticks after it. Realtime: a robot late on a
+    # loaded machine misses a tick's command now and then, so half of them, and its last
+    # within 0.5 s of the world's (both generous; a robot that stopped misses them all)
+    tick_lost = round(t_lost / run.info.dt)
+    after = [t for t in run.ticks["swarm/robot/4/cmd"] if t > tick_lost]
+    world_after = sum(tr.tick > tick_lost for tr in run.truth)
+    print(f"robot 5 lost at {t_lost:.2f} s; robot 4: {len(after)} commands of the "
+          f"{world_after} ticks after it, its last at tick {max(after, default=None)} of "
+          f"{end.tick}")
+    assert len(after) >= world_after / 2, (len(after), world_after)
+    assert max(after) >= end.tick - round(0.5 / run.info.dt)
+    # a new S without robot 5 came right after the loss: docs/failures.md has the re-plan
+    # within the millisecond; within 0.5 s of simulated time here (25 ticks), as realtime
+    # sim time follows a loaded machine's wall clock
+    forms = [(t, f) for t, f in run.formations if all(5 not in team["rows"] for team in f.teams)]
+    assert forms, "no S without robot 5"
+    print(f"the first S without robot 5 at {forms[0][0]:.2f} s")
+    assert t_lost - 1e-9 <= forms[0][0] <= t_lost + 0.5, (forms[0][0], t_lost)
 
 
 @pytest.mark.parametrize("args,needle", [

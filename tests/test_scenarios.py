@@ -1,5 +1,6 @@
-"""The shipped scenarios: every file loads, and `swarm reproduce --quick` runs a short version
-of each experiment end to end (real processes), plots it and reports it."""
+"""The shipped scenarios: every file loads, `swarm reproduce --quick` runs a short version
+of each experiment end to end (real processes), plots it and reports it, and the full run of
+one known experiment gets the verdicts it is known to get."""
 
 from __future__ import annotations
 
@@ -41,3 +42,31 @@ def test_reproduce_quick_runs_every_experiment(tmp_path):
         assert f"| {e.name} |" in report
         assert (tmp_path / f"{e.name}-seed{e.seeds[0]}.mcap").stat().st_size > 0
         assert list((tmp_path / "figures" / e.name).glob("*.png")), e.name
+
+
+@pytest.mark.e2e
+@pytest.mark.timeout(300)
+def test_reproduce_gives_a_known_experiment_its_verdicts(tmp_path):
+    """short-hop, seed 1 (S_hex1 from a line start, 60 s, in one process): the team forms
+    (at 23.3 s, and stays formed to the end: "formed" means the same whether or not it must
+    hold) and no robot touches another, so both its checks and its summary say match. A
+    controller that does not hold the formation makes them differ."""
+    r = subprocess.run([sys.executable, "-m", "swarm.cli", "reproduce", "--only", "short-hop",
+                        "--seeds", "1", "--jobs", "1", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [[c.strip() for c in line.strip("|").split("|")]
+            for line in (tmp_path / "REPORT.md").read_text().splitlines()
+            if line.startswith("| short-hop |")]
+    # the summary: | experiment | claim | seeds | all checks pass | formed | p50 / p90 |
+    # verdict |, then a row a check: | experiment | paper | claim | check | seed | measured |
+    # verdict |
+    summary, *rest = rows
+    checks = {x[3]: x for x in rest}
+    print(summary, checks, sep="\n")
+    assert sorted(checks) == ["formed_end", "no_collision"], rows
+    assert summary[2:] == ["1", "1 of 1", "1 of 1", "23.3 s / 23.3 s", "match"], summary
+    assert checks["formed_end"][-1] == "match"
+    assert checks["formed_end"][-2].startswith("over the last 10 s good "), checks
+    assert checks["no_collision"][-1] == "match" and checks["no_collision"][-2].startswith(
+        "0 collisions")

@@ -71,11 +71,20 @@ def test_foreign_s_is_overridden_each_time_on_a_plain_bus(spawn, free_port, tmp_
     assert child.wait(timeout=90) == 0, child.err[-10:]
     r = analyse(rec)
     print(f"foreign S {r['foreign_s']}, events {r['foreign_formation_events']}, override "
-          f"{r['override_ms']} ms, states off the supervisor's S {r['states_off_supervisor_s']}, "
-          f"error over the last 10 s {r['error_last_s']:.3f} m")
+          f"{r['override_ms']} ms, at most {r['override_ticks_max']} world ticks later, states "
+          f"off the supervisor's S {r['states_off_supervisor_s']}, error over the last 10 s "
+          f"{r['error_last_s']:.3f} m")
     assert r["foreign_s"] == r["foreign_valid"] == 10
     assert r["foreign_formation_events"] == 10
     assert r["override_ms"]["not_overridden"] == 0
+    # How long a robot holds a foreign S (docs/reliability.md): one with our epoch copied
+    # (five of the ten), until the override comes, "well under one 20 ms tick", and no
+    # robot's state names a leader of it. In world ticks, not ms: the ticks recorded between
+    # each foreign S and the supervisor's next S, at most 5 (100 ms), generous because on a
+    # loaded shared machine the supervisor's guard thread can wait for a core (the docs
+    # measured 30 ms at worst under load 14-16); a robot that took it for 1 s would be at 50
+    assert r["override_ticks_max"] is not None and r["override_ticks_max"] <= 5, r
+    assert r["states_off_supervisor_s"] == 0, r["off_examples"]
     assert r["highest_is_supervisors"], r
     assert r["error_last_s"] < 0.15, r
 

@@ -1,7 +1,8 @@
 """`python -m tools.s_integrity FILE.mcap [--json]`: whose S governed a recorded run.
 
 The supervisor names its epoch in each `formation` event; every other S on the formation
-key is foreign. For each foreign S: how long until the supervisor's next S (the override),
+key is foreign. For each foreign S: how long until the supervisor's next S (the override; in ms
+and in world ticks),
 and whether any robot's state named a leader other than the supervisor's S gives it while
 the foreign one was out. Also: which valid S has the highest version at the end, the formation
 error of the last 10 s against the supervisor's S (on the world's own truth: a run that
@@ -11,6 +12,7 @@ was fuzzed holds junk truth samples too), and what the world says it dropped.
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import sys
@@ -82,10 +84,11 @@ def analyse(path, last_s: float = 10.0) -> dict:
     # a valid foreign S is overridden by the supervisor's next S (an invalid one no process
     # takes, and none is due): how long until it came
     valid_foreign = [(t, f) for t, f in foreign if valid(f)]
-    held = []
+    held, nexts = [], []
     for t, _f in valid_foreign:
         nxt = next((t2 for t2, _ in own if t2 >= t), None)
         held.append(None if nxt is None else (nxt - t) / 1e6)
+        nexts.append(nxt)
 
     def leaders_at(t: int) -> dict[int, int] | None:
         cur = None
@@ -99,6 +102,12 @@ def analyse(path, last_s: float = 10.0) -> dict:
     off = []
     own_times = [t for t, _ in own]
     truth = world_truth(path)
+    # the same in world ticks: truth samples recorded from the foreign S to the override (the
+    # ticks at which a robot that took it could have acted on it)
+    truth_times = [lt for lt, _ in truth]
+    held_ticks = [None if nxt is None else bisect.bisect_left(truth_times, nxt)
+                  - bisect.bisect_left(truth_times, t)
+                  for (t, _f), nxt in zip(valid_foreign, nexts, strict=True)]
     top_tick = truth[-1][1].tick if truth else 0
     for t, rid, st in states:
         if not 0 <= st.tick <= top_tick + AHEAD:
@@ -135,6 +144,7 @@ def analyse(path, last_s: float = 10.0) -> dict:
         "override_ms": {"max": max(known) if known else None,
                         "median": sorted(known)[len(known) // 2] if known else None,
                         "not_overridden": sum(h is None for h in held)},
+        "override_ticks_max": max((h for h in held_ticks if h is not None), default=None),
         "states_off_supervisor_s": len(off), "off_examples": off[:5],
         "highest_version": None if top_k is None else forms[top_k][1].version,
         "highest_is_supervisors": top_k in mine,

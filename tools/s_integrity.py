@@ -1,12 +1,12 @@
 """`python -m tools.s_integrity FILE.mcap [--json]`: whose S governed a recorded run.
 
-The supervisor names its epoch in each `formation` event; every other S on the formation
-key is foreign. For each foreign S: how long until the supervisor's next S (the override; in ms
-and in world ticks),
-and whether any robot's state named a leader other than the supervisor's S gives it while
-the foreign one was out. Also: which valid S has the highest version at the end, the formation
-error of the last 10 s against the supervisor's S (on the world's own truth: a run that
-was fuzzed holds junk truth samples too), and what the world says it dropped.
+The supervisor names its epoch in each `formation` event; every other S on the formation key
+is foreign. For each foreign S: how long until the supervisor's next S (the override, in ms
+and in world ticks), and whether any robot's state named a leader other than the
+supervisor's S gives it while the foreign one was out. Also: which valid S has the highest
+version at the end, the formation error of the last 10 s against the supervisor's S (on the
+world's own truth: a run that was fuzzed holds junk truth samples too), and what the world
+says it dropped.
 """
 
 from __future__ import annotations

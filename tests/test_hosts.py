@@ -22,8 +22,10 @@ import pytest
 
 from swarm import messages as m
 from swarm.bus import Bus
+from swarm.recording import load
 from swarm.topics import Topics
 from tests.helpers import wait_for
+from tests.helpers.recordings import first_held, good_by_hand
 from tests.helpers.runs import RUN, single_run, split_run
 from tools import bandwidth
 
@@ -160,8 +162,11 @@ def test_split_commands_over_namespaces(hosts, spawn, free_port, tmp_path, clock
     ws_addr = gw.rsplit(".", 1)[0] + ".10"
     ep = f"tcp/{ws_addr}:{free_port}"
     # SWARM_HOSTS_DURATION=30: longer runs for the figures of docs/multi-host.md
-    duration = os.environ.get("SWARM_HOSTS_DURATION", "4" if clock == "lockstep" else "10")
-    run = [*RUN[:2], "--clock", clock, "--duration", duration]
+    duration = os.environ.get("SWARM_HOSTS_DURATION", "4" if clock == "lockstep" else "14")
+    # realtime: a six-robot wedge from a line start, which forms in about 7.6 s of sim time
+    # (lockstep, seeds 1-3: 7.50-7.64 s), so that 14 s can show it formed over the hosts
+    shape = [*RUN[:2]] if clock == "lockstep" else ["--n", "6", "--formation", "wedge"]
+    run = [*shape, "--clock", clock, "--duration", duration]
     before = {h: wire(h) for h in ("r1", "r2")}
     t0 = time.monotonic()
     (n, digest), _, procs = split_run(spawn, tmp_path, ep, ep, ws=_in(ns["ws"]),
@@ -179,3 +184,17 @@ def test_split_commands_over_namespaces(hosts, spawn, free_port, tmp_path, clock
     assert n > 100
     if clock == "lockstep":
         assert (n, digest) == single_run(tmp_path, run)
+        return
+    # what the split run promises (docs/multi-host.md): every robot of the other hosts joined
+    # and was driven by the world, the formation formed, and the run ended as `swarm up`'s
+    # does (every process exit 0, checked by split_run; the world's closing report)
+    rec = load(tmp_path / "split.mcap")
+    up_ids = {e.robot for e in rec.events if e.kind == "robot_up"}
+    assert up_ids == set(range(1, 7)), up_ids
+    assert set(rec.truth[0].robots) == set(range(1, 7)), rec.truth[0].robots
+    assert all(rec.counts.get(f"swarm/robot/{i}/cmd", 0) > 100 for i in range(1, 7)), rec.counts
+    formed = first_held(good_by_hand(rec))
+    print(f"realtime over the hosts: formed at {formed} s of {rec.truth[-1].t:.1f} s")
+    assert formed is not None, "the wedge did not form over the hosts"
+    assert any(e.ends_run() for e in rec.events), "no closing world_stats"
+    assert not any(e.kind == "robot_lost" for e, _ in rec.live_events()), "a robot was lost"

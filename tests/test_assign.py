@@ -17,7 +17,7 @@ from swarm import formation as fm
 from swarm import scenario as sc
 from swarm.recording import load, samples
 from tests.helpers import ROOT, find_free_port
-from tests.helpers.recordings import good_by_hand
+from tests.helpers.recordings import formed_by_hand
 from tools.assign_sweep import AssignedLoop
 
 P = math.pi
@@ -194,12 +194,12 @@ start = { layout = "poses", poses = [[0, 0, 0], [0, -1.5, 0], [0, 1.5, 0]] }
     assert len(ev) == 1 and ev[0].info["mapping"] == "2>3,3>2" and ev[0].info["why"] == "start"
     # where the rows want them at the end: robot 3 on the lead robot's left (+y, the team
     # heads along +x), robot 2 on its right, each within 10 % of l = 1.5 m of its slot (by
-    # hand, tests/helpers/recordings.good_by_hand); crossing over would put them the other way
+    # hand, tests/helpers/recordings.formed_by_hand); crossing over would put them the other way
     end = run.truth[-1].robots
     print(f"at {run.truth[-1].t:.2f} s: " + ", ".join(f"robot {i} at ({end[i][0]:.2f}, "
                                                         f"{end[i][1]:.2f})" for i in (1, 2, 3)))
     assert end[3][1] > end[1][1] + 1.0 and end[2][1] < end[1][1] - 1.0, end
-    assert good_by_hand(run)[-1][1], end
+    assert formed_by_hand(run)[-1][1], end
     # the same start with --assign fixed keeps the rows as written
     rec2 = tmp_path / "r2.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen",

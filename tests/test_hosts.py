@@ -25,7 +25,7 @@ from swarm.bus import Bus
 from swarm.recording import load
 from swarm.topics import Topics
 from tests.helpers import wait_for
-from tests.helpers.recordings import first_held, good_by_hand
+from tests.helpers.recordings import first_held, formed_by_hand
 from tests.helpers.runs import RUN, single_run, split_run
 from tools import bandwidth
 
@@ -193,7 +193,7 @@ def test_split_commands_over_namespaces(hosts, spawn, free_port, tmp_path, clock
     assert up_ids == set(range(1, 7)), up_ids
     assert set(rec.truth[0].robots) == set(range(1, 7)), rec.truth[0].robots
     assert all(rec.counts.get(f"swarm/robot/{i}/cmd", 0) > 100 for i in range(1, 7)), rec.counts
-    formed = first_held(good_by_hand(rec))
+    formed = first_held(formed_by_hand(rec))
     print(f"realtime over the hosts: formed at {formed} s of {rec.truth[-1].t:.1f} s")
     assert formed is not None, "the wedge did not form over the hosts"
     assert any(e.ends_run() for e in rec.events), "no closing world_stats"

@@ -14,7 +14,7 @@ import pytest
 
 from swarm.recording import load, samples
 from tests.helpers import find_free_port
-from tests.helpers.recordings import first_held, good_by_hand
+from tests.helpers.recordings import first_held, formed_by_hand
 from tools import report
 
 DURATION = "6"  # s: enough for the seeds' runs to differ in their errors
@@ -77,9 +77,9 @@ def test_sweep_over_a_value_plots_each_value(tmp_path):
 
 
 def test_sweep_formed_columns_and_summary_match_the_recordings(tmp_path):
-    """The `formed` and `time_to_formation` columns and the summary's aggregate, against
-    times computed by hand from each run's recording (tests/helpers/recordings.py, the rule
-    written again). Seeds 1, 3 and 4 of a 20 s triangle form (at 5.10, 3.28 and 4.40 s)
+    """The `formed`, `time_to_formation` and `held_from` columns and the summary's aggregate,
+    against times computed by hand from each run's recording (tests/helpers/recordings.py,
+    the report's rule written again). Seeds 1, 3 and 4 of a 20 s triangle form (at 5.10, 3.28 and 4.40 s)
     and stay formed to the end, so "formed" means the same whether it is "formed once" or
     "formed and held to the end" (seed 2 forms at 3.96 s and breaks up at about 5 s: left
     out for that reason). The same seeds over 4 s never form (3.28 s + the 1 s hold > 4 s)."""
@@ -91,21 +91,21 @@ def test_sweep_formed_columns_and_summary_match_the_recordings(tmp_path):
     assert sorted(rows) == [1, 3, 4]
     mine = {}
     for seed, row in rows.items():
-        good = good_by_hand(load(out / row["recording"]))
+        good = formed_by_hand(load(out / row["recording"]))
         t0 = first_held(good)
         assert t0 is not None and all(ok for t, ok in good if t >= t0 - 1e-9), \
             f"seed {seed}: not formed and held by hand ({t0})"
         mine[seed] = t0  # the run's one S is in force from t = 0
         assert row["formed"] == "True", row
         assert float(row["time_to_formation"]) == pytest.approx(t0, abs=1e-6), (seed, row)
+        assert float(row["held_from"]) == pytest.approx(t0, abs=1e-6), (seed, row)  # no break
     assert mine == pytest.approx({1: 5.10, 3: 3.28, 4: 4.40}, abs=0.005)  # the docstring's
     (agg,) = json.loads((out / "summary.json").read_text())["by_value"]["all"]
     times = sorted(mine.values())
     assert (agg["runs"], agg["formed"], agg["success_rate"]) == (3, 3, 1.0)
+    # percentiles as one of the values (inverted CDF): of three, the 2nd and the 3rd
     assert agg["time_to_formation_p50"] == pytest.approx(times[1], abs=1e-6)
-    # numpy's default percentile: linear between the 2nd and 3rd of three, 80 % of the way
-    assert agg["time_to_formation_p90"] == pytest.approx(times[1] + 0.8 * (times[2] - times[1]),
-                                                         abs=1e-6)
+    assert agg["time_to_formation_p90"] == pytest.approx(times[2], abs=1e-6)
     errs = [float(x["error_last_10s"]) for x in rows.values()]
     assert agg["error_last_10s_mean"] == pytest.approx(sum(errs) / 3)
     # too short to form: no row says formed, no time, and the summary counts none
@@ -114,8 +114,8 @@ def test_sweep_formed_columns_and_summary_match_the_recordings(tmp_path):
                "--out", str(short))
     assert r.returncode == 0, r.stderr[-2000:]
     for row in _rows(short):
-        assert first_held(good_by_hand(load(short / row["recording"]))) is None
-        assert (row["formed"], row["time_to_formation"]) == ("False", ""), row
+        assert first_held(formed_by_hand(load(short / row["recording"]))) is None
+        assert (row["formed"], row["time_to_formation"], row["held_from"]) == ("False", "", ""), row
     (agg,) = json.loads((short / "summary.json").read_text())["by_value"]["all"]
     assert (agg["runs"], agg["formed"], agg["success_rate"]) == (3, 0, 0.0)
     assert agg["time_to_formation_p50"] is None

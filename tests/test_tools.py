@@ -32,7 +32,7 @@ from tests.helpers.recordings import (
     TICKS,
     error_at,
     first_held,
-    good_by_hand,
+    formed_by_hand,
     synthetic,
     truth_on_disk,
 )
@@ -219,7 +219,7 @@ def test_formed_at_on_hand_made_series():
 def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
     """A real six-robot hexagon: the figures, and a report whose time to formation is where
     every follower comes within 10 % of its own row's distance and stays, as computed by
-    hand from the recording's truth and S (tests/helpers/recordings.good_by_hand: the rule
+    hand from the recording's truth and S (tests/helpers/recordings.formed_by_hand: the rule
     written again, not the report's code)."""
     path = tmp_path / "hex.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "6", "--formation", "hexagon",
@@ -238,7 +238,7 @@ def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
     assert len({f.version for _, f in run.formations}) == 1 and len(segs) == 1, \
         "one S in this run: the hand computation takes the S of each tick as one"
     (seg,) = segs
-    by_hand = good_by_hand(run)
+    by_hand = formed_by_hand(run)
     want = first_held(by_hand)
     assert want is not None, "the hexagon did not form in 24 s (by hand)"
     assert seg["formed_at"] == pytest.approx(want, abs=1e-6)

@@ -100,43 +100,54 @@ def why_runs_differ(a, b, errs=()) -> str:
     return "\n".join(out)
 
 
-# --- "good formation", by hand -----------------------------------------------------------------
-# The rule of docs/recordings.md written again from the paper's geometry, not with
-# swarm.formation (team_good, row_slot) or tools/report.py, so that a test comparing the
-# report's times with these catches a fault in either.
+# --- "formed", by hand ----------------------------------------------------------------------
+# The report's rule (tools/report.py, docs/recordings.md) written again from the paper's
+# geometry, not with swarm.formation (team_good, shape_good, world_slots) or tools/report.py,
+# so that a test comparing the report's times with these catches a fault in either.
 
 
-def good_by_hand(run: Run, team: int = 0, good: float = 0.10) -> list[tuple[float, bool]]:
-    """(t, good) at every truth tick: every follower of the team stands within `good` of its
-    row's distance l of its slot, l behind its leader's true pose at dpsi off its heading,
-    i.e. at leader - l (cos(phi - dpsi), sin(phi - dpsi)). The S is the highest version
-    received by that tick's sim time (a run with one S per team here)."""
+def _behind(x: float, y: float, phi: float, dpsi: float, dist: float) -> tuple[float, float]:
+    """The point `dist` behind-and-beside (x, y) heading phi, at dpsi off it."""
+    return x - dist * math.cos(phi - dpsi), y - dist * math.sin(phi - dpsi)
+
+
+def formed_by_hand(run: Run, team: int = 0, good: float = 0.10) -> list[tuple[float, bool]]:
+    """(t, formed) at every truth tick. Formed: every follower of the team within `good` of
+    its row's distance l of the slot its row gives it off its leader's true pose, and the
+    shape whole: the mean distance of the followers from their slots placed through the
+    chain from the lead robot's pose (formation error (36)) under `good` of the median l.
+    The S is the highest version received by that tick's sim time."""
     out = []
     for tr in run.truth:
         s = max((f for at, f in run.formations if at <= tr.t + 1e-9), key=lambda f: f.version,
                 default=None)
         if s is None or team >= len(s.teams):
             continue
-        rows = s.teams[team]["rows"]
-        ok = True
-        for rid, (leader, dpsi, dist) in rows.items():
-            if leader == 0:
-                continue
-            if rid not in tr.robots or leader not in tr.robots:
-                ok = False
-                break
-            lx, ly, lphi = tr.robots[leader][:3]
-            sx, sy = lx - dist * math.cos(lphi - dpsi), ly - dist * math.sin(lphi - dpsi)
-            x, y = tr.robots[rid][:2]
-            ok = ok and math.hypot(x - sx, y - sy) < good * dist
-        out.append((tr.t, ok))
+        rows, lead = s.teams[team]["rows"], s.teams[team]["lead"]
+        followers = [i for i, r in rows.items() if r[0] != 0]
+        if not followers or any(i not in tr.robots or rows[i][0] not in tr.robots
+                                for i in followers):
+            out.append((tr.t, False))
+            continue
+        by_row = all(math.dist(tr.robots[i][:2], _behind(*tr.robots[rows[i][0]][:3], *rows[i][1:]))
+                     < good * rows[i][2] for i in followers)
+        lx, ly, lphi = tr.robots[lead][:3]
+        slot = {lead: (lx, ly)}
+        while len(slot) < len(rows):  # down the chain: each slot off its leader's slot
+            for i in followers:
+                if i not in slot and rows[i][0] in slot:
+                    slot[i] = _behind(*slot[rows[i][0]], lphi, *rows[i][1:])
+        shape = sum(math.dist(tr.robots[i][:2], slot[i]) for i in followers) / len(followers)
+        ls = sorted(rows[i][2] for i in followers)
+        median = (ls[(len(ls) - 1) // 2] + ls[len(ls) // 2]) / 2
+        out.append((tr.t, by_row and shape < good * median))
     return out
 
 
-def first_held(good: list[tuple[float, bool]], hold: float = 1.0) -> float | None:
-    """The first time from which `good` is true at every tick for `hold` s of sim time."""
+def first_held(formed: list[tuple[float, bool]], hold: float = 1.0) -> float | None:
+    """The first time from which `formed` is true at every tick for `hold` s of sim time."""
     since = None
-    for t, ok in good:
+    for t, ok in formed:
         since = (since if since is not None else t) if ok else None
         if since is not None and t - since >= hold - 1e-9:
             return since

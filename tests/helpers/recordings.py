@@ -1,14 +1,16 @@
 """The recordings tests share: a synthetic one whose numbers are known by construction, the
-count of truth samples on disk, and why two runs that should repeat differ."""
+count of truth samples on disk, why two runs that should repeat differ, and the report's
+"good formation" rule written again by hand (to check the report and the sweep against)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from swarm import messages as m
 from swarm.errors import InputError
 from swarm.formation import preset, world_slots
-from swarm.recording import samples
+from swarm.recording import Run, samples
 from swarm.supervisor.recorder import Recorder
 
 T0 = 1_800_000_000_000_000_000  # ns: log time of sim time 0 (log time = sim time here)
@@ -96,3 +98,57 @@ def why_runs_differ(a, b, errs=()) -> str:
     for k, err in enumerate(errs):
         out += [f"run {k}: {line}" for line in err[:40] if not line.startswith("swarm up:")]
     return "\n".join(out)
+
+
+# --- "formed", by hand ----------------------------------------------------------------------
+# The report's rule (tools/report.py, docs/recordings.md) written again from the paper's
+# geometry, not with swarm.formation (team_good, shape_good, world_slots) or tools/report.py,
+# so that a test comparing the report's times with these catches a fault in either.
+
+
+def _behind(x: float, y: float, phi: float, dpsi: float, dist: float) -> tuple[float, float]:
+    """The point `dist` behind-and-beside (x, y) heading phi, at dpsi off it."""
+    return x - dist * math.cos(phi - dpsi), y - dist * math.sin(phi - dpsi)
+
+
+def formed_by_hand(run: Run, team: int = 0, good: float = 0.10) -> list[tuple[float, bool]]:
+    """(t, formed) at every truth tick. Formed: every follower of the team within `good` of
+    its row's distance l of the slot its row gives it off its leader's true pose, and the
+    shape whole: the mean distance of the followers from their slots placed through the
+    chain from the lead robot's pose (formation error (36)) under `good` of the median l.
+    The S is the highest version received by that tick's sim time."""
+    out = []
+    for tr in run.truth:
+        s = max((f for at, f in run.formations if at <= tr.t + 1e-9), key=lambda f: f.version,
+                default=None)
+        if s is None or team >= len(s.teams):
+            continue
+        rows, lead = s.teams[team]["rows"], s.teams[team]["lead"]
+        followers = [i for i, r in rows.items() if r[0] != 0]
+        if not followers or any(i not in tr.robots or rows[i][0] not in tr.robots
+                                for i in followers):
+            out.append((tr.t, False))
+            continue
+        by_row = all(math.dist(tr.robots[i][:2], _behind(*tr.robots[rows[i][0]][:3], *rows[i][1:]))
+                     < good * rows[i][2] for i in followers)
+        lx, ly, lphi = tr.robots[lead][:3]
+        slot = {lead: (lx, ly)}
+        while len(slot) < len(rows):  # down the chain: each slot off its leader's slot
+            for i in followers:
+                if i not in slot and rows[i][0] in slot:
+                    slot[i] = _behind(*slot[rows[i][0]], lphi, *rows[i][1:])
+        shape = sum(math.dist(tr.robots[i][:2], slot[i]) for i in followers) / len(followers)
+        ls = sorted(rows[i][2] for i in followers)
+        median = (ls[(len(ls) - 1) // 2] + ls[len(ls) // 2]) / 2
+        out.append((tr.t, by_row and shape < good * median))
+    return out
+
+
+def first_held(formed: list[tuple[float, bool]], hold: float = 1.0) -> float | None:
+    """The first time from which `formed` is true at every tick for `hold` s of sim time."""
+    since = None
+    for t, ok in formed:
+        since = (since if since is not None else t) if ok else None
+        if since is not None and t - since >= hold - 1e-9:
+            return since
+    return None

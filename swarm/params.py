@@ -53,12 +53,16 @@ class Params:
     slot_align: float = 0.04  # d_align / l_d: where the heading turns from the slot to the leader's
     slot_reverse: float = 0.1  # / l_d: a slot behind and nearer than this is backed into
     arrival_radius: float = 0.05  # m: the lead robot stops this near its target
-    # Beyond the paper, off (0) by default: in motion, the weight of the slot-tracking terms
-    # (agents/dynamics.py v_track) against the row's own. In the oblique dynamics (6)-(11) a
-    # follower off its bearing drifts back at about v_j / l_i per second, which behind a long
-    # chain after obstacles is slower than the 15 s the deep-chain scenarios allow
-    # (docs/reproduction.md, "Deep chains"); tracking closes the slot at 1 / T_Delta.
-    track: float = 0.0
+    # Beyond the paper: in motion, the weight of the slot-tracking terms (agents/dynamics.py
+    # v_track) against the row's own, where the leader's heading is known (its broadcast).
+    # In the oblique dynamics (6)-(11) a follower off its bearing drifts back at about
+    # v_j / l_i per second, and a chain of line or oblique rows sways link by link; tracking
+    # closes the slot at 1 / T_Delta. 1 (on) by default: on the gauntlet's tuning seeds 1-12
+    # of six families (docs/reproduction.md, "The gauntlet") 46 of 72 runs formed and held
+    # with 0 (and a live switch's rows taken by id), 56 with 1 (and the switch matched to
+    # the slots); a live switch to line-6 from random starts, ids fixed: 2 of 6 with 0, 5
+    # of 6 with 1. 0 runs the paper's terms alone.
+    track: float = 1.0
 
     def __post_init__(self):
         if self.standing not in STANDING:
@@ -87,8 +91,12 @@ def paper_sim(dt: float = 0.02) -> Params:
         gamma=math.pi / 4, mu=0.15, k_v=6.0, t2c_obs=4.0, v_cruise=0.4, v_max=1.0,
         lambda_tar=1.5, q_stoch=1e-3, q_wander=0.05,
         # its nine sensors cover the front 240 deg only: backing up blind at the leader's
-        # speed or more (eq. (4)) ran followers into robots behind them at random starts
-        v_reverse_max=0.1,
+        # speed or more (eq. (4)) ran followers into robots behind them at random starts.
+        # On the gauntlet's tuning seeds 1-12 (six families, track on): 0.1 m/s let two
+        # followers back into each other in 9 runs of 72; 0 (never back up) in none, but 25
+        # runs never formed or held, robots ahead of their slots having to loop round; 0.05
+        # in 2, and 57 of 72 formed and held (docs/reproduction.md, "The gauntlet")
+        v_reverse_max=0.05,
         standing="slot", v_stand=0.05, v_approach=0.4, slot_align=0.04, arrival_radius=0.05,
     )
 
@@ -101,6 +109,10 @@ def khepera(dt: float = 0.06) -> Params:
         alpha_col=1 / (4.5 * dt), alpha_lin=1 / (4.5 * dt), alpha_obl=1 / (4.5 * dt),
         gamma=math.pi / 4, mu=0.100, k_v=4.0, t2c_obs=115 * dt, v_cruise=0.02, v_max=0.1,
         lambda_tar=1 / (40 * dt), q_stoch=1e-4, q_wander=0.02,
+        # six sensors, none facing back: backing up (eq. (4) has no limit) ran followers into
+        # each other in 4 of 12 gauntlet draws at Khepera scale; never backing up, in 2 (the
+        # rest are still open: docs/reproduction.md, "The gauntlet")
+        v_reverse_max=0.0,
         # the paper-sim values scaled by cruise speed (0.02 / 0.4) and by body (6 / 30 cm)
         standing="slot", v_stand=0.0025, v_approach=0.02, slot_align=0.04, arrival_radius=0.01,
     )
@@ -114,7 +126,8 @@ def gusmao(dt: float = 0.053) -> Params:
         lambda_obl=1 / (20 * dt), t_delta=6.0, alpha_obs=1 / dt, alpha_col=1 / (5 * dt),
         alpha_lin=1 / (5 * dt), alpha_obl=1 / (5 * dt), gamma=math.pi / 4, mu=0.10, k_v=4.0,
         t2c_obs=100 * dt, v_cruise=0.15, v_max=0.5, lambda_tar=1 / (20 * dt), q_stoch=1e-4,
-        q_wander=0.03,
+        # a gentle wander, turning mostly at the walls, as the lead robot of Fig. 41 does
+        q_wander=0.004,
         standing="slot", v_stand=0.02, v_approach=0.15, slot_align=0.04, arrival_radius=0.05,
     )
 

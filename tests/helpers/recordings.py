@@ -115,7 +115,8 @@ def formed_by_hand(run: Run, team: int = 0, good: float = 0.10) -> list[tuple[fl
     """(t, formed) at every truth tick. Formed: every follower of the team within `good` of
     its row's distance l of the slot its row gives it off its leader's true pose, and the
     shape whole: the mean distance of the followers from their slots placed through the
-    chain from the lead robot's pose (formation error (36)) under `good` of the median l.
+    chain from the lead robot's position, the shape turned about it to fit best, under
+    `good` of the median l.
     The S is the highest version received by that tick's sim time."""
     out = []
     for tr in run.truth:
@@ -131,13 +132,20 @@ def formed_by_hand(run: Run, team: int = 0, good: float = 0.10) -> list[tuple[fl
             continue
         by_row = all(math.dist(tr.robots[i][:2], _behind(*tr.robots[rows[i][0]][:3], *rows[i][1:]))
                      < good * rows[i][2] for i in followers)
-        lx, ly, lphi = tr.robots[lead][:3]
-        slot = {lead: (lx, ly)}
-        while len(slot) < len(rows):  # down the chain: each slot off its leader's slot
+        lx, ly = tr.robots[lead][:2]
+        slot = {lead: (0.0, 0.0)}
+        while len(slot) < len(rows):  # down the chain, heading 0: each slot off its leader's
             for i in followers:
                 if i not in slot and rows[i][0] in slot:
-                    slot[i] = _behind(*slot[rows[i][0]], lphi, *rows[i][1:])
-        shape = sum(math.dist(tr.robots[i][:2], slot[i]) for i in followers) / len(followers)
+                    slot[i] = _behind(*slot[rows[i][0]], 0.0, *rows[i][1:])
+        # the shape turned about the lead to fit best (least squares: atan2 of the summed
+        # cross and dot products of slot and actual offsets)
+        rel = {i: (tr.robots[i][0] - lx, tr.robots[i][1] - ly) for i in followers}
+        turn = math.atan2(sum(slot[i][0] * rel[i][1] - slot[i][1] * rel[i][0] for i in followers),
+                          sum(slot[i][0] * rel[i][0] + slot[i][1] * rel[i][1] for i in followers))
+        c, sn = math.cos(turn), math.sin(turn)
+        shape = sum(math.dist(rel[i], (c * slot[i][0] - sn * slot[i][1], sn * slot[i][0] + c * slot[i][1]))
+                    for i in followers) / len(followers)
         ls = sorted(rows[i][2] for i in followers)
         median = (ls[(len(ls) - 1) // 2] + ls[len(ls) // 2]) / 2
         out.append((tr.t, by_row and shape < good * median))

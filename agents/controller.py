@@ -193,6 +193,8 @@ class Controller:
         p = self.params
         l, psi = u.leader
         ex, ey = dyn.slot_offset(l, psi, u.leader_phi, dpsi, l_d)
+        ex, ey = dyn.around_leader(ex, ey, l, psi, u.leader_phi, self.body.radius,
+                                   max(0.0, v_ref) * p.t_delta)
         psi_v, v_v = dyn.v_track(ex, ey, v_ref, u.leader_phi, p.t_delta, p.v_max)
         k = p.track * min(1.0, max(0.0, v_ref) / p.v_cruise)
 
@@ -209,9 +211,12 @@ class Controller:
         l, psi = u.leader
         phi_l = u.leader_phi
         ex, ey = dyn.slot_offset(l, psi, phi_l, dpsi, l_d)
-        d, psi_s = math.hypot(ex, ey), math.atan2(ey, ex)
+        d = math.hypot(ex, ey)
         d_align = p.slot_align * l_d
         self.settled = d < (2 * d_align if self.settled else d_align)
+        # the way to the slot, round the leader if it stands in it (d stays the slot's)
+        wx, wy = dyn.around_leader(ex, ey, l, psi, phi_l, self.body.radius)
+        psi_s, d_way = math.atan2(wy, wx), math.hypot(wx, wy)
         # settled: aligned with the leader and still; a unicycle cannot slide sideways onto
         # the last centimetres, and chasing them would turn it to and fro
         a = 0.0 if self.settled else dyn.slot_weight(d, d_align)
@@ -229,7 +234,7 @@ class Controller:
 
         # settled, it still closes the slot's distance along its heading (the leader's): that
         # moves its own followers' slots along with it, but never turns them round
-        v_s = dyn.v_slot(d, psi_s, u.phi, p.v_approach, p.t_delta)
+        v_s = dyn.v_slot(d_way, psi_s, u.phi, p.v_approach, p.t_delta)
         self._calm = w if self.settled else 0.0
         return f, (1.0 - w) * v_paper + w * v_s
 

@@ -182,6 +182,25 @@ def slot_offset(l: float, psi: float, phi_leader: float, dpsi: float, l_d: float
     return l * math.cos(psi) + c * ox - s * oy, l * math.sin(psi) + s * ox + c * oy
 
 
+def around_leader(ex: float, ey: float, l: float, psi: float, phi_leader: float,
+                  radius: float, back: float = 0.0) -> tuple[float, float]:
+    """Where to head for a slot (ex, ey, relative to the follower) on the far side of its own
+    leader (at distance l, direction psi): the straight way runs through the leader's body,
+    whose repulsion then holds the follower on the wrong side for good (a line follower
+    stuck beside its lead, the slot just across it). Then the way goes round behind the
+    leader, to a point 4 radii behind it; a way that clears the leader by 3 radii or more is
+    taken as it is. Beyond the paper, as the slot dynamics are."""
+    lx, ly = l * math.cos(psi), l * math.sin(psi)
+    n2 = ex * ex + ey * ey
+    if n2 <= (3 * radius) ** 2:
+        return ex, ey
+    t = (lx * ex + ly * ey) / n2
+    if not 0.0 < t < 1.0 or math.hypot(lx - t * ex, ly - t * ey) >= 3 * radius:
+        return ex, ey
+    behind = 4 * radius + back
+    return lx - behind * math.cos(phi_leader), ly - behind * math.sin(phi_leader)
+
+
 def slot_weight(d: float, d_align: float) -> float:
     """How much the heading is drawn to the slot rather than aligned with the leader: 0 at the
     slot, 1/2 at d_align, towards 1 beyond; 1 everywhere when d_align = 0 (no alignment)."""

@@ -210,3 +210,23 @@ def test_khepera_rates_follow_cycle_time():
     a, b = for_platform("khepera", 0.04), for_platform("khepera", 0.08)
     assert a.lambda_col == pytest.approx(2 * b.lambda_col)
     assert a.t2c_obs == pytest.approx(115 * 0.04)
+
+
+def test_around_leader_goes_behind_a_leader_in_the_way():
+    """Leader 1 m ahead (psi 0, heading 0), slot 1 m beyond it: the way runs through the
+    leader, so it goes to 4 radii (0.6 m) plus `back` behind the leader instead."""
+    wx, wy = dyn.around_leader(2.0, 0.0, 1.0, 0.0, 0.0, 0.15, back=0.5)
+    assert (wx, wy) == pytest.approx((1.0 - 0.6 - 0.5, 0.0))
+    # a slot across the leader's side, leader heading +y: behind it means -y
+    wx, wy = dyn.around_leader(2.0, 0.1, 1.0, 0.0, math.pi / 2, 0.15)
+    assert (wx, wy) == pytest.approx((1.0, -0.6), abs=1e-12)
+
+
+def test_around_leader_leaves_a_clear_way_and_a_near_slot_alone():
+    # the leader 0.5 m off the straight way (more than 3 radii): unchanged
+    assert dyn.around_leader(2.0, 0.0, math.hypot(1.0, 0.5), math.atan2(0.5, 1.0), 0.0,
+                             0.15) == (2.0, 0.0)
+    # the slot nearer than 3 radii: unchanged, whatever stands near
+    assert dyn.around_leader(0.4, 0.0, 0.2, 0.0, 0.0, 0.15) == (0.4, 0.0)
+    # the leader beyond the slot: unchanged
+    assert dyn.around_leader(1.0, 0.0, 2.0, 0.0, 0.0, 0.15) == (1.0, 0.0)

@@ -6,9 +6,10 @@ Rules, so that the numbers mean one thing:
   to its slots again: `reassigned` counts those). A team is *formed* at a tick when every
   follower is within GOOD (10 %) of its own row's distance l_i of its slot, the slot placed
   by its leader's true pose (formation.team_good), and the shape is whole in the lead
-  robot's frame: the formation error (36), each slot placed through the chain from the lead,
-  under 10 % of the median row distance (formation.formed; a chain bent link by link is not
-  formed). In each piece `formed_at` is the first tick from which it stays formed for HOLD
+  robot's frame: the mean distance of the followers from their slots, each slot placed
+  through the chain from the lead's position and the shape turned about it to fit best,
+  under 10 % of the median row distance (formation.shape_error; a chain bent link by link
+  is not formed). In each piece `formed_at` is the first tick from which it stays formed for HOLD
   (1 s) of sim time; `held_from` the tick from which it stays formed to the end of the piece
   (at least HOLD): `held` is the verdict, formed and holding when that S ends. Errors "once
   formed" are over the rest of the piece after `formed_at`. The formation error (36), the
@@ -329,7 +330,7 @@ def analyse(path) -> dict:
         "robot": run.info.robot if run.info else None,
         "diameter": run.info.diameter if run.info else None,
         "rule": {"good": GOOD, "hold_s": HOLD, "per": "follower, of its own row's distance; and the "
-                 "mean error (36), of the median distance", "held": "formed to the end of the S"},
+                 "shape's error (turned to fit about the lead), of the median distance", "held": "formed to the end of the S"},
         "teams": [{"team": k + 1, "segments": segments(run, k, s)} for k, s in enumerate(series)],
         "clearance": {"robot_robot": cl["robot_robot"], "robot_obstacle": cl["robot_obstacle"]},
         "collisions": {"events": events, "overlaps": cl["overlaps"]},
@@ -378,7 +379,7 @@ def render(r: dict) -> str:
     out = [f"{r['file']}: {state}; {r['sim_s']:.2f} s simulated ({r['ticks']} ticks) in "
            f"{r['wall_s']:.2f} s of recording; robots {r['robot']}, {_f(r['diameter'])} m", "",
            f"Formation (formed: every follower within {100 * GOOD:.0f} % of its own row's distance of "
-           f"its slot and the mean error (36) under {100 * GOOD:.0f} % of the median distance, for "
+           f"its slot and the shape's error under {100 * GOOD:.0f} % of the median distance, for "
            f"{HOLD:g} s; held: formed to the end of that S)",
            f"  {'team':<5}{'S':>3}  {'formation':<12}{'from':>8}{'to':>8}{'spacing':>9}{'formed at':>11}"
            f"{'to form':>10}{'held from':>11}{'mean once formed':>20}{'max once formed':>20}"]

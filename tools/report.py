@@ -329,8 +329,10 @@ def analyse(path) -> dict:
         "wall_s": (run.wall[1] - run.wall[0]) / 1e9,
         "robot": run.info.robot if run.info else None,
         "diameter": run.info.diameter if run.info else None,
-        "rule": {"good": GOOD, "hold_s": HOLD, "per": "follower, of its own row's distance; and the "
-                 "shape's error (turned to fit about the lead), of the median distance", "held": "formed to the end of the S"},
+        "rule": {"good": GOOD, "hold_s": HOLD,
+                 "per": "follower, of its own row's distance; and the shape's error (turned to "
+                        "fit about the lead), of the median distance",
+                 "held": "formed to the end of the S"},
         "teams": [{"team": k + 1, "segments": segments(run, k, s)} for k, s in enumerate(series)],
         "clearance": {"robot_robot": cl["robot_robot"], "robot_obstacle": cl["robot_obstacle"]},
         "collisions": {"events": events, "overlaps": cl["overlaps"]},

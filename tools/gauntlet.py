@@ -113,8 +113,20 @@ def _s(x) -> str:
     return "never" if x is None else f"{x:.1f} s"
 
 
+def table(result: dict) -> list[str]:
+    """The summary table's lines (REPORT.md's, and the one docs/reproduction.md quotes)."""
+    out = ["| family | runs | passed | 95 % interval | formed at the end | time to formation "
+           "p50 / p90 | runs with a collision |", "|---|---|---|---|---|---|---|"]
+    for name, g in [*result["families"].items(), ("all", result["overall"])]:
+        ci = g["pass_rate_95"]
+        out.append(f"| {name} | {g['runs']} | {g['passed']} ({_pc(g['pass_rate'])}) | "
+                   f"{_pc(ci[0]) if ci else '-'} - {_pc(ci[1]) if ci else '-'} | {g['formed']} | "
+                   f"{_s(g['time_to_formation_p50'])} / {_s(g['time_to_formation_p90'])} | "
+                   f"{g['runs_with_collisions']} |")
+    return out
+
+
 def render(result: dict) -> str:
-    fam = result["families"]
     out = [f"# Gauntlet: seeds {result['seeds']}", "",
            f"`{result['command']}`", ""]
     if result["set"]:
@@ -122,18 +134,13 @@ def render(result: dict) -> str:
             f"`{k} = {v}`" for k, v in result["set"].items()), ""]
     out += [
            "A run passes when every team's last S is formed and holds to the end of the run "
-           "(every follower within 10 % of its row's distance of its slot, and the formation "
-           "error (36) under 10 % of the median distance), with no collision. Time to "
-           "formation: the first forming of the first S, over all runs (a run that never "
-           "formed counts as never).", "",
-           "| family | runs | passed | 95 % interval | formed at the end | time to formation "
-           "p50 / p90 | collisions |", "|---|---|---|---|---|---|---|"]
-    for name, g in [*fam.items(), ("all", result["overall"])]:
-        ci = g["pass_rate_95"]
-        out.append(f"| {name} | {g['runs']} | {g['passed']} ({_pc(g['pass_rate'])}) | "
-                   f"{_pc(ci[0]) if ci else '-'} - {_pc(ci[1]) if ci else '-'} | {g['formed']} | "
-                   f"{_s(g['time_to_formation_p50'])} / {_s(g['time_to_formation_p90'])} | "
-                   f"{g['collisions']} |")
+           "(every follower within 10 % of its row's distance of its slot, and the shape's "
+           "error, its slots placed through the chain from the lead and turned to fit, under "
+           "10 % of the median distance; a break is 1 s or more out of formation), with no "
+           "collision. Time to formation: the first forming of the first S, over all runs (a "
+           "run that never formed it counts as never; in `switch` and `failure` the first S "
+           "often ends before it forms).", "",
+           *table(result)]
     failed = [r for r in result["runs"] if not r["passed"]]
     out += ["", f"## Failed runs ({len(failed)})", ""]
     if failed:
@@ -203,7 +210,7 @@ def gauntlet(args) -> int:
         print(f"{name:<13} passed {g['passed']:>4}/{g['runs']:<4} {_pc(g['pass_rate']):>8} "
               f"(95 % {_pc(ci[0]) if ci else '-'}-{_pc(ci[1]) if ci else '-'}), time to formation "
               f"p50 {_s(g['time_to_formation_p50'])}, p90 {_s(g['time_to_formation_p90'])}, "
-              f"collisions {g['collisions']}")
+              f"runs with a collision {g['runs_with_collisions']}")
     print(f"wrote {out / 'REPORT.md'}, {out / 'gauntlet.json'}, {out / 'runs.csv'}")
     return 0 if complete else 130
 

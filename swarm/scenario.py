@@ -102,6 +102,13 @@ class Radio:
 
 
 @dataclass(frozen=True)
+class Vision:
+    # the camera's errors of Sect. 5.3 (world/sensors.py vision_reading); off, it reads the
+    # leader's true distance and bearing: how far the estimate carries without them
+    noise: bool = True
+
+
+@dataclass(frozen=True)
 class Scenario:
     teams: tuple[Team, ...]
     duration: float | None = None
@@ -115,6 +122,7 @@ class Scenario:
     events: tuple[Event, ...] = ()
     on_failure: str = "reassign"
     radio: Radio = field(default_factory=Radio)
+    vision: Vision = field(default_factory=Vision)
     params: dict = field(default_factory=dict)
     odometry_drift: tuple[float, float] = (0.0, 0.0)  # (scale error, heading bias rad/m)
     name: str = "scenario"
@@ -209,7 +217,7 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float, where: str) -> d
 # `_Reader` names its errors), give `Scenario` a field, and check in `check_whole` whatever it
 # must agree with elsewhere in the file.
 _TOP = {"duration", "dt", "dt_jitter", "clock", "sensing", "seed", "robot", "team", "obstacle",
-        "event", "on_failure", "radio", "params", "arena", "odometry_drift", "name", "assign",
+        "event", "on_failure", "radio", "vision", "params", "arena", "odometry_drift", "name", "assign",
         "term"}
 _LAYOUT_KEYS = {  # which [team.start] keys each layout reads; any other is a mistake
     "line": {"at", "heading", "spacing", "order"},
@@ -362,7 +370,8 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
         seed=r.integer("seed", 1, lo=0, hi=MAX_SEED), robot=robot,
         obstacles=tuple(obstacles), events=tuple(sorted(events, key=lambda e: e.t)),
         on_failure=r.choice("on_failure", ["keep", "reassign", "reshape"], "reassign"),
-        radio=_radio(data.get("radio", {})), params=_params(data.get("params", {})),
+        radio=_radio(data.get("radio", {})), vision=_vision(data.get("vision", {})),
+        params=_params(data.get("params", {})),
         odometry_drift=_drift(r), name=r.text("name", name), arena=arena,
         assign=r.choice("assign", ["auto", "fixed"], "auto"), terms=terms,
     )
@@ -543,6 +552,14 @@ def _radio(d: Any) -> Radio:
         raise ScenarioError(f"radio.delay: delay + jitter at most {MAX_RADIO_DELAY:g} s, "
                             f"got {delay + jitter:g}")
     return Radio(loss, delay, jitter)
+
+
+def _vision(d: Any) -> Vision:
+    _Reader(d, "vision", {"noise"})  # a table, no other key
+    noise = d.get("noise", True)
+    if not isinstance(noise, bool):
+        raise ScenarioError(f"vision.noise: expected true or false, got {_short(noise)}")
+    return Vision(noise)
 
 
 def _drift(r: _Reader) -> tuple[float, float]:

@@ -72,7 +72,8 @@ class WorldSim:
         vision: dict[int, tuple[float, float]] = {}
         if leaders:
             rows = np.array([self.index.get(leaders.get(i, -1), -1) for i in self.ids])
-            d, b = sen.vision_readings(self.poses, rows, self.rng_vision)
+            rng = self.rng_vision if self.sc.vision.noise else None
+            d, b = sen.vision_readings(self.poses, rows, rng)
             vision = {i: (float(d[k]), float(b[k])) for k, i in enumerate(self.ids)
                       if rows[k] >= 0}
         return ir, vision

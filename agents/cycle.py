@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from agents.controller import Controller, Inputs
+from agents.sighting import LeaderTrack, place
 from swarm import messages as m
 from swarm import plugins
 from swarm import scenario as sc
@@ -54,6 +55,9 @@ class RobotCycle:
                               np.random.default_rng([scenario.seed, rid]), terms=terms, robot=rid)
         x, y, phi = scenario.initial_poses()[rid]
         self.dr = DeadReckoning(x, y, phi)
+        p = self.ctl.params
+        self.track = LeaderTrack(p.vision_tau_min, p.vision_tau_max, p.vision_v_heading,
+                                 min(p.v_max, p.v_reverse_max))
         self.fp_count = 0
         self.ctl_dt = scenario.dt
         self.state_key: tuple | None = None  # (mode, leader, obstacle) of the last state sent
@@ -66,8 +70,8 @@ class RobotCycle:
         (None, None) without one. The caller then finds `needs_leader(row, s)`'s broadcast."""
         if abs(s.dt - self.ctl_dt) > 1e-9:  # a jittering cycle: rates follow dt (App. B)
             self.ctl.params, self.ctl_dt = self._params(s.dt), s.dt
-        # encoders are always integrated, but in vision mode only a lead robot heading for a
-        # target uses the result: followers there have no dead reckoning (Sect. 5.3)
+        # encoders are always integrated: a lead robot heading for a target uses them, and in
+        # vision mode a follower places its sightings of its leader by them
         self.dr.update(*s.odom)
         if form is not None:
             found = form.row_of(self.id)
@@ -93,7 +97,14 @@ class RobotCycle:
                     phi = self.dr.phi
             elif self.vision:
                 if s.vision is not None:
-                    leader = (s.vision[0], s.vision[1])  # own frame: phi = 0, psi = bearing
+                    # in the dead-reckoning frame, as the radio's poses are: the leader's
+                    # place, speed and heading from its track there (agents/sighting.py)
+                    dr, tr = self.dr, self.track
+                    tr.update(row[0], s.t, *place(dr.x, dr.y, dr.phi, *s.vision))
+                    phi = dr.phi
+                    leader = (math.hypot(tr.x - dr.x, tr.y - dr.y),
+                              math.atan2(tr.y - dr.y, tr.x - dr.x))
+                    v_ref, leader_phi = tr.speed(), tr.heading
             else:
                 age = s.t - p.t if p is not None else math.inf
                 if age <= self.ctl.params.leader_timeout + 1e-9:

@@ -1,0 +1,139 @@
+"""A leader's motion from a camera's sightings (beyond the paper): what the radio would have
+said of it, its speed and heading, estimated by the follower itself.
+
+A camera gives a follower its leader's distance and bearing, nothing more (Sect. 5.3). The
+paper's speed rules (4) and (12) need the leader's speed, and the slot dynamics of a leader
+that stands still need its heading (docs/paper.md, "What a camera does not give"). Every
+robot has wheel encoders, so a follower places each sighting in its own dead-reckoning frame,
+where a leader driving straight moves in a straight line whatever the follower does, and
+tracks it there with a constant-velocity filter. No I/O: agents/cycle.py feeds it a sighting
+a cycle; the same numbers in give the same numbers out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from agents.dynamics import wrap
+
+
+def place(x: float, y: float, phi: float, dist: float, bearing: float) -> tuple[float, float]:
+    """The leader seen at (dist, bearing) from a follower at (x, y, phi), in the follower's
+    frame (bearing from its heading): where it stands in that frame."""
+    a = phi + bearing
+    return x + dist * math.cos(a), y + dist * math.sin(a)
+
+
+def gains(n: int, dt: float, tau: float) -> tuple[float, float]:
+    """(g, h) of the n-th update (n = 1 the second sighting): a least-squares line through
+    all sightings so far while that weighs them more (it starts from the first two, with no
+    guess of the speed), then the steady-state filter with both poles at -1/tau, critically
+    damped: g = 2 dt / tau, h = (dt / tau)^2."""
+    w = dt / tau
+    g_ss, h_ss = min(1.0, 2 * w), min(1.0, w * w)
+    g_ls, h_ls = 2 * (2 * n + 1) / ((n + 1) * (n + 2)), 6 / ((n + 1) * (n + 2))
+    return (g_ls, h_ls) if h_ls > h_ss else (g_ss, h_ss)
+
+
+def speed_noise(sigma: float, dt: float, tau: float) -> float:
+    """The steady-state filter's speed error (std, per axis) for sightings of error sigma
+    every dt: sigma sqrt(dt / (4 tau^3)) (Kalata's variance of an alpha-beta filter, with
+    the gains of `gains`, for dt << tau)."""
+    return sigma * math.sqrt(dt / (4 * tau ** 3))
+
+
+def time_constant(sigma: float, dt: float, v_noise: float, tau_min: float,
+                  tau_max: float) -> float:
+    """The shortest time constant whose speed error is v_noise, within [tau_min, tau_max]:
+    an exact camera is followed within a few cycles, a noisy one averaged over seconds."""
+    if sigma <= 0:
+        return tau_min
+    return min(tau_max, max(tau_min, (sigma * sigma * dt / (4 * v_noise * v_noise)) ** (1 / 3)))
+
+
+# the filter's speed noise, as a fraction of v_heading, that sets its time constant: a
+# still leader's noise reaches v_heading about once in 3e5 independent estimates (five
+# standard deviations on the speed's two axes: exp(-25 / 2))
+STANDS_OUT = 5.0
+# how far out of the filter's speed noise a speed must stand for its direction to be the
+# heading: twenty standard deviations, 3 deg
+HEADING_OUT = 20.0
+
+
+@dataclass(slots=True)
+class LeaderTrack:
+    """One leader's track in the follower's frame: position, velocity and heading.
+
+    The camera's error is not known beforehand: it is measured from the filter's own
+    residuals, and sets the time constant (`time_constant`) so that the speed's noise is
+    v_heading / STANDS_OUT. The heading is the direction of motion when the leader moves at
+    v_heading or faster (or STANDS_OUT times the filter's speed noise, if more, while the
+    time constant is at its longest): a unicycle moves along its heading, backwards at most
+    v_back, so above that it is going forwards; slower, the direction is read as forwards or
+    backwards, whichever is nearer the heading held. Slower still (a leader standing, or its
+    speed lost in the noise) the heading is held: the last one it drove with, which is what
+    a leader that stopped on its target, or settled on its slot, keeps."""
+
+    tau_min: float  # s, the filter's shortest time constant (an exact camera)
+    tau_max: float  # s, and its longest (the noisiest)
+    v_heading: float  # m/s: slower than this the motion says nothing of the heading
+    v_back: float  # m/s, the fastest a robot backs up (inf: it may back up at any speed)
+    leader: int | None = None  # whose track this is
+    n: int = 0  # sightings so far
+    t: float = 0.0  # s, of the last
+    x: float = 0.0
+    y: float = 0.0
+    vx: float = 0.0
+    vy: float = 0.0
+    var: float = 0.0  # m^2, mean square residual per axis: the camera's error, measured
+    tau: float = 0.0  # s, the time constant in use
+    heading: float | None = None  # None until the leader has been seen moving
+
+    def update(self, leader: int, t: float, px: float, py: float) -> None:
+        """A sighting of `leader` at (px, py) at time t; another leader starts a new track."""
+        if leader != self.leader or t <= self.t:
+            self.leader, self.n, self.heading = leader, 0, None
+        if self.n == 0:
+            self.x, self.y, self.vx, self.vy = px, py, 0.0, 0.0
+            self.var, self.tau = 0.0, self.tau_min
+        else:
+            dt = t - self.t
+            g, h = gains(self.n, dt, self.tau)
+            ex = px - (self.x + self.vx * dt)
+            ey = py - (self.y + self.vy * dt)
+            self.x += self.vx * dt + g * ex
+            self.y += self.vy * dt + g * ey
+            self.vx += h / dt * ex
+            self.vy += h / dt * ey
+            # the residuals' mean square over about tau_max (all of them while fewer)
+            k = max(1.0 / self.n, dt / self.tau_max)
+            self.var += k * ((ex * ex + ey * ey) / 2 - self.var)
+            v_noise = self.v_heading / STANDS_OUT
+            sigma = math.sqrt(self.var)
+            self.tau = time_constant(sigma, dt, v_noise, self.tau_min, self.tau_max)
+            if self.n >= 2:
+                self._turn(max(self.v_heading,
+                               HEADING_OUT * speed_noise(sigma, dt, self.tau)))
+        self.n, self.t = self.n + 1, t
+
+    def _turn(self, v_min: float) -> None:
+        v = math.hypot(self.vx, self.vy)
+        if v < v_min:
+            return
+        moving = math.atan2(self.vy, self.vx)
+        if self.heading is None or v > self.v_back:
+            self.heading = moving
+        elif abs(wrap(moving - self.heading)) > math.pi / 2:
+            self.heading = wrap(moving + math.pi)  # backing up
+        else:
+            self.heading = moving
+
+    def speed(self) -> float | None:
+        """The leader's speed along its heading (negative backing up); without a heading yet,
+        how fast it moves; None before two sightings."""
+        if self.n < 2:
+            return None
+        if self.heading is None:
+            return math.hypot(self.vx, self.vy)
+        return self.vx * math.cos(self.heading) + self.vy * math.sin(self.heading)

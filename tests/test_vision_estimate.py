@@ -1,0 +1,100 @@
+"""A leader's speed and heading from camera sightings (agents/sighting.py): hand-computed
+cases, from a still follower and from a moving, turning one, and the vision cycle feeding
+them to the controller."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from agents.cycle import DeadReckoning
+from agents.sighting import LeaderTrack, gains, place
+from world.sensors import vision_reading
+
+DT = 0.02
+
+
+def track(**kw) -> LeaderTrack:
+    return LeaderTrack(**{"tau_min": 0.2, "tau_max": 3.0, "v_heading": 0.04, "v_back": 0.1, **kw})
+
+
+def test_place_puts_the_sighting_in_the_followers_frame():
+    # facing +y, the leader 2 m away 90 deg to the left: at -x
+    assert place(1.0, 1.0, math.pi / 2, 2.0, math.pi / 2) == pytest.approx((-1.0, 1.0))
+
+
+def test_gains_start_from_two_sightings_then_settle():
+    assert gains(1, DT, 1.0) == pytest.approx((1.0, 1.0))  # the second sighting: a line
+    assert gains(2, DT, 1.0) == pytest.approx((5 / 6, 1 / 2))  # least squares through three
+    assert gains(10_000, DT, 1.0) == pytest.approx((2 * DT, DT * DT))  # poles at -1/tau
+
+
+def sight(tr: LeaderTrack, me, leader, t: float, frame=(0.0, 0.0, 0.0), lid: int = 1):
+    """The follower at true pose `me` (its dead reckoning = the world frame turned by
+    frame[2] and moved by frame[:2]) sees the leader at true pose `leader`."""
+    d, b = vision_reading(me, leader)
+    ox, oy, oa = frame
+    c, s = math.cos(oa), math.sin(oa)
+    x, y = me[0] - ox, me[1] - oy
+    tr.update(lid, t, *place(c * x + s * y, -s * x + c * y, me[2] - oa, d, b))
+
+
+def test_leader_driving_straight_seen_from_a_still_follower():
+    tr = track()
+    v, h = 0.3, math.radians(30)
+    for k in range(151):
+        t = k * DT
+        sight(tr, (0.0, -1.0, 0.4), (2 + v * t * math.cos(h), v * t * math.sin(h), h), t)
+    assert tr.speed() == pytest.approx(v, abs=1e-9)
+    assert tr.heading == pytest.approx(h, abs=1e-9)
+
+
+def test_leader_driving_straight_seen_from_a_moving_turning_follower():
+    """The follower drives an arc, its pose its own dead reckoning, which started 1 rad
+    turned and 5 m off the world's axes: the leader's velocity comes out in that frame."""
+    frame = (5.0, 2.0, 1.0)
+    dr = DeadReckoning(0.0, 0.0, 0.0)  # the follower's start in its own frame
+    tr = track()
+    v, h = 0.4, -0.5
+    for k in range(201):
+        t = k * DT
+        c, s = math.cos(frame[2]), math.sin(frame[2])
+        me = (frame[0] + c * dr.x - s * dr.y, frame[1] + s * dr.x + c * dr.y, dr.phi + frame[2])
+        sight(tr, me, (v * t * math.cos(h), 3 + v * t * math.sin(h), h), t, frame)
+        dr.update(0.25 * DT, 0.6 * DT)  # 0.25 m/s, turning at 0.6 rad/s
+    assert tr.speed() == pytest.approx(v, abs=1e-9)
+    assert tr.heading == pytest.approx(h - frame[2], abs=1e-9)
+
+
+def test_a_leader_that_stops_keeps_the_heading_it_drove_with():
+    tr = track()
+    x = 0.0
+    for k in range(1000):
+        v = 0.4 if k < 150 else 0.0
+        x += v * DT
+        tr.update(1, k * DT, x, 0.0)
+    assert tr.speed() == pytest.approx(0.0, abs=1e-3)
+    assert tr.heading == pytest.approx(0.0)
+
+
+def test_a_leader_backing_slowly_keeps_its_heading_and_reads_negative():
+    tr = track(v_heading=0.02)
+    x = 0.0
+    for k in range(600):
+        v = 0.4 if k < 150 else -0.08  # forwards, then backing up below v_back
+        x += v * DT
+        tr.update(1, k * DT, x, 0.0)
+    assert tr.heading == pytest.approx(0.0)
+    assert tr.speed() == pytest.approx(-0.08, abs=1e-3)
+
+
+def test_a_new_leader_starts_a_new_track():
+    tr = track()
+    for k in range(100):
+        tr.update(1, k * DT, 0.4 * k * DT, 0.0)
+    assert tr.heading == pytest.approx(0.0)
+    tr.update(2, 100 * DT, 5.0, 5.0)
+    assert tr.speed() is None and tr.heading is None
+    tr.update(2, 101 * DT, 5.0, 5.0)
+    assert tr.speed() == 0.0 and tr.heading is None  # seen still: no heading yet

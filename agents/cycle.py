@@ -87,21 +87,19 @@ class RobotCycle:
         """The rest of the cycle, with the leader's broadcast `p` if `needs_leader`:
         (pose broadcast or None in vision mode, state or None when none is due, command)."""
         target = leader = v_ref = leader_phi = None
-        phi = 0.0 if self.vision else self.dr.phi
+        phi = self.dr.phi
         if row is not None and not s.halt:
             if row[0] == 0:
                 if team["target"] is not None:
                     tx, ty = team["target"]
                     target = (math.hypot(tx - self.dr.x, ty - self.dr.y),
                               math.atan2(ty - self.dr.y, tx - self.dr.x))
-                    phi = self.dr.phi
             elif self.vision:
                 if s.vision is not None:
                     # in the dead-reckoning frame, as the radio's poses are: the leader's
                     # place, speed and heading from its track there (agents/sighting.py)
                     dr, tr = self.dr, self.track
                     tr.update(row[0], s.t, *place(dr.x, dr.y, dr.phi, *s.vision))
-                    phi = dr.phi
                     leader = (math.hypot(tr.x - dr.x, tr.y - dr.y),
                               math.atan2(tr.y - dr.y, tr.x - dr.x))
                     v_ref, leader_phi = tr.speed(), tr.heading

@@ -81,6 +81,7 @@ class LeaderTrack:
     v_back: float  # m/s, the fastest a robot backs up (inf: it may back up at any speed)
     leader: int | None = None  # whose track this is
     n: int = 0  # sightings so far
+    t0: float = 0.0  # s, of the first
     t: float = 0.0  # s, of the last
     x: float = 0.0
     y: float = 0.0
@@ -95,7 +96,7 @@ class LeaderTrack:
         if leader != self.leader or t <= self.t:
             self.leader, self.n, self.heading = leader, 0, None
         if self.n == 0:
-            self.x, self.y, self.vx, self.vy = px, py, 0.0, 0.0
+            self.x, self.y, self.vx, self.vy, self.t0 = px, py, 0.0, 0.0, t
             self.var, self.tau = 0.0, self.tau_min
         else:
             dt = t - self.t
@@ -112,7 +113,7 @@ class LeaderTrack:
             v_noise = self.v_heading / STANDS_OUT
             sigma = math.sqrt(self.var)
             self.tau = time_constant(sigma, dt, v_noise, self.tau_min, self.tau_max)
-            if self.n >= 2:
+            if self.settled(t):
                 self._turn(max(self.v_heading,
                                HEADING_OUT * speed_noise(sigma, dt, self.tau)))
         self.n, self.t = self.n + 1, t
@@ -129,10 +130,16 @@ class LeaderTrack:
         else:
             self.heading = moving
 
+    def settled(self, t: float) -> bool:
+        """Whether the track is as long as its time constant: before, the first few
+        sightings' errors are the speed's (two sightings 15 cm apart by the camera's error,
+        20 ms apart, make 7.5 m/s), and the speed and heading are not told."""
+        return self.n >= 2 and t - self.t0 >= self.tau
+
     def speed(self) -> float | None:
         """The leader's speed along its heading (negative backing up); without a heading yet,
-        how fast it moves; None before two sightings."""
-        if self.n < 2:
+        how fast it moves; None until the track has settled."""
+        if not self.settled(self.t):
             return None
         if self.heading is None:
             return math.hypot(self.vx, self.vy)

@@ -67,6 +67,7 @@ def test_every_field_the_loader_knows_is_documented():
         "obstacle fields": {f for k in shapes.KINDS for f in shapes.FIELDS[k]},
         "event": {"t", "team", *sc._ACTIONS},
         "radio": {f.name for f in dataclasses.fields(sc.Radio)},
+        "vision": {f.name for f in dataclasses.fields(sc.Vision)},
         "arena": arena_keys(),
         "params": {f.name for f in dataclasses.fields(Params)},
         "team": {"formation", "robots", "target", "start", "scale"},

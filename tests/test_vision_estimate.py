@@ -94,7 +94,26 @@ def test_a_new_leader_starts_a_new_track():
     for k in range(100):
         tr.update(1, k * DT, 0.4 * k * DT, 0.0)
     assert tr.heading == pytest.approx(0.0)
-    tr.update(2, 100 * DT, 5.0, 5.0)
-    assert tr.speed() is None and tr.heading is None
-    tr.update(2, 101 * DT, 5.0, 5.0)
+    for k in range(100, 110):
+        tr.update(2, k * DT, 5.0, 5.0)
+        assert tr.speed() is None and tr.heading is None  # not yet tau (0.2 s) long
+    tr.update(2, 110 * DT, 5.0, 5.0)
     assert tr.speed() == 0.0 and tr.heading is None  # seen still: no heading yet
+
+
+def test_a_noisy_camera_lengthens_the_time_constant_and_tells_no_wild_speed():
+    """Sect. 5.3's errors on a still leader 1.5 m away: the filter measures them and slows
+    down to about a second; no speed it tells is beyond a few cm/s, and no heading is made
+    of the noise."""
+    import numpy as np
+
+    rng = np.random.default_rng(4)
+    tr = track()
+    told = []
+    for k in range(1500):
+        d, b = vision_reading((0.0, 0.0, 0.0), (1.5, 0.0, 0.0), rng)
+        tr.update(1, k * DT, *place(0.0, 0.0, 0.0, d, b))
+        if tr.speed() is not None:
+            told.append(tr.speed())
+    assert 0.7 < tr.tau < 1.5
+    assert max(told) < 0.1 and tr.heading is None

@@ -56,8 +56,8 @@ class RobotCycle:
         x, y, phi = scenario.initial_poses()[rid]
         self.dr = DeadReckoning(x, y, phi)
         p = self.ctl.params
-        self.track = LeaderTrack(p.vision_tau_min, p.vision_tau_max, p.vision_v_heading,
-                                 min(p.v_max, p.v_reverse_max))
+        self.track = LeaderTrack(p.vision_tau_min, p.vision_tau_max, p.vision_v_noise,
+                                 p.vision_v_heading, min(p.v_max, p.v_reverse_max))
         self.fp_count = 0
         self.ctl_dt = scenario.dt
         self.state_key: tuple | None = None  # (mode, leader, obstacle) of the last state sent

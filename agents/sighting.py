@@ -52,12 +52,9 @@ def time_constant(sigma: float, dt: float, v_noise: float, tau_min: float,
     return min(tau_max, max(tau_min, (sigma * sigma * dt / (4 * v_noise * v_noise)) ** (1 / 3)))
 
 
-# the filter's speed noise, as a fraction of v_heading, that sets its time constant: a
-# still leader's noise reaches v_heading about once in 3e5 independent estimates (five
-# standard deviations on the speed's two axes: exp(-25 / 2))
-STANDS_OUT = 5.0
 # how far out of the filter's speed noise a speed must stand for its direction to be the
-# heading: twenty standard deviations, 3 deg
+# heading: at twenty standard deviations that direction is within 3 deg, and a still
+# leader's noise never gets there (exp(-200) on the speed's two axes)
 HEADING_OUT = 20.0
 
 
@@ -67,16 +64,18 @@ class LeaderTrack:
 
     The camera's error is not known beforehand: it is measured from the filter's own
     residuals, and sets the time constant (`time_constant`) so that the speed's noise is
-    v_heading / STANDS_OUT. The heading is the direction of motion when the leader moves at
-    v_heading or faster (or STANDS_OUT times the filter's speed noise, if more, while the
-    time constant is at its longest): a unicycle moves along its heading, backwards at most
-    v_back, so above that it is going forwards; slower, the direction is read as forwards or
-    backwards, whichever is nearer the heading held. Slower still (a leader standing, or its
-    speed lost in the noise) the heading is held: the last one it drove with, which is what
-    a leader that stopped on its target, or settled on its slot, keeps."""
+    v_noise. The heading is the direction of motion when the leader moves at v_heading or
+    HEADING_OUT times the speed's noise, whichever is more (an exact camera sees the
+    direction of the slightest motion, a noisy one only of a brisk one). A unicycle moves
+    along its heading, backwards at most v_back, so above that it is going forwards; slower,
+    the direction is read as forwards or backwards, whichever is nearer the heading held.
+    Slower still (a leader standing, or its speed lost in the noise) the heading is held:
+    the last one it drove with, which is what a leader that stopped on its target, or
+    settled on its slot, keeps."""
 
     tau_min: float  # s, the filter's shortest time constant (an exact camera)
     tau_max: float  # s, and its longest (the noisiest)
+    v_noise: float  # m/s, the speed's noise the time constant is chosen for
     v_heading: float  # m/s: slower than this the motion says nothing of the heading
     v_back: float  # m/s, the fastest a robot backs up (inf: it may back up at any speed)
     leader: int | None = None  # whose track this is
@@ -110,9 +109,8 @@ class LeaderTrack:
             # the residuals' mean square over about tau_max (all of them while fewer)
             k = max(1.0 / self.n, dt / self.tau_max)
             self.var += k * ((ex * ex + ey * ey) / 2 - self.var)
-            v_noise = self.v_heading / STANDS_OUT
             sigma = math.sqrt(self.var)
-            self.tau = time_constant(sigma, dt, v_noise, self.tau_min, self.tau_max)
+            self.tau = time_constant(sigma, dt, self.v_noise, self.tau_min, self.tau_max)
             if self.settled(t):
                 self._turn(max(self.v_heading,
                                HEADING_OUT * speed_noise(sigma, dt, self.tau)))

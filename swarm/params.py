@@ -60,12 +60,13 @@ class Params:
     # (docs/reproduction.md, "Deep chains"); tracking closes the slot at 1 / T_Delta.
     track: float = 0.0
     # Vision mode (beyond the paper): a follower estimates its leader's velocity from the
-    # camera's sightings placed by its own odometry (agents/sighting.py). Slower than
-    # vision_v_heading the sightings say nothing of the leader's heading, and the last one
-    # is held; the filter's time constant, in [vision_tau_min, vision_tau_max], is set by
-    # the camera's error, measured, so that its speed noise is a fifth of vision_v_heading
-    # (docs/paper.md, "What a camera does not give").
-    vision_v_heading: float = 0.04  # m/s, a tenth of paper-sim's cruise speed
+    # camera's sightings placed by its own odometry (agents/sighting.py). The filter's time
+    # constant, in [vision_tau_min, vision_tau_max], is set by the camera's error, measured,
+    # so that the speed's noise is vision_v_noise; a leader seen moving slower than
+    # vision_v_heading, or than twenty times that noise, says nothing of its heading, and
+    # the last one is held (docs/paper.md, "What a camera does not give").
+    vision_v_noise: float = 0.008  # m/s, 2 % of paper-sim's cruise speed
+    vision_v_heading: float = 0.01  # m/s
     vision_tau_min: float = 0.2  # s, ten 20 ms cycles
     vision_tau_max: float = 3.0  # s
 
@@ -112,7 +113,8 @@ def khepera(dt: float = 0.06) -> Params:
         lambda_tar=1 / (40 * dt), q_stoch=1e-4, q_wander=0.02,
         # the paper-sim values scaled by cruise speed (0.02 / 0.4) and by body (6 / 30 cm)
         standing="slot", v_stand=0.0025, v_approach=0.02, slot_align=0.04, arrival_radius=0.01,
-        vision_v_heading=0.002, vision_tau_min=0.6,  # a tenth of cruise; ten 60 ms cycles
+        # paper-sim's scaled by cruise speed; ten 60 ms cycles
+        vision_v_noise=0.0004, vision_v_heading=0.0005, vision_tau_min=0.6,
     )
 
 
@@ -126,7 +128,8 @@ def gusmao(dt: float = 0.053) -> Params:
         t2c_obs=100 * dt, v_cruise=0.15, v_max=0.5, lambda_tar=1 / (20 * dt), q_stoch=1e-4,
         q_wander=0.03,
         standing="slot", v_stand=0.02, v_approach=0.15, slot_align=0.04, arrival_radius=0.05,
-        vision_v_heading=0.015, vision_tau_min=0.5,  # a tenth of cruise; ten 53 ms cycles
+        # paper-sim's scaled by cruise speed; ten 53 ms cycles
+        vision_v_noise=0.003, vision_v_heading=0.004, vision_tau_min=0.5,
     )
 
 

@@ -1,6 +1,7 @@
 """`swarm up --engine inproc`: one process steps the world, every robot's cycle and the
 supervisor's logic; its truth is byte for byte a distributed lockstep run's (real processes
-over Zenoh), with a formation change, a stop, a lead robot removed and a kill in the run."""
+over Zenoh), with a formation change, a stop, a lead robot removed and a kill in the run,
+radio and vision."""
 
 from __future__ import annotations
 
@@ -59,9 +60,12 @@ def _live_kinds(path) -> collections.Counter:
 
 @pytest.mark.e2e
 @pytest.mark.timing  # the distributed side repeats only if no bounded wait runs out
-def test_inproc_truth_is_lockstep_truth(spawn, tmp_path):
+@pytest.mark.parametrize("sensing", ["radio", "vision"])
+def test_inproc_truth_is_lockstep_truth(spawn, tmp_path, sensing):
+    """In vision mode too: each follower's track of its leader (agents/sighting.py) lives in
+    the RobotCycle both engines step."""
     scn = tmp_path / "s.toml"
-    scn.write_text(SCENARIO)
+    scn.write_text(f'sensing = "{sensing}"\n' + SCENARIO)
     a, b = tmp_path / "inproc.mcap", tmp_path / "distributed.mcap"
     err_a = _up(spawn, "--engine", "inproc", "--scenario", str(scn), "--record", str(a))
     err_b = _up(spawn, "--scenario", str(scn), "--record", str(b),

@@ -16,7 +16,8 @@ DT = 0.02
 
 
 def track(**kw) -> LeaderTrack:
-    return LeaderTrack(**{"tau_min": 0.2, "tau_max": 3.0, "v_heading": 0.04, "v_back": 0.1, **kw})
+    return LeaderTrack(**{"tau_min": 0.2, "tau_max": 3.0, "v_noise": 0.008, "v_heading": 0.01,
+                          "v_back": 0.1, **kw})
 
 
 def test_place_puts_the_sighting_in_the_followers_frame():
@@ -79,7 +80,7 @@ def test_a_leader_that_stops_keeps_the_heading_it_drove_with():
 
 
 def test_a_leader_backing_slowly_keeps_its_heading_and_reads_negative():
-    tr = track(v_heading=0.02)
+    tr = track()
     x = 0.0
     for k in range(600):
         v = 0.4 if k < 150 else -0.08  # forwards, then backing up below v_back

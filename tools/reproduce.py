@@ -219,7 +219,7 @@ def _check(name: str, rep: dict) -> tuple[bool, str]:
         return tt is not None and tt <= 20.0, f"re-formed {_s(tt)} after the switch (paper: 20 s)"
     if name == "vision_only":  # how the run was made, not what it measured
         poses = sum(n for k, n in _counts(rep).items() if k.endswith("/pose"))
-        return poses == 0, f"{poses} pose broadcasts (no radio, no dead reckoning)"
+        return poses == 0, f"{poses} pose broadcasts (no radio)"
     if name == "vision_band":  # the error stays in tens of centimetres
         s = segs[-1] if segs else {}
         lo, hi = VISION_BAND

@@ -63,6 +63,16 @@ class Params:
     # the slots); a live switch to line-6 from random starts, ids fixed: 2 of 6 with 0, 5
     # of 6 with 1. 0 runs the paper's terms alone.
     track: float = 1.0
+    # Vision mode (beyond the paper): a follower estimates its leader's velocity from the
+    # camera's sightings placed by its own odometry (agents/sighting.py). The filter's time
+    # constant, in [vision_tau_min, vision_tau_max], is set by the camera's error, measured,
+    # so that the speed's noise is vision_v_noise; a leader seen moving slower than
+    # vision_v_heading, or than twenty times that noise, says nothing of its heading, and
+    # the last one is held (docs/paper.md, "What a camera does not give").
+    vision_v_noise: float = 0.008  # m/s, 2 % of paper-sim's cruise speed
+    vision_v_heading: float = 0.01  # m/s
+    vision_tau_min: float = 0.2  # s, ten 20 ms cycles
+    vision_tau_max: float = 3.0  # s
 
     def __post_init__(self):
         if self.standing not in STANDING:
@@ -115,6 +125,8 @@ def khepera(dt: float = 0.06) -> Params:
         v_reverse_max=0.0,
         # the paper-sim values scaled by cruise speed (0.02 / 0.4) and by body (6 / 30 cm)
         standing="slot", v_stand=0.0025, v_approach=0.02, slot_align=0.04, arrival_radius=0.01,
+        # paper-sim's scaled by cruise speed; ten 60 ms cycles
+        vision_v_noise=0.0004, vision_v_heading=0.0005, vision_tau_min=0.6,
     )
 
 
@@ -129,6 +141,8 @@ def gusmao(dt: float = 0.053) -> Params:
         # a gentle wander, turning mostly at the walls, as the lead robot of Fig. 41 does
         q_wander=0.004,
         standing="slot", v_stand=0.02, v_approach=0.15, slot_align=0.04, arrival_radius=0.05,
+        # paper-sim's scaled by cruise speed; ten 53 ms cycles
+        vision_v_noise=0.003, vision_v_heading=0.004, vision_tau_min=0.5,
     )
 
 

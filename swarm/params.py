@@ -102,10 +102,11 @@ def paper_sim(dt: float = 0.02) -> Params:
         lambda_tar=1.5, q_stoch=1e-3, q_wander=0.05,
         # its nine sensors cover the front 240 deg only: backing up blind at the leader's
         # speed or more (eq. (4)) ran followers into robots behind them at random starts.
-        # On the gauntlet's tuning seeds 1-12 (six families, track on): 0.1 m/s let two
-        # followers back into each other in 9 runs of 72; 0 (never back up) in none, but 25
-        # runs never formed or held, robots ahead of their slots having to loop round; 0.05
-        # in 2, and 57 of 72 formed and held (docs/reproduction.md, "The gauntlet")
+        # On the gauntlet's tuning seeds 1-12 of six families (docs/reproduction.md, "The
+        # gauntlet"), slot tracking on: at 0.1 m/s two followers backed into each other in 9
+        # runs of 72. With the way round the leader too: 0 (never back up) 51 of 72 formed
+        # and held, 1 run with a contact, robots ahead of their slots having to loop round;
+        # 0.05, 61 of 72, 2 runs with a contact
         v_reverse_max=0.05,
         standing="slot", v_stand=0.05, v_approach=0.4, slot_align=0.04, arrival_radius=0.05,
     )

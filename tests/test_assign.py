@@ -215,18 +215,18 @@ start = { layout = "poses", poses = [[0, 0, 0], [0, -1.5, 0], [0, 1.5, 0]] }
 def test_lockstep_stall_swap_through_the_world(spawn, free_port, tmp_path):
     """A stall swap in lockstep goes world -> supervisor -> world at a fixed tick: the run
     carries on with the new S (the world takes it from the reply), records a `stalled`
-    assignment, and its truth equals the one-process loop's byte for byte (seed 19 of
-    hexagon-random-ids swaps first at 4.5 s)."""
+    assignment, and its truth equals the one-process loop's byte for byte (seed 4 of
+    hexagon-random-ids swaps first at 6.5 s)."""
     scen = ROOT / "scenarios" / "hexagon-random-ids.toml"
     rec = tmp_path / "r.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen",
                    f"tcp/127.0.0.1:{free_port}", "--quiet", "--scenario", str(scen),
-                   "--seed", "19", "--duration", "8", "--record", str(rec)])
+                   "--seed", "4", "--duration", "8", "--record", str(rec)])
     assert child.wait(timeout=120) == 0, child.err[-10:]
     run = load(rec)
     stalled = [e for e, _ in run.live_events() if e.kind == "assignment" and e.info["why"] == "stalled"]
     assert stalled, "no stall swap in 8 s"
-    s = dataclasses.replace(sc.load(scen), seed=19, duration=8.0)
+    s = dataclasses.replace(sc.load(scen), seed=4, duration=8.0)
     loop = AssignedLoop(s)
     expected = [loop.tick() for _ in range(round(s.duration / s.dt))]
     got = [x.data for x in samples(rec, ["swarm/world/truth"])]

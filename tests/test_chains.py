@@ -155,8 +155,8 @@ def test_tracking_closes_a_bearing_error_in_motion_sooner():
     from swarm.params import for_platform
 
     p = for_platform("paper-sim", 0.02)
-    assert p.track == 0.0  # off by default: the paper's dynamics in motion
-    paper, tracked = behind_moving_lead(p), behind_moving_lead(replace(p, track=1.0))
+    assert p.track == 1.0  # on by default; 0 is the paper's dynamics in motion
+    paper, tracked = behind_moving_lead(replace(p, track=0.0)), behind_moving_lead(p)
     assert paper[0] > 1.0 and tracked[0] > 1.0
     good = 0.1 * 1.5
     t_paper = np.argmax(paper < good) * 0.02 if (paper < good).any() else math.inf

@@ -541,12 +541,6 @@ def shape_good(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> boo
     return bool(sp) and e == e and e < good * sp
 
 
-def formed(f: Formation, poses: dict[int, tuple], good: float = GOOD) -> bool:
-    """Formed at this instant: every follower in place by its own row (team_good) and the
-    shape whole in the lead's frame (shape_good)."""
-    return team_good(f, poses, good) and shape_good(f, poses, good)
-
-
 def load_spec(spec: str, n: int | None = None, robots: list[int] | None = None) -> Formation:
     """A NAME|FILE argument: a TOML file if it names one, else a preset or generator."""
     if spec.endswith(".toml") or Path(spec).is_file():

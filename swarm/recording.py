@@ -257,7 +257,7 @@ class Series:
     pos: dict[int, np.ndarray]  # robot id -> position error (34), nan when not in S
     # every follower within 10 % of its own row's distance of its slot (formation.team_good)
     good: np.ndarray | None = None
-    # ... and the shape whole in the lead's frame (formation.formed): what "formed" means
+    # ... and the shape whole (formation.shape_good): what "formed" means
     formed: np.ndarray | None = None
 
     @property
@@ -287,7 +287,7 @@ def team_series(run: Run, team: int = 0) -> Series:
         sp.append(f.spacing() or math.nan)
         ver.append(cur.version)
         good.append(fm.team_good(f, tr.robots))
-        formed.append(good[-1] and fm.shape_good(f, tr.robots))  # fm.formed
+        formed.append(good[-1] and fm.shape_good(f, tr.robots))
         for r in robots:
             pos[r].append(pe.get(r, math.nan))
     return Series(np.array(ts), np.array(es), np.array(sp), np.array(ver, dtype=int),

@@ -61,9 +61,9 @@ def plan(seeds: list[int], families: list[str], out: Path,
             for key, value in sets:
                 data = sc.with_field(data, key, value)
             label = f"{family}-{seed}"
+            sc.from_dict(data, name=data["name"])  # a bad draw or --set: before any run
             path = out / "scenarios" / f"{label}.toml"
             path.write_text(sc.to_toml(data))
-            sc.from_dict(data, name=data["name"])  # a bad draw is ours: fail before any run
             jobs.append(sweep.Job(len(jobs), seed, (("family", family),), data, data["name"],
                                   None, "inproc", str(out), label=label, path=str(path)))
     return jobs

@@ -341,17 +341,23 @@ def analyse(path) -> dict:
     }
 
 
-def verdict(rep: dict) -> dict:
-    """A run's verdict from its report: `formed`, every team's last S formed and holding at
-    its end (`held`, module docstring); `time_to_formation`, the slowest team's first forming
-    in its first S, from that S's start (None if a team never formed it); `held_from`, the
-    latest sim time from which a team's last S held (None unless formed)."""
+def first_and_last(rep: dict) -> tuple[list[dict], list[dict]]:
+    """Each team's first and last piece of its time line (of those with followers)."""
     firsts, lasts = [], []
     for team in rep["teams"]:
         segs = [s for s in team["segments"] if s.get("spacing")]
         if segs:
             firsts.append(segs[0])
             lasts.append(segs[-1])
+    return firsts, lasts
+
+
+def verdict(rep: dict) -> dict:
+    """A run's verdict from its report: `formed`, every team's last S formed and holding at
+    its end (`held`, module docstring); `time_to_formation`, the slowest team's first forming
+    in its first S, from that S's start (None if a team never formed it); `held_from`, the
+    latest sim time from which a team's last S held (None unless formed)."""
+    firsts, lasts = first_and_last(rep)
     ttf = [s.get("time_to_formation") for s in firsts]
     formed = bool(lasts) and all(s.get("held") for s in lasts)
     return {"formed": formed,

@@ -11,7 +11,7 @@ the success rate and the time to formation; DIR/*.png plots both against each sw
 
 A run is "formed" when every team's last S is formed and holds to the end of the run by the
 report's rule (tools/report.py: every follower within 10 % of its own row's distance of its
-slot and the formation error (36) under 10 % of the median distance); its time to
+slot and the shape's error under 10 % of the median distance); its time to
 formation is the slowest team's first forming of its first S, and its `held_from` the time
 from which the last S held. Percentiles of the time to formation are over all runs, a run
 that never formed counting as never. The errors are the formation error (36) of each team's
@@ -253,11 +253,10 @@ def run_distributed(path: Path, seed: int, duration: float | None, rec: Path, po
 
 def row_of(rep: dict, job: Job, wall: float, rec: Path) -> dict:
     """A run's row from its report (tools/report.py: segments, clearance, collisions)."""
-    from tools.report import verdict
+    from tools.report import first_and_last, verdict
 
-    lasts = [segs[-1] for segs in ([s for s in team["segments"] if s.get("spacing")]
-                                   for team in rep["teams"]) if segs]
-    v = verdict(rep)
+    lasts = first_and_last(rep)[1]
+    judged = verdict(rep)
 
     def mean(key):
         xs = [s.get(key) for s in lasts]
@@ -265,8 +264,8 @@ def row_of(rep: dict, job: Job, wall: float, rec: Path) -> dict:
 
     cl = rep["clearance"]
     row = {"run": job.index, "seed": job.seed, **{k: v for k, v in job.values},
-           "formed": v["formed"], "time_to_formation": v["time_to_formation"],
-           "held_from": v["held_from"],
+           "formed": judged["formed"], "time_to_formation": judged["time_to_formation"],
+           "held_from": judged["held_from"],
            "final_error": mean("final_error"), "error_last_10s": mean("mean_error_last_10s"),
            "closest_robot": (cl.get("robot_robot") or {}).get("min"),
            "closest_obstacle": (cl.get("robot_obstacle") or {}).get("min"),

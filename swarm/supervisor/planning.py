@@ -79,33 +79,36 @@ class Planning:
                 a.teams[k] = a.design[k] = f
                 self.event("assignment", None, **assign.event_info(k, got, "start"))
 
-    def assign_replanned(self, k: int, new: fm.Formation | None) -> fm.Formation | None:
-        """A team planned anew (reassign, reshape): its followers matched to its slots by
-        where they stand; the design is renamed alike, for the next re-plan."""
-        if new is None or self.sc.assign != "auto":
-            return new
+    def _matched(self, k: int, new: fm.Formation, why: str):
+        """Team k's followers matched to the slots of `new` by where they stand (recorded as
+        an `assignment` event), or None: assign = "fixed", no poses, or too little gained."""
+        if self.sc.assign != "auto":
+            return None
         from swarm import assign
 
         got = assign.assign_followers(new, self.poses.latest()[1], self.authority.targets[k])
         if got is None or not got.better_by(assign.GAIN):
+            return None
+        self.event("assignment", None, **assign.event_info(k, got, why))
+        return got
+
+    def assign_replanned(self, k: int, new: fm.Formation | None) -> fm.Formation | None:
+        """A team planned anew (reassign, reshape): its followers matched to its slots by
+        where they stand; the design is renamed alike, for the next re-plan."""
+        got = None if new is None else self._matched(k, new, "re-plan")
+        if got is None:
             return new
+        from swarm import assign
+
         self.authority.design[k] = assign.rename(self.authority.design[k], got.mapping)
-        self.event("assignment", None, **assign.event_info(k, got, "re-plan"))
         return got.formation
 
     def assign_switched(self, k: int, new: fm.Formation) -> fm.Formation:
         """A team switched to a new shape (a formation event or command): its followers
         matched to the new slots by where they stand, as at the start. Taking the rows by id
         sends robots across the team to slots others stand beside."""
-        if self.sc.assign != "auto":
-            return new
-        from swarm import assign
-
-        got = assign.assign_followers(new, self.poses.latest()[1], self.authority.targets[k])
-        if got is None or not got.better_by(assign.GAIN):
-            return new
-        self.event("assignment", None, **assign.event_info(k, got, "switch"))
-        return got.formation
+        got = self._matched(k, new, "switch")
+        return new if got is None else got.formation
 
     def stall_check(self, tick: int | None = None) -> dict:
         """A follower held away from its slot (no progress while its team is not formed):

@@ -66,6 +66,11 @@ class Controller:
     # plugins' heading and speed terms (swarm.plugins.Term), in the scenario's order
     terms: tuple = ()
     robot: int = 0  # the robot's id, for the terms
+    # the leader's heading, smoothed, that slot tracking places the slot by (None: unset),
+    # and the leader it belongs to
+    _phi_l: float | None = None
+    _phi_l_of: int = -1
+    _backing: bool = False  # standing: backing into a slot behind it
 
     def step(self, u: Inputs, fixed_points: bool | None = None) -> Output:
         """One cycle. `fixed_points` (default: the controller's setting) also finds the
@@ -96,8 +101,9 @@ class Controller:
             omega, v_d = 0.0, 0.0
         elif mode == "arrived":  # at the target: no noise turning the formation round
             omega = 0.0
-        v_d = max(v_d, -p.v_reverse_max)
-        self.v = max(-min(p.v_max, p.v_reverse_max), min(p.v_max, dyn.relax(self.v, v_d, alpha, u.dt)))
+        back = self._reverse_limit(u.ir)
+        v_d = max(v_d, -back)
+        self.v = max(-min(p.v_max, back), min(p.v_max, dyn.relax(self.v, v_d, alpha, u.dt)))
         if mode == "stopped":
             self.v = 0.0
         speed, omega = _saturate(self.v, omega, b)
@@ -114,6 +120,19 @@ class Controller:
         half = b.wheel_base / 2
         return Output(speed, omega, speed - half * omega, speed + half * omega, mode, in_obs,
                       float(u_obs), v_d, psi, l, att, rep)
+
+    def _reverse_limit(self, ir) -> float:
+        """The top reverse speed, v_reverse_max, slowed to 0 as the sensors that look
+        backwards (mounted beyond 90 degrees) see something near: a robot backing into its
+        slot has no obstacle dynamics behind it, and two such robots back into each other."""
+        p, b = self.params, self.body
+        top = p.v_reverse_max
+        if top <= 0:
+            return 0.0
+        rear = [d for d, a in zip(ir, b.sensor_angles, strict=True) if math.cos(a) < -1e-9]
+        if not rear:
+            return top
+        return top * min(1.0, max(0.0, min(rear) / b.range_max))
 
     def _with_terms(self, u: Inputs, mode: str, f_form, v_d: float):
         """The formation's heading term and desired speed with the plugins' terms added.
@@ -156,8 +175,14 @@ class Controller:
             self.arrived = dist <= (3 * r if self.arrived else r)
             if self.arrived:
                 return "arrived", _zero, 0.0, p.alpha_col, psi_t, dist
-            return ("lead", lambda ph: dyn.f_target(ph, psi_t, p.lambda_tar),
-                    dyn.v_lead(dist, r, p.v_cruise, p.t_delta), p.alpha_col, psi_t, dist)
+            # off its course (an obstacle holding it aside) it slows, by lead_yield: side by
+            # side with another team's lead, each held off its target by the other, the one
+            # more off course lets the other pass instead of both marching on together
+            k = p.lead_yield
+            v = dyn.v_lead(dist, r, p.v_cruise, p.t_delta)
+            v *= (1.0 - k) + k * max(0.0, math.cos(u.phi - psi_t))
+            return ("lead", lambda ph: dyn.f_target(ph, psi_t, p.lambda_tar), v, p.alpha_col,
+                    psi_t, dist)
         if u.leader is None:  # leader silent beyond its hold time: slow down and stop
             return "lost", _zero, 0.0, p.alpha_col, None, None
         l, psi = u.leader
@@ -192,16 +217,34 @@ class Controller:
         and the standing extension take over, as without tracking."""
         p = self.params
         l, psi = u.leader
-        ex, ey = dyn.slot_offset(l, psi, u.leader_phi, dpsi, l_d)
-        ex, ey = dyn.around_leader(ex, ey, l, psi, u.leader_phi, self.body.radius,
+        phi_l = self._smoothed_leader_phi(u)
+        ex, ey = dyn.slot_offset(l, psi, phi_l, dpsi, l_d)
+        ex, ey = dyn.around_leader(ex, ey, l, psi, phi_l, self.body.radius,
                                    max(0.0, v_ref) * p.t_delta)
-        psi_v, v_v = dyn.v_track(ex, ey, v_ref, u.leader_phi, p.t_delta, p.v_max)
+        psi_v, v_v = dyn.v_track(ex, ey, v_ref, phi_l, p.t_delta, p.v_max)
+        if v_v < 0 and math.hypot(ex, ey) > p.slot_reverse * l_d:
+            # far ahead of its slot: wait for it rather than back blind all the way
+            v_v = 0.0
         k = p.track * min(1.0, max(0.0, v_ref) / p.v_cruise)
 
         def f(ph):
             return (1.0 - k) * f_paper(ph) + k * dyn.f_column(ph, psi_v, lam)
 
         return f, (1.0 - k) * v_paper + k * v_v * math.cos(u.phi - psi_v)
+
+    def _smoothed_leader_phi(self, u: Inputs) -> float:
+        """The leader's heading through a first-order filter of time constant track_tau.
+        A slot placed by the raw heading swings l_i sin(dphi) sideways with every wobble of
+        the leader, and a follower chasing it turns further than its leader did: down a
+        chain the wobble grows link by link (string instability)."""
+        leader = u.row[0] if u.row else -1
+        tau = self.params.track_tau
+        if self._phi_l is None or self._phi_l_of != leader or tau <= 0:
+            self._phi_l, self._phi_l_of = u.leader_phi, leader
+        else:
+            d = math.remainder(u.leader_phi - self._phi_l, math.tau)
+            self._phi_l = math.remainder(self._phi_l + min(1.0, u.dt / tau) * d, math.tau)
+        return self._phi_l
 
     def _standing(self, u: Inputs, f_paper, v_paper: float, w: float, lam: float, dpsi: float,
                   l_d: float):
@@ -213,14 +256,19 @@ class Controller:
         ex, ey = dyn.slot_offset(l, psi, phi_l, dpsi, l_d)
         d = math.hypot(ex, ey)
         d_align = p.slot_align * l_d
-        self.settled = d < (2 * d_align if self.settled else d_align)
+        self.settled = d < ((p.slot_leave if self.settled else 1.0) * d_align)
         # the way to the slot, round the leader if it stands in it (d stays the slot's)
         wx, wy = dyn.around_leader(ex, ey, l, psi, phi_l, self.body.radius)
         psi_s, d_way = math.atan2(wy, wx), math.hypot(wx, wy)
         # settled: aligned with the leader and still; a unicycle cannot slide sideways onto
         # the last centimetres, and chasing them would turn it to and fro
         a = 0.0 if self.settled else dyn.slot_weight(d, d_align)
-        if d < p.slot_reverse * l_d and math.cos(psi_s - phi_l) < 0:
+        # with hysteresis: a slot beside the leader's heading lies ahead one moment and
+        # behind the next, and flipping the way by pi each time wags the robot to and fro
+        behind = math.cos(psi_s - phi_l)
+        self._backing = d < p.slot_reverse * l_d and behind < (p.back_band if self._backing
+                                                                else -p.back_band)
+        if self._backing:
             # near a slot behind it, the robot backs into it: heading for it would set the
             # slot and the alignment terms against each other (opposite directions, equal
             # weight at d_align: no heading control at all), and turning round swings the

@@ -56,6 +56,12 @@ def time_constant(sigma: float, dt: float, v_noise: float, tau_min: float,
 # heading: at twenty standard deviations that direction is within 3 deg, and a still
 # leader's noise never gets there (exp(-200) on the speed's two axes)
 HEADING_OUT = 20.0
+# how far above v_back a speed must stand to be read as forwards for certain: a leader backing
+# at its top reverse speed is measured at it give or take the noise (or rounding, by an exact
+# camera), and read as driving forwards it turns its heading, and every slot placed by it,
+# round by pi
+BACK_OUT = 5.0  # times the speed's noise
+BACK_SLACK = 1.05  # times v_back
 
 
 @dataclass(slots=True)
@@ -67,7 +73,8 @@ class LeaderTrack:
     v_noise. The heading is the direction of motion when the leader moves at v_heading or
     HEADING_OUT times the speed's noise, whichever is more (an exact camera sees the
     direction of the slightest motion, a noisy one only of a brisk one). A unicycle moves
-    along its heading, backwards at most v_back, so above that it is going forwards; slower,
+    along its heading, backwards at most v_back, so well above that (BACK_OUT times the
+    speed's noise) it is going forwards; slower,
     the direction is read as forwards or backwards, whichever is nearer the heading held.
     Slower still (a leader standing, or its speed lost in the noise) the heading is held:
     the last one it drove with, which is what a leader that stopped on its target, or
@@ -112,16 +119,17 @@ class LeaderTrack:
             sigma = math.sqrt(self.var)
             self.tau = time_constant(sigma, dt, self.v_noise, self.tau_min, self.tau_max)
             if self.settled(t):
-                self._turn(max(self.v_heading,
-                               HEADING_OUT * speed_noise(sigma, dt, self.tau)))
+                noise = speed_noise(sigma, dt, self.tau)
+                self._turn(max(self.v_heading, HEADING_OUT * noise),
+                           self.v_back * BACK_SLACK + BACK_OUT * noise)
         self.n, self.t = self.n + 1, t
 
-    def _turn(self, v_min: float) -> None:
+    def _turn(self, v_min: float, v_forwards: float) -> None:
         v = math.hypot(self.vx, self.vy)
         if v < v_min:
             return
         moving = math.atan2(self.vy, self.vx)
-        if self.heading is None or v > self.v_back:
+        if self.heading is None or v > v_forwards:
             self.heading = moving
         elif abs(wrap(moving - self.heading)) > math.pi / 2:
             self.heading = wrap(moving + math.pi)  # backing up

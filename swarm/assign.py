@@ -198,7 +198,14 @@ class StallWatch:
     # transit make the nearest slots change hands back and forth; undoing a swap a few
     # seconds later only restarts the wait (seen as 2>6, then 2>6 again 4.5 s on)
     tabu: float = 12.0
+    # each swap of one S makes the next wait `backoff` times longer: a team that cannot
+    # settle (a wide line seen by cameras) is otherwise matched again every window, each
+    # match restarting every approach
+    # (on the gauntlet's tuning seeds 1-12: 75 of 96 formed and held with 1, 76 with 2)
+    backoff: float = 2.0
     history: dict[int, list] = field(default_factory=dict)
+    swaps: dict[int, int] = field(default_factory=dict)  # team -> swaps since its S came
+    mine: dict[int, tuple] = field(default_factory=dict)  # team -> rows its last swap made
     keys: dict[int, tuple] = field(default_factory=dict)
     left: dict[int, dict[tuple, float]] = field(default_factory=dict)  # rows -> when left
 
@@ -210,6 +217,8 @@ class StallWatch:
                 continue
             key = tuple(sorted(f.to_wire_rows().items()))
             if self.keys.get(k) != key:  # a new S: start watching afresh
+                if key != self.mine.get(k):
+                    self.swaps[k] = 0
                 self.keys[k], self.history[k] = key, []
             errs = fm.row_errors(f, poses)
             followers = [i for i in f.rows if i != f.lead]
@@ -222,9 +231,10 @@ class StallWatch:
                 hist.clear()
                 continue
             hist.append((now, errs))
-            while len(hist) > 1 and hist[1][0] <= now - self.window + 1e-9:
+            window = self.window * self.backoff ** self.swaps.get(k, 0)
+            while len(hist) > 1 and hist[1][0] <= now - window + 1e-9:
                 hist.pop(0)
-            if not stalled(hist, now, self.window, self.progress, limits):
+            if not stalled(hist, now, window, self.progress, limits):
                 continue
             a = assign_followers(f, poses, targets[k] if k < len(targets) else None)
             if a is None or not a.better_by(self.gain):
@@ -234,6 +244,7 @@ class StallWatch:
             if now - left.get(back, -math.inf) < self.tabu:
                 continue
             left[key] = now
+            self.mine[k], self.swaps[k] = back, self.swaps.get(k, 0) + 1
             hist.clear()
             out.append((k, a))
         return out

@@ -50,8 +50,10 @@ class Params:
     standing: str = "slot"
     v_stand: float = 0.05  # m/s, leader speed below which the slot dynamics start to count
     v_approach: float = 0.4  # m/s, top speed of the approach to the slot
-    slot_align: float = 0.04  # d_align / l_d: where the heading turns from the slot to the leader's
+    slot_align: float = 0.06  # d_align / l_d: where the heading turns from the slot to the leader's
     slot_reverse: float = 0.1  # / l_d: a slot behind and nearer than this is backed into
+    slot_leave: float = 1.5  # a settled robot leaves its slot at this many d_align (under 10 % of l_d)
+    back_band: float = 0.2  # |cos| hysteresis of backing into a slot (0: none)
     arrival_radius: float = 0.05  # m: the lead robot stops this near its target
     # Beyond the paper: in motion, the weight of the slot-tracking terms (agents/dynamics.py
     # v_track) against the row's own, where the leader's heading is known (its broadcast).
@@ -63,6 +65,12 @@ class Params:
     # the slots); a live switch to line-6 from random starts, ids fixed: 2 of 6 with 0, 5
     # of 6 with 1. 0 runs the paper's terms alone.
     track: float = 1.0
+    # Beyond the paper: the lead robot's speed falls with cos(heading - target's direction),
+    # by this weight. Two teams crossing, each lead held off its course by the other beside
+    # it, marched on together for metres; the one more off course now lets the other pass.
+    # Tuning seeds 1-12, crossing family: 9 of 12 formed and held with 0, 11 with 1.
+    lead_yield: float = 1.0
+    track_tau: float = 1.5  # s: the leader's heading that tracking places the slot by, smoothed
     # Vision mode (beyond the paper): a follower estimates its leader's velocity from the
     # camera's sightings placed by its own odometry (agents/sighting.py). The filter's time
     # constant, in [vision_tau_min, vision_tau_max], is set by the camera's error, measured,
@@ -78,8 +86,12 @@ class Params:
         if self.standing not in STANDING:
             raise ValueError(f"params.standing: expected one of {', '.join(STANDING)}, "
                              f"got {self.standing!r}")
-        if not 0.0 <= self.track <= 1.0:
-            raise ValueError(f"params.track: must be in [0, 1], got {self.track!r}")
+        for name, lo, hi in (("track", 0.0, 1.0), ("lead_yield", 0.0, 1.0),
+                             ("back_band", 0.0, 0.99), ("slot_leave", 1.0, math.inf),
+                             ("track_tau", 0.0, math.inf)):
+            x = getattr(self, name)
+            if not lo <= x <= hi:
+                raise ValueError(f"params.{name}: must be in [{lo:g}, {hi:g}], got {x!r}")
 
 
 STANDING = ("slot", "paper")
@@ -108,7 +120,7 @@ def paper_sim(dt: float = 0.02) -> Params:
         # and held, 1 run with a contact, robots ahead of their slots having to loop round;
         # 0.05, 61 of 72, 2 runs with a contact
         v_reverse_max=0.05,
-        standing="slot", v_stand=0.05, v_approach=0.4, slot_align=0.04, arrival_radius=0.05,
+        standing="slot", v_stand=0.05, v_approach=0.4, arrival_radius=0.05,
     )
 
 
@@ -125,7 +137,7 @@ def khepera(dt: float = 0.06) -> Params:
         # rest are still open: docs/reproduction.md, "The gauntlet")
         v_reverse_max=0.0,
         # the paper-sim values scaled by cruise speed (0.02 / 0.4) and by body (6 / 30 cm)
-        standing="slot", v_stand=0.0025, v_approach=0.02, slot_align=0.04, arrival_radius=0.01,
+        standing="slot", v_stand=0.0025, v_approach=0.02, arrival_radius=0.01,
         # paper-sim's scaled by cruise speed; ten 60 ms cycles
         vision_v_noise=0.0004, vision_v_heading=0.0005, vision_tau_min=0.6,
     )
@@ -141,7 +153,7 @@ def gusmao(dt: float = 0.053) -> Params:
         t2c_obs=100 * dt, v_cruise=0.15, v_max=0.5, lambda_tar=1 / (20 * dt), q_stoch=1e-4,
         # a gentle wander, turning mostly at the walls, as the lead robot of Fig. 41 does
         q_wander=0.004,
-        standing="slot", v_stand=0.02, v_approach=0.15, slot_align=0.04, arrival_radius=0.05,
+        standing="slot", v_stand=0.02, v_approach=0.15, arrival_radius=0.05,
         # paper-sim's scaled by cruise speed; ten 53 ms cycles
         vision_v_noise=0.003, vision_v_heading=0.004, vision_tau_min=0.5,
     )

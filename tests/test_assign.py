@@ -158,6 +158,29 @@ def test_stall_watch_swaps_a_held_follower_only_after_the_window():
     assert all(w2.check(0.5 * k, [g], poses, [None]) == [] for k in range(10))
 
 
+def test_stall_watch_waits_longer_after_each_swap_of_one_s():
+    """A team that stays stalled whatever it is matched to: the second swap of the same S
+    waits backoff times the window (2 s, then 4 s, then 8 s); a new S from outside starts
+    again at 2 s."""
+    f = fm.preset("line")
+    # 2 and 3 crossed under every matching in turn: each check puts them across their rows
+    w = assign.StallWatch(window=2.0, tabu=0.0)
+    cur, swaps = f, []
+    for k in range(40):
+        t = 0.5 * k
+        left = [i for i in (2, 3) if cur.rows[i].dpsi > 0][0]
+        right = 5 - left
+        poses = {1: (0.0, 0.0, 0.0), left: (0.0, -1.5, 0.0), right: (0.0, 1.5, 0.0)}
+        for _, a in w.check(t, [cur], poses, [None]):
+            cur, swaps = a.formation, swaps + [t]
+    # the first after 2 s, the next 4 s after the checks start again (at 2.5 s), then 8 s
+    assert swaps[:3] == [2.0, 6.5, 15.0]
+    assert w.swaps[0] == 3
+    other = fm.from_rows([[0, 0, 0.2], [1, P / 2, 1.6], [1, -P / 2, 1.6]], None, "wider")
+    w.check(20.0, [other], {1: (0.0, 0.0, 0.0), 2: (0.0, 9.0, 0.0), 3: (0.0, -9.0, 0.0)}, [None])
+    assert w.swaps[0] == 0  # a new S from outside: back to the plain window
+
+
 def test_stall_watch_leaves_a_follower_that_makes_progress():
     f = fm.preset("line")
     w = assign.StallWatch(window=2.0)

@@ -169,6 +169,54 @@ def test_tracking_closes_a_bearing_error_in_motion_sooner():
         replace(p, track=1.5)
 
 
+def column_sway(params, n=7, seconds=60.0, dt=0.02, seed=3):
+    """A column of n driving along +x (the lead robot with its heading noise, every follower
+    hearing its leader's true pose as the radio gives it), from in place: each follower's
+    heading std over the last half of the run, from the lead robot back."""
+    from agents.controller import Controller, Inputs
+    from swarm.bodies import body
+
+    rng = np.random.default_rng(seed)
+    ctl = [Controller(params, body("paper-sim"), np.random.default_rng(rng.integers(1 << 30)),
+                      with_fixed_points=False) for _ in range(n)]
+    pose = [[-1.5 * i, 0.0, 0.0] for i in range(n)]
+    speed = [params.v_cruise] * n
+    for c in ctl:
+        c.v = params.v_cruise
+    heads = []
+    for _ in range(int(seconds / dt)):
+        prev = [list(p) for p in pose]
+        for i, c in enumerate(ctl):
+            x, y, phi = pose[i]
+            if i == 0:
+                u = Inputs(phi, (0.6,) * 9, dt, (0, 0.0, 0.2), target=(1e3, math.atan2(-y, 1e3 - x)))
+            else:
+                lx, ly, lphi = prev[i - 1]
+                u = Inputs(phi, (0.6,) * 9, dt, (i, 0.0, 1.5),
+                           leader=(math.hypot(lx - x, ly - y), math.atan2(ly - y, lx - x)),
+                           v_ref=speed[i - 1], leader_phi=lphi)
+            o = c.step(u)
+            speed[i] = o.speed
+            pose[i] = [x + o.speed * math.cos(phi) * dt, y + o.speed * math.sin(phi) * dt,
+                       phi + o.omega * dt]
+        heads.append([p[2] for p in pose])
+    h = np.array(heads)[len(heads) // 2:]
+    return h.std(axis=0)
+
+
+def test_a_column_sways_no_more_at_its_tail_than_at_its_head():
+    """The slot a follower tracks is placed by its leader's heading, smoothed: placed by the
+    raw heading it swings sideways with every wobble of the leader, and each follower turns
+    further than its leader did, down the chain (with track_tau = 0 the last of seven
+    sways several times as much as the first)."""
+    from swarm.params import for_platform
+
+    sway = column_sway(for_platform("paper-sim", 0.02))
+    print("heading std, lead robot back:", np.round(np.degrees(sway), 2))
+    assert sway[-1] < 1.5 * sway[1]
+    assert np.degrees(sway).max() < 5.0
+
+
 # --- a deep chain in a lockstep swarm -------------------------------------------------------
 
 @pytest.mark.e2e

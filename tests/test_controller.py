@@ -139,6 +139,44 @@ def test_backing_up_is_limited_on_paper_sim():
     assert o.speed < -0.9  # up to the 1 m/s limit
 
 
+def test_backing_up_slows_to_a_stop_when_something_is_behind():
+    """The same follower, too close to its leader, with something 5 cm behind it on the
+    sensors mounted beyond 90 degrees (+-120 deg on paper-sim): it backs no faster than
+    that nearness allows, and not at all when the reading is 0."""
+    rear = [i for i, a in enumerate(B.sensor_angles) if math.cos(a) < 0]
+    assert rear  # paper-sim looks a little backwards
+
+    def backing(reading):
+        ir = [B.range_max] * len(B.sensor_angles)
+        for i in rear:
+            ir[i] = reading
+        c = Controller(P, B, np.random.default_rng(0), with_fixed_points=False)
+        for _ in range(200):
+            o = c.step(Inputs(0.0, tuple(ir), 0.02, (1, 0.0, 1.5), leader=(0.5, 0.0), v_ref=0.4))
+        return o.speed
+
+    assert backing(B.range_max) == pytest.approx(-P.v_reverse_max, abs=1e-6)
+    assert backing(0.05) == pytest.approx(-P.v_reverse_max * 0.05 / B.range_max, abs=1e-4)
+    assert backing(0.0) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_far_ahead_of_its_slot_a_follower_waits_rather_than_backing_blind():
+    """3 m ahead of its slot behind a leader at cruise speed (the leader coming on behind
+    it): tracking wants it to back up, but it only stands and lets the slot come; 12 cm
+    ahead of its slot behind a slow leader it does back into it."""
+    def speed_ahead(by, v_ref):
+        c = Controller(P, B, np.random.default_rng(0), with_fixed_points=False)
+        for _ in range(100):
+            # the leader straight behind, heading +x like the follower; the slot 1.5 m behind it
+            o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5),
+                              leader=(by - 1.5, math.pi) if by > 1.5 else (1.5 - by, 0.0),
+                              v_ref=v_ref, leader_phi=0.0))
+        return o.v_des
+
+    assert speed_ahead(3.0, 0.4) == pytest.approx(0.0, abs=1e-9)
+    assert speed_ahead(0.12, 0.06) < 0.0
+
+
 def stand_by(params, start, row=(1, math.pi / 4, 1.5), seconds=40.0, dt=0.02):
     """A follower beside a lead robot that stands still at the origin, heading 0: closed loop
     of the controller and unicycle kinematics, its leader's pose as the radio gives it. The
@@ -214,3 +252,21 @@ def test_paper_option_rejected_value():
     from dataclasses import replace
     with pytest.raises(ValueError, match="params.standing"):
         replace(P, standing="sometimes")
+
+
+def test_a_lead_robot_off_its_course_slows_and_lets_the_other_pass():
+    """The lead robot's desired speed is the cruise speed on course and falls with the cosine
+    of how far off its target's direction it heads (params.lead_yield): held 80 deg off by an
+    obstacle beside it, it nearly stops; with lead_yield = 0 it cruises on regardless."""
+    from dataclasses import replace
+
+    def v_des(params, off):
+        c = Controller(params, B, np.random.default_rng(0), with_fixed_points=False)
+        return c.step(Inputs(0.0, (0.6,) * 9, 0.02, (0, 0.0, 0.2), target=(20.0, off))).v_des
+
+    assert v_des(P, 0.0) == pytest.approx(P.v_cruise)
+    assert v_des(P, math.radians(80)) == pytest.approx(P.v_cruise * math.cos(math.radians(80)))
+    assert v_des(P, math.radians(120)) == 0.0
+    assert v_des(replace(P, lead_yield=0.0), math.radians(80)) == pytest.approx(P.v_cruise)
+    with pytest.raises(ValueError, match="params.lead_yield"):
+        replace(P, lead_yield=2.0)

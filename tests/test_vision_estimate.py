@@ -118,3 +118,28 @@ def test_a_noisy_camera_lengthens_the_time_constant_and_tells_no_wild_speed():
             told.append(tr.speed())
     assert 0.7 < tr.tau < 1.5
     assert max(told) < 0.1 and tr.heading is None
+
+
+def test_a_leader_backing_at_its_top_reverse_speed_is_not_turned_round():
+    """A leader backing at exactly v_back: its measured speed goes a hair above v_back now
+    and then (by rounding with an exact camera, by the noise with a real one), which alone
+    would read as driving forwards the other way (the heading, and every slot placed by it,
+    turned by pi)."""
+    import numpy as np
+
+    for noisy in (False, True):
+        rng = np.random.default_rng(2)
+        tr = track()
+        x, flips = 5.0, 0
+        for k in range(3000):
+            x += (0.4 if k < 500 else -0.1) * DT
+            if noisy:
+                d, b = vision_reading((0.0, 0.0, 0.0), (x, 0.0, 0.0), rng)
+                px, py = place(0.0, 0.0, 0.0, d, b)
+            else:
+                px, py = x, 0.0
+            tr.update(1, k * DT, px, py)
+            if k > 500 and tr.heading is not None and abs(tr.heading) > math.pi / 2:
+                flips += 1
+        assert flips == 0, f"noisy={noisy}"
+        assert tr.heading == pytest.approx(0.0, abs=0.2)

@@ -1,6 +1,7 @@
 """Bad input everywhere: random bytes, wrong types, wrong schema versions, NaN and
 infinities, huge arrays. Decoding only ever raises DecodeError; a running swarm shrugs off
-100 000 such samples on every key it listens on, and (lockstep) runs exactly as without them."""
+30 000 such samples on every key it listens on (every junk kind and every well-formed but wrong
+message on each key many times over), and (lockstep) runs exactly as without them."""
 
 from __future__ import annotations
 
@@ -202,19 +203,27 @@ print(f"sent {sent} bad samples in {time.monotonic() - t0:.1f} s", flush=True)
 '''
 
 
+# 30 000 samples at 3000 a second: about 10 s of junk, about as long as the 30 s lockstep run
+# takes here, and some 880 samples on each of the 34 keys, where 36 on a key take it through
+# every junk kind (6) and every well-formed but wrong message of its family (at most 9)
+FLOOD_SAMPLES = 30_000
+FLOOD_DURATION_S = 30
+FLOOD_TICKS = 1500  # FLOOD_DURATION_S at the default dt of 0.02 s
+
+
 @pytest.mark.e2e
 # a flood as fast as the machine takes: beside another flood or a realtime run, a link can
 # miss its 1 s lease (docs/reliability.md), so it runs in the group that never runs two
 @pytest.mark.timing
-def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, tmp_path):
+def test_swarm_survives_30k_bad_samples_and_runs_as_without(spawn, free_port, tmp_path):
     def run(port, rec, fuzz: bool):
         child = up(spawn, port, "--n", "6", "--formation", "hexagon", "--clock", "lockstep",
-                   "--duration", "60", "--seed", "5", "--record", str(rec))
+                   "--duration", str(FLOOD_DURATION_S), "--seed", "5", "--record", str(rec))
         fz = None
         if fuzz:
             ep = f"tcp/127.0.0.1:{port}"
             wait_for(lambda: swarm_pids(f"world --connect {ep}"), 30, "the world process", child)
-            fz = subprocess.run([sys.executable, "-c", FUZZER, ep, "100000", "1"],
+            fz = subprocess.run([sys.executable, "-c", FUZZER, ep, str(FLOOD_SAMPLES), "1"],
                                 capture_output=True, text=True, timeout=300)
             assert fz.returncode == 0, fz.stderr[-500:]
             print(fz.stdout.strip())
@@ -233,11 +242,11 @@ def test_swarm_survives_100k_bad_samples_and_runs_as_without(spawn, free_port, t
     a, b = truths(clean), truths(fuzzed)
     # every process lived to the end: the world ran every tick, every robot answered
     # every tick, and the world counted the bad commands it dropped
-    assert len(b) == len(a) == 3000
+    assert len(b) == len(a) == FLOOD_TICKS
     run_f = load(fuzzed)
     for rid in range(1, 7):  # a state at least every STATE_EVERY ticks, from first to last
-        ticks = sorted({s.tick for s in run_f.states[rid] if 0 <= s.tick < 3000})  # not junk
-        assert ticks[0] == 0 and ticks[-1] >= 3000 - STATE_EVERY, rid
+        ticks = sorted({s.tick for s in run_f.states[rid] if 0 <= s.tick < FLOOD_TICKS})  # not junk
+        assert ticks[0] == 0 and ticks[-1] >= FLOOD_TICKS - STATE_EVERY, rid
         assert max(b - a for a, b in zip(ticks, ticks[1:], strict=False)) <= STATE_EVERY, rid
     stats = next(e for e in run_f.events if e.kind == "world_stats")
     print(f"world dropped {stats.info.get('bad_samples')} bad samples")

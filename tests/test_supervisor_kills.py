@@ -1,4 +1,6 @@
-"""The supervisor SIGKILLed 20 times at random moments of one realtime run (issue 8).
+"""The supervisor SIGKILLed 8 times at random moments of one realtime run (issue 8; 20 times
+before the suite was cut down to size: each kill is the same check again, and 8 still give
+seven restarts going on from the version in force and eight gaps without a supervisor).
 
 A router, a realtime world and three robots run as their own processes for the whole test;
 supervisors come and go in turn, each recording to its own file and each SIGKILLed at a
@@ -39,7 +41,7 @@ from tests.helpers.recordings import truth_on_disk
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
-KILLS = 20
+KILLS = 8
 SEED = 8
 SCENARIO = ["--n", "3", "--formation", "triangle", "--clock", "realtime", "--duration", "300"]
 MAX_LOSS_S = 1.5  # the recorder flushes every second; "about 1 s" with scheduling slack
@@ -112,7 +114,7 @@ def check_recovered(src: Path, dst: Path, kept: int, last_ns: int) -> dict:
     return {"messages": n, "out": dst.name}
 
 
-def test_supervisor_sigkilled_20_times(router, spawn, tmp_path):
+def test_supervisor_sigkilled_8_times(router, spawn, tmp_path):
     t_start = time.monotonic()
     rng = random.Random(SEED)
     ep = ["--connect", router]

@@ -28,12 +28,15 @@ def cli(spawn, port, *args):
 
 @pytest.mark.timing
 def test_kill_lead_realtime_replans_and_reforms(spawn, free_port, tmp_path):
+    """Robot 1, the lead, killed from the command line some 10 s into a realtime hexagon
+    (formed at about 8 s): the supervisor re-plans within 100 ms of the loss, with a new lead,
+    and the survivors' error is printed over the 10 s or so the run goes on."""
     rec = tmp_path / "kill.mcap"
     child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
-               "--duration", "50", "--record", str(rec))
+               "--duration", "25", "--record", str(rec))
     ep = f"tcp/127.0.0.1:{free_port}"
     wait_for(lambda: swarm_pids(f"robot --id 6 --connect {ep}"), 30, "robots")
-    time.sleep(17)
+    time.sleep(10)
     rc, out, err = cli(spawn, free_port, "kill", "1")
     assert rc == 0 and "killed robot 1" in out, err
     rc, out, err = cli(spawn, free_port, "status", "--json")
@@ -51,10 +54,11 @@ def test_kill_lead_realtime_replans_and_reforms(spawn, free_port, tmp_path):
     run = load(rec)
     t, e = map(np.array, error_series(run))
     t_kill = next(ev.t for ev in run.events if ev.kind == "robot_lost" and ev.robot == 1)
-    late = e[(t > t_kill) & (t <= t_kill + 30)]
+    late = e[t > t_kill]
     # realtime convergence depends on how loaded the machine is, so it is printed here and
     # asserted on the deterministic lockstep run below
-    print(f"survivors' error: {late.max():.3f} m at worst, {late[-1]:.3f} m 30 s after the kill")
+    print(f"survivors' error: {late.max():.3f} m at worst, {late[-1]:.3f} m "
+          f"{t[-1] - t_kill:.1f} s after the kill (at {t_kill:.1f} s)")
 
 
 def test_lead_failure_lockstep_reforms_within_30s(spawn, free_port, tmp_path):

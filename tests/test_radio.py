@@ -66,9 +66,16 @@ def test_delay_is_checked():
 RUN = ROOT / "scenarios" / "radio-loss.toml"
 
 
-@pytest.mark.e2e
-@pytest.mark.parametrize("radio", ["loss = 0.3", "loss = 0.1\ndelay = 0.1\njitter = 0.05"])
-def test_hexagon_forms_through_a_poor_radio(spawn, tmp_path, radio):
+@pytest.mark.parametrize("radio, engine", [
+    # the radio model lives in the robot's cycle (agents/cycle.py), which both engines step
+    # alike (tests/test_inproc.py): the 30 % loss in the in-process engine, in 3 s, and
+    pytest.param("loss = 0.3", "inproc", id="loss = 0.3-inproc"),
+    # a lossy, slow, jittery radio through the real processes (the robot's ring of its
+    # leader's broadcasts and the pose window sized by the delay)
+    pytest.param("loss = 0.1\ndelay = 0.1\njitter = 0.05", "distributed", marks=pytest.mark.e2e,
+                 id="loss = 0.1\ndelay = 0.1\njitter = 0.05"),
+])
+def test_hexagon_forms_through_a_poor_radio(spawn, tmp_path, radio, engine):
     """Issue 8: with 30 % of the broadcasts lost the hexagon still forms (mean error under
     0.2 m over the last 10 s of a 60 s lockstep run); and so through a slow, jittery one."""
     text = RUN.read_text().replace("[radio]\nloss = 0.3", "[radio]\n" + radio)
@@ -76,8 +83,10 @@ def test_hexagon_forms_through_a_poor_radio(spawn, tmp_path, radio):
     scen = tmp_path / "radio.toml"
     scen.write_text(text)
     rec = tmp_path / "radio.mcap"
+    bus = (["--engine", "inproc"] if engine == "inproc"
+           else ["--listen", f"tcp/127.0.0.1:{find_free_port()}"])
     up = spawn([sys.executable, "-m", "swarm.cli", "up", "--quiet", "--scenario", str(scen),
-                "--listen", f"tcp/127.0.0.1:{find_free_port()}", "--record", str(rec)])
+                *bus, "--record", str(rec)])
     assert up.wait(timeout=110) == 0, up.err[-10:]
     t, err = map(np.array, error_series(load(rec, with_states=False)))
     last = err[t >= t[-1] - 10.0]

@@ -53,10 +53,15 @@ with Bus(ep) as bus:
 '''
 
 
+# s of the realtime run: the foreign S come from about 3 s to about 10 s into it, the hexagon
+# is formed at about 8 s, and the error is taken over the last 10 s
+DURATION = "22"
+
+
 def start(spawn, port, rec, *flags):
     ep = f"tcp/127.0.0.1:{port}"
     child = up(spawn, port, *flags, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
-               "--duration", "30", "--seed", "4", "--record", str(rec))
+               "--duration", DURATION, "--seed", "4", "--record", str(rec))
     wait_for(lambda: swarm_pids(f"world --connect {ep}"), 30, "the world process", child)
     return ep, child
 
@@ -65,7 +70,7 @@ def test_foreign_s_is_overridden_each_time_on_a_plain_bus(spawn, free_port, tmp_
     rec = tmp_path / "plain.mcap"
     ep, child = start(spawn, free_port, rec)
     time.sleep(3.0)
-    out = subprocess.run([sys.executable, "-c", FOREIGN, ep, "10", "1.0", "copy"],
+    out = subprocess.run([sys.executable, "-c", FOREIGN, ep, "10", "0.5", "copy"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr[-500:]
     assert child.wait(timeout=90) == 0, child.err[-10:]

@@ -53,8 +53,9 @@ def test_lockstep_repeats_exactly(spawn, tmp_path):
 @pytest.mark.timing
 def test_sigkill_follower_swarm_keeps_running(spawn, free_port, tmp_path):
     rec = tmp_path / "kill.mcap"
+    # 12 s: the kill comes some 4-5 s in, and what is asserted after it needs 2 s of the run
     child = up(spawn, free_port, "--n", "6", "--formation", "hex1", "--clock", "realtime",
-               "--duration", "20", "--seed", "1", "--record", str(rec))
+               "--duration", "12", "--seed", "1", "--record", str(rec))
     marker = f"robot --id 5 --connect tcp/127.0.0.1:{free_port}"
     deadline = time.monotonic() + 30
     while not swarm_pids(marker) and time.monotonic() < deadline:

@@ -131,7 +131,9 @@ def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
         bus.subscribe(Topics().formation, on_formation)
         wait(lambda: (s := status()) and all(r["alive"] for r in s["robots"].values()), 60,
              "three robots alive")
-        err = wait(lambda: (s := status()) and s["t"] > 20 and s["formation_error"][0] < 0.2
+        # the triangle forms within some 4 s of the start (lockstep: 0.08 m at 4 s, under
+        # 0.02 m from 6 s on): from 8 s on an error under 0.2 m is the formed triangle's
+        err = wait(lambda: (s := status()) and s["t"] > 8 and s["formation_error"][0] < 0.2
                    and s["formation_error"][0], 90, "the triangle to form")
         print(f"\nformed across namespaces: error {err:.3f} m")
         t_cut = time.monotonic()

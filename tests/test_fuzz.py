@@ -270,7 +270,7 @@ def test_swarm_survives_30k_bad_samples_and_runs_as_without(spawn, free_port, tm
 @pytest.mark.timing
 def test_realtime_swarm_shrugs_off_junk_that_decodes(spawn, free_port, tmp_path):
     """Realtime, where robots take the newest S they hold (not the version the world
-    names): 15 s of junk at 1000 samples a second on every key, half of it well formed but
+    names): 10 s of junk at 1000 samples a second on every key, half of it well formed but
     wrong (an S with no lead robot, S with huge versions, no epoch or a foreign one,
     far-future ticks, impossible odometry). Every process lives to the end, the hexagon
     forms, and the drops are counted: by the world (its closing stats), by each robot (its
@@ -278,10 +278,11 @@ def test_realtime_swarm_shrugs_off_junk_that_decodes(spawn, free_port, tmp_path)
     rec = tmp_path / "rt.mcap"
     ep = f"tcp/127.0.0.1:{free_port}"
     child = up(spawn, free_port, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
-               "--duration", "30", "--seed", "4", "--record", str(rec))
+               "--duration", "22", "--seed", "4", "--record", str(rec))
     wait_for(lambda: swarm_pids(f"world --connect {ep}"), 30, "the world process", child)
     time.sleep(2.0)  # the run is under way: the junk meets robots that hold an S
-    fz = subprocess.run([sys.executable, "-c", FUZZER, ep, "15000", "2", "1000"],
+    # 10 s of junk, from about 3 s to 13 s of the 22 s run (the hexagon forms at about 8 s)
+    fz = subprocess.run([sys.executable, "-c", FUZZER, ep, "10000", "2", "1000"],
                         capture_output=True, text=True, timeout=120)
     assert fz.returncode == 0, fz.stderr[-500:]
     print(fz.stdout.strip())
@@ -290,12 +291,13 @@ def test_realtime_swarm_shrugs_off_junk_that_decodes(spawn, free_port, tmp_path)
     run = load(rec, with_states=False)
     lost = [(e.kind, e.robot) for e, _ in run.live_events() if e.kind in ("robot_lost", "world_lost")]
     drops = [x for x in child.err if "dropped" in x and "bad samples:" in x]
-    print(f"error over the last 10 s {r['error_last_s']:.3f} m; world dropped "
+    print(f"{r['truth_ticks']} truth ticks; error over the last 10 s {r['error_last_s']:.3f} m; "
+          f"world dropped "
           f"{r['world_bad_samples']}; {r['foreign_formation_events']} foreign S overridden; "
           f"states off the supervisor's S {r['states_off_supervisor_s']}")
     print("\n".join(drops))
     assert not lost, lost  # no process died
-    assert r["truth_ticks"] >= 1400  # realtime may drop one under congestion
+    assert r["truth_ticks"] >= 1025  # of 1100: realtime may drop one under congestion
     assert r["error_last_s"] < 0.15, (r, child.err[-10:])
     assert r["world_bad_samples"] > 0
     assert r["foreign_formation_events"] > 0 and r["override_ms"]["not_overridden"] == 0

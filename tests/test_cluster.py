@@ -84,6 +84,9 @@ def kill_group(p: subprocess.Popen) -> None:
     p.wait(timeout=20)
 
 
+# the two tests that compare with `baseline` run on one xdist worker, so that the baseline
+# sweep (module scope) runs once, not once a worker
+@pytest.mark.xdist_group("cluster")
 @pytest.mark.e2e
 def test_cluster_rows_equal_jobs_and_a_lost_worker_loses_no_row(baseline, dask_processes,
                                                                  spawn, tmp_path):
@@ -141,6 +144,7 @@ def test_cluster_rows_equal_jobs_and_a_lost_worker_loses_no_row(baseline, dask_p
     assert g["complete"] and [x["family"] for x in g["runs"]] == ["random-start"]
 
 
+@pytest.mark.xdist_group("cluster")
 @pytest.mark.e2e
 def test_local_cluster_rows_equal_jobs_and_ctrl_c_cancels_the_rest(baseline, spawn, tmp_path):
     out = tmp_path / "sweep"

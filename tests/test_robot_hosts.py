@@ -97,8 +97,9 @@ def event_times(rec, kind: str) -> dict[int, int]:
 
 def hosted_run(spawn, port: int, rec, ids: str):
     """A realtime run of six robots in hosts of three, every robot alive; the swarm up child
-    and the host of `ids`'s command-line marker."""
-    child = up(spawn, port, *REALTIME, "--duration", "14", "--robots-per-process", "3",
+    and the host of `ids`'s command-line marker. 9 s: the kill comes once every robot is
+    alive (some 2-4 s in), and the survivors' 50 commands after it take 1 s."""
+    child = up(spawn, port, *REALTIME, "--duration", "9", "--robots-per-process", "3",
                "--record", str(rec))
     marker = f"robot --ids {ids} --connect tcp/127.0.0.1:{port}"
     wait_for(lambda: swarm_pids(marker), 30, f"the host of robots {ids}")
@@ -123,6 +124,7 @@ def test_kill_in_a_host_ends_that_robot_alone(spawn, free_port, tmp_path):
     # the host's other robots kept answering their sensors; robot 2 said nothing more
     # (a command already on its way when the order came may still be recorded)
     after = commands_after(rec, lost[2] + 200_000_000)
+    print(f"commands after robot 2 was lost: {after}")
     assert after.get(2, 0) == 0 and after.get(1, 0) > 50 and after.get(3, 0) > 50, after
 
 
@@ -139,7 +141,9 @@ def test_sigkill_of_a_host_is_its_robots_lost_and_a_replan(spawn, free_port, tmp
     forms = [(s.log_time, m.FormationMsg.from_wire(s.data)) for s in samples(rec, ["swarm/formation"])]
     last = [f for t, f in forms if t >= max(lost.values())]
     assert last and not {4, 5, 6} & set(last[-1].teams[0]["rows"]), last[-1:]
-    assert commands_after(rec, max(lost.values())).get(1, 0) > 50
+    after = commands_after(rec, max(lost.values()))
+    print(f"commands after robots 4-6 were lost: {after}")
+    assert after.get(1, 0) > 50
 
 
 @pytest.mark.parametrize("argv, line", [

@@ -216,15 +216,16 @@ def test_formed_at_on_hand_made_series():
     assert formed_at(t, good(), 0.0, 99) is None
 
 
-def test_hexagon_run_plot_and_report_agree(spawn, free_port, tmp_path):
+def test_hexagon_run_plot_and_report_agree(spawn, tmp_path):
     """A real six-robot hexagon: the figures, and a report whose time to formation is where
     every follower comes within 10 % of its own row's distance and stays, as computed by
     hand from the recording's truth and S (tests/helpers/recordings.formed_by_hand: the rule
-    written again, not the report's code)."""
+    written again, not the report's code). The run is the in-process engine's: the tools
+    are under test here, and its recording is a lockstep swarm's (tests/test_inproc.py)."""
     path = tmp_path / "hex.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "6", "--formation", "hexagon",
                    "--clock", "lockstep", "--duration", "24", "--seed", "1", "--quiet",
-                   "--listen", f"tcp/127.0.0.1:{free_port}", "--record", str(path)])
+                   "--engine", "inproc", "--record", str(path)])
     assert child.wait(timeout=100) == 0, child.err[-10:]
     figs = run_cli("plot", str(path), "--out", str(tmp_path / "figs"))
     assert figs.returncode == 0, figs.stderr

@@ -145,7 +145,7 @@ def make_config(mode: str = "client", connect: Iterable[str] = (), listen: Itera
 # robots lost a quarter of its sensor messages and commands in the router whenever a tx task
 # was not scheduled within the millisecond (54 % of the ticks had a robot missing); with
 # these none was lost (0.5 %, docs/performance.md). Lockstep traffic is BLOCK and keeps the
-# defaults: there only a flood is droppable, and under the fuzz test's 100 000 bad samples
+# defaults: there only a flood is droppable, and under a fuzz run of 100 000 bad samples
 # the longer wait let a robot's link to the router lapse once in about six runs.
 REALTIME_QUEUES = {
     "transport/link/tx/queue/congestion_control/drop/wait_before_drop": 10000,

@@ -22,6 +22,9 @@ from swarm.plugins import PluginError, TermContext, describe_error
 
 # slots, not frozen: a frozen dataclass's __init__ sets each field through object.__setattr__,
 # five times slower, and a robot builds one of each every cycle
+TURN = 0.1  # rad: a leader's heading this far from its smoothed one is smoothed over tau / 2
+
+
 @dataclass(slots=True)
 class Inputs:
     phi: float  # own heading in the frame the robot uses (its dead-reckoning frame, or 0)
@@ -83,7 +86,7 @@ class Controller:
         in_obs = bool(lets) and u_obs > 0
         d_min = min(d for d in u.ir if d < b.range_max - 1e-9) if lets else b.range_max
 
-        mode, f_form, v_d, alpha, psi, l = self._formation(u)
+        mode, f_form, v_d, alpha, psi, l = self._formation(u, bool(lets))
         if self.terms and mode not in ("stopped", "arrived"):
             f_form, v_d = self._with_terms(u, mode, f_form, v_d)
         if in_obs:  # eq. (22): the obstacle term dominates the velocity
@@ -160,7 +163,7 @@ class Controller:
 
         return f, v_d + extra
 
-    def _formation(self, u: Inputs):
+    def _formation(self, u: Inputs, sees: bool = False):
         """(mode, heading term, desired speed, alpha, psi, l) for the row in force."""
         p = self.params
         self._calm = 0.0
@@ -175,10 +178,11 @@ class Controller:
             self.arrived = dist <= (3 * r if self.arrived else r)
             if self.arrived:
                 return "arrived", _zero, 0.0, p.alpha_col, psi_t, dist
-            # off its course (an obstacle holding it aside) it slows, by lead_yield: side by
-            # side with another team's lead, each held off its target by the other, the one
-            # more off course lets the other pass instead of both marching on together
-            k = p.lead_yield
+            # held off its course by something its sensors see, it slows, by lead_yield: side
+            # by side with another team's lead, each held off its target by the other, the
+            # one more off course lets the other pass instead of both marching on together.
+            # In the open it turns to its target at speed (slowing there held its team back)
+            k = p.lead_yield if sees else 0.0
             v = dyn.v_lead(dist, r, p.v_cruise, p.t_delta)
             v *= (1.0 - k) + k * max(0.0, math.cos(u.phi - psi_t))
             return ("lead", lambda ph: dyn.f_target(ph, psi_t, p.lambda_tar), v, p.alpha_col,
@@ -243,6 +247,9 @@ class Controller:
             self._phi_l, self._phi_l_of = u.leader_phi, leader
         else:
             d = math.remainder(u.leader_phi - self._phi_l, math.tau)
+            # a wobble of a few degrees is smoothed over tau; a real turn (the lead turning
+            # to its target) goes through at once, as the slot must turn with it
+            tau /= 1.0 + (d / TURN) ** 2
             self._phi_l = math.remainder(self._phi_l + min(1.0, u.dt / tau) * d, math.tau)
         return self._phi_l
 

@@ -65,12 +65,17 @@ class Params:
     # the slots); a live switch to line-6 from random starts, ids fixed: 2 of 6 with 0, 5
     # of 6 with 1. 0 runs the paper's terms alone.
     track: float = 1.0
-    # Beyond the paper: the lead robot's speed falls with cos(heading - target's direction),
-    # by this weight. Two teams crossing, each lead held off its course by the other beside
-    # it, marched on together for metres; the one more off course now lets the other pass.
-    # Tuning seeds 1-12, crossing family: 9 of 12 formed and held with 0, 11 with 1.
+    # Beyond the paper: while its sensors see something, the lead robot's speed falls with
+    # cos(heading - target's direction), by this weight. Two teams crossing, each lead held
+    # off its course by the other beside it, marched on together for metres; the one more off
+    # course now lets the other pass. Tuning seeds 1-12, crossing family: 9 of 12 formed and
+    # held with 0, 12 with 1. Slowing in the open too (turning to the target at the start)
+    # held the team back: random-start p50 26.6 s against 22.8 s.
     lead_yield: float = 1.0
-    track_tau: float = 1.5  # s: the leader's heading that tracking places the slot by, smoothed
+    # s: the time constant of the leader's heading that tracking places the slot by (a turn
+    # of more than agents/controller.TURN passes faster). By the raw heading (0) the sway of a
+    # column of seven grew link by link to 10 deg at its tail; 1.5 s: 1.2 deg (test_chains)
+    track_tau: float = 1.5
     # Vision mode (beyond the paper): a follower estimates its leader's velocity from the
     # camera's sightings placed by its own odometry (agents/sighting.py). The filter's time
     # constant, in [vision_tau_min, vision_tau_max], is set by the camera's error, measured,

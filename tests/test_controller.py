@@ -256,17 +256,25 @@ def test_paper_option_rejected_value():
 
 def test_a_lead_robot_off_its_course_slows_and_lets_the_other_pass():
     """The lead robot's desired speed is the cruise speed on course and falls with the cosine
-    of how far off its target's direction it heads (params.lead_yield): held 80 deg off by an
-    obstacle beside it, it nearly stops; with lead_yield = 0 it cruises on regardless."""
+    of how far off its target's direction it heads (params.lead_yield) while its sensors see
+    something (here a robot 0.45 m off on its right-hand sensor at -120 deg): held 80 deg off,
+    it nearly stops. In the open it turns to its target at cruise speed, and with
+    lead_yield = 0 it cruises on regardless."""
     from dataclasses import replace
 
-    def v_des(params, off):
+    beside = tuple(0.45 if round(math.degrees(a)) == -120 else B.range_max
+                   for a in B.sensor_angles)
+
+    def v_des(params, off, ir=beside):
         c = Controller(params, B, np.random.default_rng(0), with_fixed_points=False)
-        return c.step(Inputs(0.0, (0.6,) * 9, 0.02, (0, 0.0, 0.2), target=(20.0, off))).v_des
+        out = c.step(Inputs(0.0, ir, 0.02, (0, 0.0, 0.2), target=(20.0, off)))
+        assert not out.obstacle  # the obstacle's own speed rule (22) is not what acts
+        return out.v_des
 
     assert v_des(P, 0.0) == pytest.approx(P.v_cruise)
     assert v_des(P, math.radians(80)) == pytest.approx(P.v_cruise * math.cos(math.radians(80)))
     assert v_des(P, math.radians(120)) == 0.0
+    assert v_des(P, math.radians(80), (B.range_max,) * 9) == pytest.approx(P.v_cruise)
     assert v_des(replace(P, lead_yield=0.0), math.radians(80)) == pytest.approx(P.v_cruise)
     with pytest.raises(ValueError, match="params.lead_yield"):
         replace(P, lead_yield=2.0)

@@ -309,6 +309,8 @@ class WorldInfo(Message):
     robots: Annotated[tuple[int, ...], Meta(max_length=MAX_ARRAY)]
     # dicts in Python: {"kind", "center", "size"|"radius"|"points", "angle" (rect), "velocity"}
     obstacles: Annotated[tuple[Circle | Rect | Polygon, ...], Meta(max_length=MAX_ARRAY)]
+    # sha256 (hex) of the key the world's closing report will carry (swarm/run_seal.py)
+    seal: Str | None = None
 
     def _python(self):
         obstacles = tuple(_shape_dict(s) for s in self.obstacles)

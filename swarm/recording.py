@@ -20,6 +20,7 @@ from mcap.stream_reader import StreamReader
 
 from swarm import formation as fm
 from swarm import messages as m
+from swarm import run_seal
 from swarm.errors import InputError
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -174,12 +175,16 @@ class Run:
     @property
     def run_over_at(self) -> float:
         """Sim time at which the world reported its end."""
-        return next((e.t for e in self.events if e.ends_run()), math.inf)
+        return next((e.t for e in self.events if self.ends_run(e)), math.inf)
+
+    def ends_run(self, e: m.Event) -> bool:
+        """The closing report of this run's world (under its seal: swarm/run_seal.py)."""
+        return run_seal.opens(self.info.seal if self.info is not None else None, e)
 
     def live_events(self) -> list[tuple[m.Event, int]]:
         """(event, log time) of the run proper: those recorded before the world's end report
         (the robots lost after it are being shut down, not failing)."""
-        end = next((i for i, e in enumerate(self.events) if e.ends_run()), len(self.events))
+        end = next((i for i, e in enumerate(self.events) if self.ends_run(e)), len(self.events))
         return list(zip(self.events[:end], self.event_wall[:end], strict=True))
 
 

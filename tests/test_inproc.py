@@ -8,6 +8,7 @@ from __future__ import annotations
 import collections
 import sys
 
+import msgspec
 import pytest
 
 from swarm import messages as m
@@ -86,7 +87,9 @@ def test_inproc_truth_is_lockstep_truth(spawn, tmp_path, sensing):
     # pose broadcasts are the distributed run's traffic only)
     for key in ("swarm/robot/2/state", "swarm/robot/1/control", "swarm/formation"):
         assert ra.counts[key] == rb.counts[key], key
-    assert ra.info == rb.info
+    # the same arena; only the world process seals its closing report (swarm/run_seal.py)
+    assert msgspec.structs.replace(ra.info, seal=None) == msgspec.structs.replace(rb.info, seal=None)
+    assert ra.info.seal is None and rb.info.seal is not None
     assert [m.State.from_wire(s.data) for s in samples(a, ["swarm/robot/3/state"])] == \
         [m.State.from_wire(s.data) for s in samples(b, ["swarm/robot/3/state"])]
 

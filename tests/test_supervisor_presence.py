@@ -7,7 +7,7 @@ from __future__ import annotations
 import threading
 
 from swarm import messages as m
-from swarm import scenario
+from swarm import run_seal, scenario
 from swarm.supervisor.supervisor import Supervisor
 from swarm.topics import Topics
 
@@ -33,6 +33,8 @@ class MemoryBus:
     def versions(self) -> list[int]:
         return [m.FormationMsg.from_wire(p).version for k, p in self.sent
                 if k == self.t.formation]
+
+KEY, SEAL = run_seal.new_key()  # the world's, as a world process draws it
 
 
 def start(n: int = 4):
@@ -98,6 +100,8 @@ def world_gone(monkeypatch, grace: float):
     monkeypatch.setattr(presence, "WORLD_GRACE", grace)
     sup, bus, t = start()
     sup.presence.on_world_liveliness(WORLD, True)
+    info = m.WorldInfo(0.0, "paper-sim", 0.3, "radio", "lockstep", 0.02, (1, 2), (), SEAL)
+    sup.intake.on_sample(t.world_info, info.to_wire(), None)
     sup.presence.on_world_liveliness(WORLD, False)
     return sup, bus, t
 
@@ -106,10 +110,20 @@ def test_the_world_ending_its_run_is_not_a_world_lost(monkeypatch):
     """Its token may go before its closing report arrives: the report, within the grace,
     makes the loss the end of the run."""
     sup, bus, t = world_gone(monkeypatch, 0.2)
-    end = m.Event(60.0, m.RUN_END, None, {"ticks": 3000}).to_wire()
+    end = m.Event(60.0, m.RUN_END, None, {"ticks": 3000, run_seal.KEY: KEY}).to_wire()
     sup.intake.on_sample(t.event, end, None)
     threading.Event().wait(0.5)
     assert world_events(bus, t) == ["world_up"]
+
+
+def test_a_closing_report_without_the_worlds_key_does_not_end_the_run(monkeypatch):
+    """Another session's report (run_seal): the world's loss stands, and re-plans go on."""
+    sup, bus, t = world_gone(monkeypatch, 0.2)
+    forged = m.Event(60.0, m.RUN_END, None, {"ticks": 3000, run_seal.KEY: "0" * 32}).to_wire()
+    sup.intake.on_sample(t.event, forged, None)
+    threading.Event().wait(0.5)
+    assert world_events(bus, t) == ["world_up", "world_lost"]
+    assert not sup.presence.run_over and sup.decoder.total_bad == 1
 
 
 def test_a_world_that_goes_without_a_closing_report_is_lost(monkeypatch):

@@ -19,7 +19,10 @@ from collections import deque
 
 import numpy as np
 
+import msgspec
+
 from swarm import messages as m
+from swarm import run_seal
 from swarm import scenario as sc
 from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
@@ -41,6 +44,7 @@ class World:
     def __init__(self, scenario: Scenario, bus: Bus, topics: Topics, duration: float | None):
         self.sc, self.bus, self.t = scenario, bus, topics
         self.sim = WorldSim(scenario)
+        self.key, self.seal = run_seal.new_key()  # only our closing report carries the key
         self.duration = duration if duration is not None else scenario.duration
         self.lockstep = scenario.clock == "lockstep"
         self.cond = threading.Condition()
@@ -151,7 +155,8 @@ class World:
         self.bus.put(self.t.event, m.Event(self.sim.t, kind, robot, info).to_wire(), block=True)
 
     def publish_info(self) -> None:
-        self.bus.put(self.t.world_info, self.sim.info().to_wire(), block=True)
+        info = msgspec.structs.replace(self.sim.info(), seal=self.seal)
+        self.bus.put(self.t.world_info, info.to_wire(), block=True)
 
     def wait_start(self) -> None:
         """Lockstep: start only when the supervisor (and its recorder), S and every robot are
@@ -384,7 +389,7 @@ class World:
                  "latency_p99_ms": round(float(np.percentile(lat, 99)), 3),
                  "bad_samples": self.decoder.total_bad}
         try:
-            self.event(m.RUN_END, None, **stats)
+            self.event(m.RUN_END, None, **stats, **{run_seal.KEY: self.key})
         except BusError:
             pass
         print("world: " + " ".join(f"{k}={v}" for k, v in stats.items()), flush=True)

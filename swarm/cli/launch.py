@@ -30,6 +30,7 @@ from swarm.errors import InputError
 from swarm.formation_intake import FormationIntake
 from swarm.ids import hosts, per_process
 from swarm.ids import ranges as _ranges
+from swarm.run_seal import RunSeal
 from swarm.tick_course import AHEAD, TickCourse
 from swarm.topics import Topics
 
@@ -241,6 +242,7 @@ class Launcher(Children):
         self.intake = FormationIntake(Decoder("swarm up", log_every=math.inf), scenario.robots)
         self.s_lock = threading.Lock()
         self.stats: dict | None = None
+        self.seal = RunSeal()  # which closing report is our world's (swarm/run_seal.py)
         self.first_seen: tuple[float, int, float] | None = None  # (monotonic, tick, t) of the
         # first truth read: the rate shown is counted from there
         self.lost: list[int] = []
@@ -338,6 +340,7 @@ class Launcher(Children):
             self.truth_rx = bus.channel(self.topics.truth, keep="newest", size=1)
             bus.watch_liveliness(self.topics.alive_role("supervisor"), self.on_supervisor)
             bus.subscribe(self.topics.formation, self.on_formation)
+            bus.subscribe(self.topics.world_info, lambda k, p, a: self.seal.take_info_payload(p))
             bus.subscribe(self.topics.event, self.on_event)
         return self.monitor
 
@@ -410,7 +413,7 @@ class Launcher(Children):
         e = event_of(payload)
         if e is None:
             return
-        if e.ends_run():
+        if self.seal.ends(e):  # another session's closing report ends nothing
             self.stats = e.info
         elif e.kind == "robot_lost" and e.robot is not None and self.stats is None:
             self.lost.append(e.robot)

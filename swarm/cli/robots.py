@@ -19,6 +19,7 @@ from swarm.cli.launch import Children, child_args, event_of, how_ended
 from swarm.errors import InputError
 from swarm.ids import hosts, parse_ids, per_process
 from swarm.ids import ranges as _ranges
+from swarm.run_seal import RunSeal
 from swarm.topics import Topics
 
 
@@ -31,6 +32,7 @@ class Robots(Children):
         self.names: list[str] = []  # one process each: a robot, or a host of k (agents/host.py)
         self.topics = Topics(args.prefix)
         self.over = threading.Event()
+        self.seal = RunSeal()  # the world whose closing report ends our robots
         self.world_seen = False
         self.world_here = False
         self.t0 = time.monotonic()
@@ -43,7 +45,7 @@ class Robots(Children):
 
     def on_event(self, key, payload, attachment):
         e = event_of(payload)
-        if e is not None and e.ends_run():
+        if e is not None and self.seal.ends(e):  # another session's report ends nothing
             self.over.set()
             self.stopping.set()
 
@@ -70,6 +72,7 @@ class Robots(Children):
         names = self.names
         # the first robot's login (under --secure) lets us listen: anyone logged in may
         with Bus(self.args.connect, **self.login(f"robot-{self.ids[0]}")) as bus:
+            bus.subscribe(self.topics.world_info, lambda k, p, a: self.seal.take_info_payload(p))
             bus.subscribe(self.topics.event, self.on_event)
             bus.watch_liveliness(self.topics.alive("world", 0), self.on_world)
             while not self.stopping.wait(0.2):

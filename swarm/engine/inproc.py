@@ -238,7 +238,9 @@ class InProc:
         stats = {"ticks": ticks, "wall_s": round(wall, 3), "sim_s": round(self.sim.t, 3),
                  "tick_rate": round(ticks / wall, 1) if wall > 0 else 0.0,
                  "late_ticks": 0, "overruns": 0, "bad_samples": 0, "engine": "inproc"}
-        self.world_event("world_stats", None, **stats)
+        # unsealed (run_seal): nothing else publishes into this process, and the recording
+        # stays the same from run to run
+        self.world_event(m.RUN_END, None, **stats)
         presence = self.sup.presence
         presence.run_ended()
         presence.on_world_liveliness(self.t.alive("world", 0), False)

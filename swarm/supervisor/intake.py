@@ -1,5 +1,6 @@
 """Every sample the supervisor hears: zenoh's callback queues it, with the time it came, and
-takes at once what decisions need (the truth, the end of the run, an S to guard); the writer
+takes at once what decisions need (the truth, the end of the run under the world's seal,
+an S to guard); the writer
 thread records it (swarm/supervisor/recorder.py) and, in realtime, runs what goes by
 simulated time.
 """
@@ -15,6 +16,7 @@ from typing import TYPE_CHECKING
 
 from swarm import messages as m
 from swarm.decoding import Decoder
+from swarm.run_seal import RunSeal
 from swarm.supervisor.truth import TruthView
 from swarm.topics import Topics
 
@@ -27,10 +29,11 @@ log = logging.getLogger("swarm.supervisor")
 class Intake:
     def __init__(self, topics: Topics, decoder: Decoder, truth: TruthView,
                  recorder: Recorder | None, stopping: threading.Event, *,
-                 on_formation: Callable[[bytes], None], on_run_end: Callable[[], None],
-                 on_truth: Callable[[], None] | None):
+                 seal: RunSeal, on_formation: Callable[[bytes], None],
+                 on_run_end: Callable[[], None], on_truth: Callable[[], None] | None):
         self.t, self.decoder, self.truth, self.rec, self.stopping = (
             topics, decoder, truth, recorder, stopping)
+        self.seal = seal
         self.on_formation, self.on_run_end, self.on_truth = on_formation, on_run_end, on_truth
         self.inbox: collections.deque = collections.deque()
         self.ready = threading.Event()
@@ -61,10 +64,17 @@ class Intake:
             elif msg is not None and self.truth.course.last is not None:  # not the first one
                 self.decoder.drop(key, f"truth of tick {msg.tick} after tick "
                                        f"{self.truth.course.last}")
+        elif key == self.t.world_info:
+            info = self.decoder.decode(m.WorldInfo, key, payload)
+            if info is not None:
+                self.seal.take_info(info)
         elif key == self.t.event:
             e = self.decoder.decode(m.Event, key, payload)
             if e is not None and e.ends_run():
-                self.on_run_end()
+                if self.seal.ends(e):
+                    self.on_run_end()
+                else:  # another session's (run_seal): robots going now still fail
+                    self.decoder.drop(key, "a closing report without the world's key")
 
     def _handle(self, now_ns: int, key: str, payload: bytes) -> None:
         if self.rec is not None:

@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from swarm.run_seal import RunSeal
 from swarm.supervisor.authority import Authority
 from swarm.topics import Topics
 
@@ -36,6 +37,7 @@ class Presence:
         self.world_alive = False
         self.world_lost_at: float | None = None  # a loss waiting for WORLD_GRACE
         self.run_over = False
+        self.seal = RunSeal()  # which closing report is the world's (swarm/run_seal.py)
 
     def run_ended(self) -> None:
         """The world's closing report: robots are being shut down, not failing (no re-plans)."""
@@ -76,6 +78,7 @@ class Presence:
         with self.lock:
             since, self.world_lost_at = self.world_lost_at, None
             if since is not None and not self.run_over:
+                self.seal.forget()  # a world started again draws a new key
                 self.event("world_lost", None, how="liveliness", since=since)
 
     def robot_seen(self, rid: int, alive: bool, how: str) -> None:

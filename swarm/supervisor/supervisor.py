@@ -71,6 +71,7 @@ class Supervisor:
         self.control = Control(scenario, bus, topics, lock, event, self.authority,
                                self.presence, self.planning, self.truth)
         self.intake = Intake(topics, self.decoder, self.truth, recorder, self.stopping,
+                             seal=self.presence.seal,
                              on_formation=self.guard.on_formation_sample,
                              on_run_end=self.presence.run_ended,
                              on_truth=self.realtime_truth if scenario.clock == "realtime" else None)

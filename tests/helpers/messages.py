@@ -32,7 +32,7 @@ def samples(mod) -> list:
                       ({"kind": "circle", "center": (1.0, 2.0), "radius": 0.5},)),
         mod.WorldInfo(0.0, "khepera", 0.07, "vision", "realtime", 0.05, (1,), (
             {"kind": "rect", "center": [6.0, 0.5], "size": [0.4, 0.2], "angle": 0.3, "velocity": [0.1, 0]},
-            {"kind": "polygon", "points": [[0, 0], [2.0, 0.0], [2.0, 2.0]]})),
+            {"kind": "polygon", "points": [[0, 0], [2.0, 0.0], [2.0, 2.0]]}), "5e" * 32),
         mod.Control("stop"),
     ]
 

@@ -353,11 +353,14 @@ class WorldInfo(Message):
     dt: float
     robots: tuple[int, ...]
     obstacles: tuple[dict, ...]  # {"kind", "center", "size"|"radius"|"points", "velocity"}
+    seal: str | None = None  # sha256 of the key of the world's closing report
 
     SPEC: ClassVar = {
         "t": _float, "robot": _str, "diameter": _float, "sensing": _str, "clock": _str,
         "dt": _float, "robots": _list_of(_int), "obstacles": _list_of(_obstacle),
+        "seal": _optional(_str),
     }
+    OPTIONAL: ClassVar = frozenset({"seal"})
     MAPS: ClassVar = frozenset({"obstacles"})
 
 

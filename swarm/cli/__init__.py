@@ -202,8 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
     for name, what in (("kill", "make robot ID fail as a crashed process does"),
                        ("stop", "make robot ID halt but stay alive"),
                        ("resume", "let a stopped robot ID move again")):
-        k = sub.add_parser(name, help=what)
-        k.add_argument("id", type=int, metavar="ID")
+        k = sub.add_parser(name, help=what, description=what[0].upper() + what[1:] + ".")
+        k.add_argument("id", type=int, metavar="ID",
+                       help="the robot's id, as `swarm status` lists it (the lead robot too)")
         if name == "kill":
             k.add_argument("--remove", action="store_true",
                            help="also take its body out of the arena (by default it stays "

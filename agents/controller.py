@@ -19,7 +19,6 @@ from swarm.formation import row_kind
 from swarm.params import Params
 from swarm.plugins import PluginError, TermContext, describe_error
 
-
 # slots, not frozen: a frozen dataclass's __init__ sets each field through object.__setattr__,
 # five times slower, and a robot builds one of each every cycle
 TURN = 0.1  # rad: a leader's heading this far from its smoothed one is smoothed over tau / 2

@@ -17,9 +17,8 @@ import threading
 import time
 from collections import deque
 
-import numpy as np
-
 import msgspec
+import numpy as np
 
 from swarm import messages as m
 from swarm import run_seal

@@ -314,8 +314,22 @@ def _short(x: Any) -> str:
     return s if len(s) <= 60 else s[:57] + "..."
 
 
+SHIPPED = Path(__file__).resolve().parent / "scenarios"  # the worked examples, in the package
+
+
+def locate(path: str | Path) -> Path:
+    """A scenario file by its path, or a shipped one by its name (`hexagon-random`, or
+    `scenarios/hexagon-random.toml` as the docs write it) where no such file is here: an
+    installed swarm runs the worked examples without a source checkout."""
+    p = Path(path)
+    if p.exists() or len(p.parts) > 2 or (len(p.parts) == 2 and p.parts[0] != "scenarios"):
+        return p
+    shipped = SHIPPED / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
+    return shipped if shipped.is_file() else p
+
+
 def load(path: str | Path) -> Scenario:
-    path = Path(path)
+    path = locate(path)
     data = load_data(path)
     try:
         return dataclasses.replace(from_dict(data, name=path.stem), source=str(path))
@@ -325,7 +339,7 @@ def load(path: str | Path) -> Scenario:
 
 def load_data(path: str | Path) -> dict:
     """A scenario file's TOML as read, not yet checked (`from_dict` checks it)."""
-    path = Path(path)
+    path = locate(path)
     try:
         return tomllib.loads(path.read_text())
     except OSError as e:

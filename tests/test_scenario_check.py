@@ -278,6 +278,30 @@ def test_scenario_check_help():
     assert r.returncode == 0 and "without starting any process" in r.stdout
 
 
+def test_shipped_scenarios_are_listed_and_run_by_name(tmp_path):
+    """The package holds the worked scenarios (a wheel install has no checkout): `swarm
+    scenario list` names each, and a name loads the file it names from any folder."""
+    r = cli("scenario", "list", "--json")
+    assert r.returncode == 0, r.stderr
+    rows = json.loads(r.stdout)
+    assert [d["name"] for d in rows] == sorted(p.stem for p in sc.SHIPPED.glob("*.toml"))
+    assert len(rows) >= 20 and all(d["about"] for d in rows)
+    two = next(d for d in rows if d["name"] == "two-teams")
+    assert two["robots"] == 6 and two["formations"] == ["triangle", "triangle"]
+    by_name = subprocess.run([sys.executable, "-m", "swarm.cli", "scenario", "check", "--json",
+                              "hexagon-random"], capture_output=True, text=True, timeout=60,
+                             cwd=tmp_path)  # no scenarios/ here
+    assert by_name.returncode == 0, by_name.stderr
+    d = json.loads(by_name.stdout)
+    assert d == {**json.loads(cli("scenario", "check", "--json",
+                                  str(SCEN / "hexagon-random.toml")).stdout),
+                 "file": "hexagon-random"}
+    # a name that is not shipped, nor a file, is the loader's one line (exit 2)
+    r = cli("scenario", "check", "no-such-scenario")
+    assert r.returncode == 2
+    assert r.stderr.strip() == "swarm scenario: error: no-such-scenario: cannot read (No such file or directory)"
+
+
 def _pids(needle: str) -> list[str]:
     r = subprocess.run(["pgrep", "-f", needle], capture_output=True, text=True)
     return r.stdout.split()

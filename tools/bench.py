@@ -153,15 +153,15 @@ def engine_section(quick: bool) -> dict:
     import tempfile
     from pathlib import Path
 
+    from swarm import scenario as sc
     from tools import bench_peer
     from tools.bench_floor import single_process
 
-    root = Path(__file__).resolve().parent.parent
     dur = "10" if quick else "60"
     hexagon = ["--n", "6", "--formation", "hexagon", "--clock", "lockstep", "--duration", dur,
                "--seed", "1", "--quiet"]
     runs = {"inproc_hexagon": [*hexagon, "--engine", "inproc"],
-            "inproc_100_obstacles": ["--scenario", str(root / "scenarios/bench-100-obstacles.toml"),
+            "inproc_100_obstacles": ["--scenario", str(sc.SHIPPED / "bench-100-obstacles.toml"),
                                      "--engine", "inproc", "--quiet"]
             + (["--duration", "2"] if quick else [])}
     out: dict = {}

@@ -16,7 +16,7 @@ from pathlib import Path
 from swarm import scenario as sc
 from swarm.errors import InputError
 
-SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+SCENARIOS = sc.SHIPPED
 SWITCH_WINDOW = 20.0  # s after a change of S in which "the error stays low through the switch"
 REFORM_AFTER_OBSTACLES = 15.0  # s: deep chains re-form this soon after the last obstacle
 

@@ -136,7 +136,7 @@ def base_data(args) -> tuple[dict, str]:
     if getattr(args, "scenario", None):
         if getattr(args, "n", None) or getattr(args, "formation", None):
             raise InputError("--scenario: give either a scenario file or --n/--formation")
-        path = Path(args.scenario)
+        path = sc.locate(args.scenario)
         data = sc.load_data(path)
         sc.load(path)  # checked as it is, so an error names the file's own field
         return data, path.stem

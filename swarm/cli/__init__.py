@@ -9,6 +9,7 @@ import argparse
 import importlib
 import sys
 
+from swarm import __version__
 from swarm.errors import InputError
 from swarm.topics import DEFAULT_ENDPOINT
 
@@ -46,13 +47,17 @@ def _run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=float, help="cycle time in seconds (default 0.02)")
     p.add_argument("--robot", help="platform: paper-sim, khepera, gusmao, or a plugin's")
     p.add_argument("--assign", choices=("auto", "fixed"),
-                   help="auto: followers take the slots nearest them, at the start and when "
-                        "stalled (default); fixed: the ids keep the rows as written")
+                   help="auto: followers take the slots nearest them, at the start, when "
+                        "stalled and at a switch (a scenario's default); fixed: the ids keep "
+                        "the rows as written (the default of --n/--formation, whose line "
+                        "start is laid out slot by slot already)")
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--scenario", metavar="FILE", help="scenario TOML file")
-    p.add_argument("--n", type=int, help="number of robots (default 6, or the scenario's)")
+    p.add_argument("--scenario", metavar="FILE",
+                   help="scenario TOML file, or the name of a shipped one (hexagon-random; "
+                        "`swarm scenario list` lists them)")
+    p.add_argument("--n", type=int, help="number of robots (default 6; a scenario sets its own)")
     p.add_argument("--formation", help="preset or generator name (default hexagon)")
     _plugin(p)
 
@@ -62,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="swarm",
         description="Attractor-dynamics formation control (Monteiro & Bicho 2010) as a "
                     "distributed swarm of robot processes on Eclipse Zenoh.")
+    ap.add_argument("--version", action="version", version=f"swarm {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     up = sub.add_parser("up", help="run a whole swarm: router, world, robots, supervisor",
@@ -181,8 +187,15 @@ def build_parser() -> argparse.ArgumentParser:
     fset.add_argument("--team", type=int, default=1, help="team number (default 1)")
     _connect(fset)
 
-    scn = sub.add_parser("scenario", help="validate scenario files without running them")
+    scn = sub.add_parser("scenario", help="list the shipped scenarios; validate scenario files")
     ssub = scn.add_subparsers(dest="action", metavar="ACTION", required=True)
+    lst = ssub.add_parser(
+        "list", help="the worked scenarios shipped with swarm, each runnable by its name",
+        description="List the scenarios shipped inside the package (the paper's experiments "
+                    "and worked examples): name, team size and what each shows. Run one with "
+                    "`swarm up --scenario NAME`; copy its file (--json gives the path) to "
+                    "write your own.")
+    lst.add_argument("--json", action="store_true", help="every field, and each file's path")
     chk = ssub.add_parser(
         "check", help="validate scenario files and summarise them",
         description="Load each scenario as `swarm up --scenario` would, every field checked "
@@ -395,6 +408,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(getattr(importlib.import_module(modname), func)(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # `swarm ... | head`: the reader has all it wanted
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except InputError as e:
         print(f"swarm {args.command}: error: {e}", file=sys.stderr)
         return 2

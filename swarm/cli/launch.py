@@ -76,7 +76,7 @@ def child_args(args, endpoint: str) -> list[str]:
     """The arguments every process of a run is started with (the same scenario for all)."""
     out = ["--connect", endpoint, "--prefix", args.prefix]
     if args.scenario:
-        out += ["--scenario", str(Path(args.scenario).resolve())]
+        out += ["--scenario", str(sc.locate(args.scenario).resolve())]
     else:
         out += ["--n", str(args.n or 6), "--formation", args.formation or "hexagon"]
     for flag in ("clock", "seed", "sensing", "duration", "dt", "robot", "assign"):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from collections import Counter
 
@@ -98,7 +99,45 @@ def text(path: str, d: dict) -> str:
     return "\n".join(lines)
 
 
+def about(path) -> str:
+    """A shipped scenario's first comment sentence: what it shows."""
+    first = []
+    for line in path.read_text().splitlines():
+        if not line.startswith("#"):
+            break
+        first.append(line.lstrip("# ").strip())
+    text = " ".join(first)
+    # a sentence ends at ". " but not after the paper's abbreviations (Sect. 5.1, Figs. 12)
+    sentence = re.split(r"(?<!Sect)(?<!Sects)(?<!Fig)(?<!Figs)(?<!eq)\. ", text)[0].rstrip(".")
+    return sentence if len(sentence) <= 110 else sentence[:107].rstrip() + "..."
+
+
+def list_shipped(args) -> int:
+    """The worked scenarios in the package, each runnable by its name."""
+    rows = []
+    for path in sorted(sc.SHIPPED.glob("*.toml"), key=lambda p: p.stem):
+        s = sc.load(path)
+        rows.append({"name": path.stem, "robots": len(s.robots),
+                     "formations": [t.formation.name for t in s.teams],
+                     "duration": s.duration, "sensing": s.sensing, "robot": s.robot,
+                     "about": about(path), "file": str(path)})
+    if args.json:
+        print(json.dumps(rows, indent=1))
+        return 0
+    width = max(len(r["name"]) for r in rows)
+    for r in rows:
+        print(f"{r['name']:<{width}}  {r['robots']:>3} robots  {r['about']}")
+    print("\nrun one with `swarm up --scenario NAME`; its file: `swarm scenario list --json`")
+    return 0
+
+
 def main(args) -> int:
+    if args.action == "list":
+        return list_shipped(args)
+    return check(args)
+
+
+def check(args) -> int:
     """Check each file; a summary of each good one on stdout, the one-line error of each bad
     one on stderr (as `swarm up --scenario` prints it); exit 2 if any was bad."""
     changes = {k: getattr(args, k) for k in ("seed", "robot") if getattr(args, k, None) is not None}

@@ -27,6 +27,10 @@ import numpy as np
 
 from swarm import formation as fm
 
+# The lengths below are for the paper's 30 cm robots; every other body scales them by its
+# diameter (length_scale). In metres at Khepera scale (5.5 cm bodies, 15 cm rows) a swap had
+# to cut 0.3 m, two rows, and 18 of 20 Khepera starts kept their ids, slots crossed
+REFERENCE_DIAMETER = 0.30  # m
 FAR_TARGET = 1.0  # m: a target nearer the lead robot than this gives no heading
 # m: a largest travel within this of the least possible is as good (the sum decides): the
 # strict bottleneck would trade a centimetre off the longest path for metres on the others
@@ -69,12 +73,19 @@ def bottleneck_sum(cost: np.ndarray, slack: float = 0.0) -> tuple[np.ndarray, np
     return r, c
 
 
-def heading_of(lead_pose, target) -> float:
+def length_scale(robot: str) -> float:
+    """The lengths of this module for a platform: 1 for a 30 cm body."""
+    from swarm.bodies import body
+
+    return body(robot).diameter / REFERENCE_DIAMETER
+
+
+def heading_of(lead_pose, target, scale: float = 1.0) -> float:
     """The direction the team's shape faces: toward a target that is not close, else the
     lead robot's heading."""
     if target is not None:
         dx, dy = target[0] - lead_pose[0], target[1] - lead_pose[1]
-        if math.hypot(dx, dy) > FAR_TARGET:
+        if math.hypot(dx, dy) > FAR_TARGET * scale:
             return math.atan2(dy, dx)
     return float(lead_pose[2])
 
@@ -108,24 +119,25 @@ class Assignment:
                                        self.total < self.total_before - gain)
 
 
-def assign_followers(f: fm.Formation, poses: dict, target=None) -> Assignment | None:
+def assign_followers(f: fm.Formation, poses: dict, target=None,
+                     scale: float = 1.0) -> Assignment | None:
     """Match the followers of `f` to its followers' slots by their poses (x, y, phi, ...);
-    None when the lead robot or a follower has no pose."""
+    None when the lead robot or a follower has no pose. `scale`: length_scale's."""
     lead = f.lead
     followers = [i for i in f.rows if i != lead]
     if lead not in poses or any(i not in poses for i in followers):
         return None
-    slots = placed_slots(f, poses[lead], heading_of(poses[lead], target))
+    slots = placed_slots(f, poses[lead], heading_of(poses[lead], target, scale))
     if not followers:
         return Assignment(f, {}, 0.0, 0.0)
     pos = np.array([poses[i][:2] for i in followers], dtype=float)
     sl = np.array([slots[i] for i in followers], dtype=float)
     cost = np.linalg.norm(pos[:, None, :] - sl[None, :, :], axis=2)
-    r, c = bottleneck_sum(cost, SLACK)
+    r, c = bottleneck_sum(cost, SLACK * scale)
     mapping = {followers[c[k]]: followers[r[k]] for k in range(len(r))
                if followers[c[k]] != followers[r[k]]}
     worst, before = float(cost[r, c].max()), float(np.diag(cost).max())
-    if before <= worst + SLACK and float(np.trace(cost)) <= float(cost[r, c].sum()) + 1e-9:
+    if before <= worst + SLACK * scale and float(np.trace(cost)) <= float(cost[r, c].sum()) + 1e-9:
         mapping = {}  # the ids as they are do as well
         r = c = np.arange(len(followers))
     return Assignment(rename(f, mapping) if mapping else f, mapping, float(cost[r, c].max()),
@@ -136,8 +148,8 @@ def assign_followers(f: fm.Formation, poses: dict, target=None) -> Assignment | 
 def start_assignment(scenario) -> list[Assignment | None]:
     """Each team's assignment at the start, from the scenario's start poses: a function of
     the scenario alone (its seed included), so every run of it starts alike."""
-    poses = scenario.initial_poses()
-    return [assign_followers(t.formation, poses, t.target) for t in scenario.teams]
+    poses, scale = scenario.initial_poses(), length_scale(scenario.robot)
+    return [assign_followers(t.formation, poses, t.target, scale) for t in scenario.teams]
 
 
 def start_formations(scenario) -> list[tuple[fm.Formation, Assignment | None]]:
@@ -145,9 +157,9 @@ def start_formations(scenario) -> list[tuple[fm.Formation, Assignment | None]]:
     `assign = "fixed"` or when matching changes nothing)."""
     if scenario.assign != "auto":
         return [(t.formation, None) for t in scenario.teams]
-    out = []
+    out, gain = [], GAIN * length_scale(scenario.robot)
     for t, a in zip(scenario.teams, start_assignment(scenario), strict=True):
-        ok = a is not None and a.better_by(GAIN)
+        ok = a is not None and a.better_by(gain)
         out.append((a.formation, a) if ok else (t.formation, None))
     return out
 
@@ -203,6 +215,7 @@ class StallWatch:
     # match restarting every approach
     # (on the gauntlet's tuning seeds 1-12: 75 of 96 formed and held with 1, 76 with 2)
     backoff: float = 2.0
+    scale: float = 1.0  # length_scale's: progress and gain are for a 30 cm body
     history: dict[int, list] = field(default_factory=dict)
     swaps: dict[int, int] = field(default_factory=dict)  # team -> swaps since its S came
     mine: dict[int, tuple] = field(default_factory=dict)  # team -> rows its last swap made
@@ -234,10 +247,11 @@ class StallWatch:
             window = self.window * self.backoff ** self.swaps.get(k, 0)
             while len(hist) > 1 and hist[1][0] <= now - window + 1e-9:
                 hist.pop(0)
-            if not stalled(hist, now, window, self.progress, limits):
+            if not stalled(hist, now, window, self.progress * self.scale, limits):
                 continue
-            a = assign_followers(f, poses, targets[k] if k < len(targets) else None)
-            if a is None or not a.better_by(self.gain):
+            a = assign_followers(f, poses, targets[k] if k < len(targets) else None,
+                                 self.scale)
+            if a is None or not a.better_by(self.gain * self.scale):
                 continue
             left = self.left.setdefault(k, {})
             back = tuple(sorted(a.formation.to_wire_rows().items()))

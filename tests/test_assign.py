@@ -118,6 +118,29 @@ def test_start_assignment_is_a_function_of_the_scenario():
         assert worst < fixed - assign.GAIN, (seed, worst, fixed)
 
 
+def test_assignment_lengths_scale_with_the_body():
+    """A Khepera (5.5 cm) team at its scale (15 cm rows) is matched as a 30 cm team at 1 m:
+    a crossed line start swaps its two followers, though what the swap cuts (0.12 m of the
+    largest travel, 0.24 m of the sum) is under the 0.3 m a 30 cm robot's swap must cut."""
+    k = 0.15
+    small = sc.from_dict({"duration": 2.0, "seed": 4, "robot": "khepera", "team": [{
+        "formation": "line", "robots": [1, 2, 3], "target": [3.0, 0.0], "scale": k,
+        "start": {"layout": "poses", "poses": [[0, 0, 0], [-0.03, -0.06, 0], [-0.03, 0.06, 0]]}}]})
+    assert assign.length_scale("khepera") == pytest.approx(0.055 / 0.30)
+    assert assign.length_scale("paper-sim") == 1.0
+    (f, a), = assign.start_formations(small)
+    assert a is not None and a.mapping == {2: 3, 3: 2}, a
+    # in metres alone it would not be taken
+    assert a.worst_before - a.worst < assign.GAIN and a.total_before - a.total < assign.GAIN
+    # the stall watch alike: that start held still is matched again after the window
+    g, poses = small.teams[0].formation, small.initial_poses()
+    w = assign.StallWatch(window=2.0, scale=assign.length_scale("khepera"))
+    got = [w.check(0.5 * n, [g], poses, [None]) for n in range(5)]
+    assert got[:4] == [[]] * 4 and got[4][0][1].mapping == {2: 3, 3: 2}
+    metres = assign.StallWatch(window=2.0)
+    assert all(metres.check(0.5 * n, [g], poses, [None]) == [] for n in range(10))
+
+
 def travels_by_hand(s: sc.Scenario, f: fm.Formation) -> tuple[float, float, float]:
     """From the scenario's start poses, with the slots placed at the lead robot facing the
     target: the largest travel of any follower to its slot in `f`, the least largest travel
@@ -239,17 +262,17 @@ def test_lockstep_stall_swap_through_the_world(spawn, free_port, tmp_path):
     """A stall swap in lockstep goes world -> supervisor -> world at a fixed tick: the run
     carries on with the new S (the world takes it from the reply), records a `stalled`
     assignment, and its truth equals the one-process loop's byte for byte (seed 4 of
-    hexagon-random-ids swaps first at 6.5 s)."""
+    hexagon-random-ids swaps first at 12.5 s)."""
     scen = ROOT / "scenarios" / "hexagon-random-ids.toml"
     rec = tmp_path / "r.mcap"
     child = spawn([sys.executable, "-m", "swarm.cli", "up", "--listen",
                    f"tcp/127.0.0.1:{free_port}", "--quiet", "--scenario", str(scen),
-                   "--seed", "4", "--duration", "8", "--record", str(rec)])
+                   "--seed", "4", "--duration", "13", "--record", str(rec)])
     assert child.wait(timeout=120) == 0, child.err[-10:]
     run = load(rec)
     stalled = [e for e, _ in run.live_events() if e.kind == "assignment" and e.info["why"] == "stalled"]
-    assert stalled, "no stall swap in 8 s"
-    s = dataclasses.replace(sc.load(scen), seed=4, duration=8.0)
+    assert stalled, "no stall swap in 13 s"
+    s = dataclasses.replace(sc.load(scen), seed=4, duration=13.0)
     loop = AssignedLoop(s)
     expected = [loop.tick() for _ in range(round(s.duration / s.dt))]
     got = [x.data for x in samples(rec, ["swarm/world/truth"])]

@@ -86,8 +86,10 @@ class Planning:
             return None
         from swarm import assign
 
-        got = assign.assign_followers(new, self.poses.latest()[1], self.authority.targets[k])
-        if got is None or not got.better_by(assign.GAIN):
+        scale = assign.length_scale(self.sc.robot)
+        got = assign.assign_followers(new, self.poses.latest()[1], self.authority.targets[k],
+                                      scale)
+        if got is None or not got.better_by(assign.GAIN * scale):
             return None
         self.event("assignment", None, **assign.event_info(k, got, why))
         return got
@@ -124,7 +126,7 @@ class Planning:
         a = self.authority
         with self.lock:
             if self.stall_watch is None:
-                self.stall_watch = assign.StallWatch()
+                self.stall_watch = assign.StallWatch(scale=assign.length_scale(self.sc.robot))
             swaps = self.stall_watch.check(now, a.teams, poses, a.targets)
             for k, got in swaps:
                 a.teams[k] = got.formation

@@ -137,10 +137,13 @@ def khepera(dt: float = 0.06) -> Params:
         alpha_col=1 / (4.5 * dt), alpha_lin=1 / (4.5 * dt), alpha_obl=1 / (4.5 * dt),
         gamma=math.pi / 4, mu=0.100, k_v=4.0, t2c_obs=115 * dt, v_cruise=0.02, v_max=0.1,
         lambda_tar=1 / (40 * dt), q_stoch=1e-4, q_wander=0.02,
-        # six sensors, none facing back: backing up (eq. (4) has no limit) ran followers into
-        # each other in 4 of 12 gauntlet draws at Khepera scale; never backing up, in 2 (the
-        # rest are still open: docs/reproduction.md, "The gauntlet")
-        v_reverse_max=0.0,
+        # six sensors, none facing back, so backing up is blind: at most an eighth of the
+        # cruise speed, as paper-sim's 0.05 of 0.4. Never backing up, a column's follower left
+        # too near its stopped leader cannot close the last centimetres of its slot: gauntlet
+        # tuning seeds 1-100, khepera draws without drift, 77 formed and held with 0 (8 runs
+        # with a contact), 86 with 0.0025 (9). Unlimited (eq. (4)), followers backed into
+        # each other in 4 of 12 draws
+        v_reverse_max=0.0025,
         # the paper-sim values scaled by cruise speed (0.02 / 0.4) and by body (6 / 30 cm)
         standing="slot", v_stand=0.0025, v_approach=0.02, arrival_radius=0.01,
         # paper-sim's scaled by cruise speed; ten 60 ms cycles

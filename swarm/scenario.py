@@ -629,15 +629,33 @@ def default(n: int = 6, formation: str = "hexagon", duration: float | None = Non
     The start is matched to the slots by construction (order = slots), so the ids stay as
     written (`--assign auto` matches them again by travel: for the hexagon that swaps robots 2
     and 4 and forms later, 20.1 s against 17.8 s)."""
-    return from_dict(default_data(n, formation, duration, **overrides),
-                     name=f"{formation}-{n}")
+    data = default_data(n, formation, duration, **overrides)
+    path = formation_file(formation)
+    name = f"{path.stem if path else formation}-{len(data['team'][0]['robots'])}"
+    return from_dict(data, name=name)
 
 
-def default_data(n: int = 6, formation: str = "hexagon", duration: float | None = None,
+def formation_file(formation: str) -> Path | None:
+    """The formation file `--formation` names (TOML with rows, as `swarm formation set`
+    takes), or None for a preset or generator name."""
+    return Path(formation) if formation.endswith(".toml") else None
+
+
+def default_data(n: int | None = 6, formation: str = "hexagon", duration: float | None = None,
                  **overrides) -> dict:
-    """`default`'s scenario as the TOML data a file would hold."""
+    """`default`'s scenario as the TOML data a file would hold. `formation` may be a
+    formation file; n None: as many robots as it has rows (6 for a name)."""
     reach = 0.4 * (duration or 250.0) * 1.2 + 5.0
-    data = {"assign": "fixed", "team": [{"formation": formation, "robots": list(range(1, n + 1)),
+    spec: str | list = formation
+    path = formation_file(formation)
+    if path is not None:
+        f = fm.load_file(path)
+        if n is not None and n != len(f.rows):
+            raise ScenarioError(f"--n: {path} has {len(f.rows)} rows, got --n {n}")
+        spec, robots = [[r.leader, r.dpsi, r.l] for r in f.rows.values()], list(f.rows)
+    else:
+        robots = list(range(1, (6 if n is None else n) + 1))
+    data = {"assign": "fixed", "team": [{"formation": spec, "robots": robots,
                       "target": [round(reach, 1), 0.0],
                       "start": {"layout": "line", "spacing": 1.0, "order": "slots"}}]}
     if duration is not None:
@@ -881,8 +899,10 @@ def from_args(args) -> Scenario:
         s = load(args.scenario)
     else:
         n = getattr(args, "n", None)
-        n = 6 if n is None else n
-        if n < 1 or n > 500:
+        formation = getattr(args, "formation", None) or "hexagon"
+        if n is None and formation_file(formation) is None:
+            n = 6
+        if n is not None and (n < 1 or n > 500):
             raise InputError(f"--n: between 1 and 500 robots, got {n}")
         s = default(n, getattr(args, "formation", None) or "hexagon",
                        getattr(args, "duration", None))

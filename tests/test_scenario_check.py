@@ -444,3 +444,36 @@ def test_check_obstacle_fills_defaults_and_may_ignore_extra_fields():
     d = shapes.check_obstacle({"kind": "circle", "center": [0, 0], "radius": 1, "colour": 1},
                               allow_extra=True)
     assert "colour" not in d
+
+
+def test_formation_file_wherever_a_formation_name_is(tmp_path):
+    """`--formation FILE` (a formation file, as `swarm formation set` takes) runs a swarm of
+    its rows: as many robots as it has (an --n that disagrees is one line, exit 2), the
+    children of `swarm up` handed its absolute path."""
+    import argparse
+
+    from swarm.cli.launch import child_args
+
+    (tmp_path / "tri.toml").write_text(
+        'rows = [[0, 0.0, 0.2], [4, 0.5236, 1.5], [4, -0.5236, 1.5]]\nrobots = [4, 7, 9]\n')
+    args = argparse.Namespace(scenario=None, n=None, formation="tri.toml", duration=3.0)
+    r = subprocess.run([sys.executable, "-m", "swarm.cli", "up", "--engine", "inproc",
+                        "--formation", "tri.toml", "--duration", "3", "--quiet", "--record",
+                        "r.mcap"], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    from swarm.recording import load
+
+    run = load(tmp_path / "r.mcap")
+    assert sorted(run.truth[-1].robots) == [4, 7, 9]
+    rows = run.formations[0][1].teams[0]["rows"]
+    assert rows[7] == (4, pytest.approx(0.5236), pytest.approx(1.5))
+    bad = subprocess.run([sys.executable, "-m", "swarm.cli", "up", "--engine", "inproc",
+                          "--formation", "tri.toml", "--n", "4", "--quiet"],
+                         capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert bad.returncode == 2
+    assert bad.stderr.strip() == "swarm up: error: --n: tri.toml has 3 rows, got --n 4"
+    kids = child_args(argparse.Namespace(**vars(args), prefix="swarm", clock=None, seed=None,
+                                         sensing=None, dt=None, robot=None, assign=None),
+                      "tcp/127.0.0.1:7447")
+    assert "--n" not in kids
+    assert kids[kids.index("--formation") + 1] == str((Path.cwd() / "tri.toml").resolve())

@@ -140,11 +140,13 @@ def base_data(args) -> tuple[dict, str]:
         data = sc.load_data(path)
         sc.load(path)  # checked as it is, so an error names the file's own field
         return data, path.stem
-    n = 6 if args.n is None else args.n
-    if not 1 <= n <= 500:
-        raise InputError(f"--n: between 1 and 500 robots, got {n}")
     formation = args.formation or "hexagon"
-    return sc.default_data(n, formation, args.duration), f"{formation}-{n}"
+    path = sc.formation_file(formation)
+    n = 6 if args.n is None and path is None else args.n
+    if n is not None and not 1 <= n <= 500:
+        raise InputError(f"--n: between 1 and 500 robots, got {n}")
+    data = sc.default_data(n, str(path.resolve()) if path else formation, args.duration)
+    return data, f"{path.stem if path else formation}-{len(data['team'][0]['robots'])}"
 
 
 def grid(args, out: Path) -> list[Job]:

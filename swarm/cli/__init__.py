@@ -58,7 +58,10 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
                    help="scenario TOML file, or the name of a shipped one (hexagon-random; "
                         "`swarm scenario list` lists them)")
     p.add_argument("--n", type=int, help="number of robots (default 6; a scenario sets its own)")
-    p.add_argument("--formation", help="preset or generator name (default hexagon)")
+    p.add_argument("--formation", metavar="NAME|FILE.toml",
+                   help="preset or generator name (default hexagon; `swarm formation list`), "
+                        "or a formation file (rows = [[leader, dpsi, l], ...], as `swarm "
+                        "formation set` takes; as many robots as rows)")
     _plugin(p)
 
 

@@ -78,7 +78,11 @@ def child_args(args, endpoint: str) -> list[str]:
     if args.scenario:
         out += ["--scenario", str(sc.locate(args.scenario).resolve())]
     else:
-        out += ["--n", str(args.n or 6), "--formation", args.formation or "hexagon"]
+        formation = args.formation or "hexagon"
+        path = sc.formation_file(formation)
+        if path is None or args.n is not None:
+            out += ["--n", str(args.n or 6)]
+        out += ["--formation", str(path.resolve()) if path else formation]
     for flag in ("clock", "seed", "sensing", "duration", "dt", "robot", "assign"):
         if getattr(args, flag) is not None:
             out += [f"--{flag}", str(getattr(args, flag))]

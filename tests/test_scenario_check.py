@@ -299,7 +299,8 @@ def test_shipped_scenarios_are_listed_and_run_by_name(tmp_path):
     # a name that is not shipped, nor a file, is the loader's one line (exit 2)
     r = cli("scenario", "check", "no-such-scenario")
     assert r.returncode == 2
-    assert r.stderr.strip() == "swarm scenario: error: no-such-scenario: cannot read (No such file or directory)"
+    assert r.stderr.strip() == ("swarm scenario: error: no-such-scenario: cannot read (No such "
+                                "file or directory)")
 
 
 def _pids(needle: str) -> list[str]:

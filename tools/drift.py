@@ -108,8 +108,9 @@ def plan(seeds: list[int], out: Path) -> list[sweep.Job]:
             label = f"khepera-{seed}-{case}"
             path = out / "scenarios" / f"{label}.toml"
             path.write_text(sc.to_toml(data))
-            jobs.append(sweep.Job(len(jobs), seed, (("family", "khepera"), ("case", case)), data, data["name"], None,
-                                  "inproc", str(out), label=label, path=str(path)))
+            values = (("family", "khepera"), ("case", case))
+            jobs.append(sweep.Job(len(jobs), seed, values, data, data["name"], None, "inproc",
+                                  str(out), label=label, path=str(path)))
     return jobs
 
 

@@ -13,7 +13,7 @@ import time
 import pytest
 
 from swarm.recording import load, samples
-from tests.helpers import find_free_port
+from tests.helpers import ctrl_c_as_from_a_terminal, find_free_port
 from tests.helpers.recordings import first_held, formed_by_hand
 from tools import report
 
@@ -141,7 +141,7 @@ def test_sweep_ctrl_c_keeps_what_finished(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "swarm.cli", "sweep", "--n", "3", "--formation",
                           "triangle", "--duration", "2", "--seeds", "1-200", "--jobs", "2",
                           "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True)
+                         text=True, preexec_fn=ctrl_c_as_from_a_terminal)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and (

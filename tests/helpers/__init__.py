@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import queue
+import signal
 import socket
 import subprocess
 import sys
@@ -28,6 +29,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 
 _live_children: set[Child] = set()
+
+
+def ctrl_c_as_from_a_terminal() -> None:
+    """A child's SIGINT as a command typed at a terminal has it (a Popen preexec_fn). A
+    test run started in the background by a non-interactive shell (`pytest &`, as some CI
+    wrappers do) ignores SIGINT, every child inherits that, and a Python child then never
+    installs its KeyboardInterrupt: the Ctrl-C tests would fail, testing nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def find_free_port() -> int:
@@ -63,7 +72,8 @@ class Child:
         self.args = args
         self.proc = subprocess.Popen(
             args, cwd=cwd or ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
+            stderr=subprocess.PIPE, text=True, env={**os.environ, **(env or {})},
+            preexec_fn=ctrl_c_as_from_a_terminal)
         self.lines: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.out: list[str] = []
         self.err: list[str] = []

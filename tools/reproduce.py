@@ -325,8 +325,10 @@ def render(exps, results, wall: float, quick: bool, out: Path) -> str:
     lines = ["# Reproducing Monteiro & Bicho (2010), Sect. 5", "",
              f"Every experiment in lockstep ({'quick: 3 s each' if quick else 'full length'}), "
              f"all in {wall:.0f} s of wall time. Figures from `swarm plot`, numbers from "
-             "`swarm report` (good formation: every follower within 10 % of its own row's "
-             "distance of its slot, placed by its leader's true pose, held 1 s).", "",
+             "`swarm report` (formed: every follower within 10 % of its own row's distance of "
+             "its slot, placed by its leader's true pose, and the shape whole, for 1 s; time to "
+             "formation p50 / p90 over all seeds, a seed that never formed counting as never).",
+             "",
              *summary(exps, results), "",
              "| experiment | paper | claim | criterion | seed | measured | verdict |",
              "|---|---|---|---|---|---|---|"]
@@ -361,16 +363,12 @@ def formed_times(runs: list[tuple[int, dict]]) -> list[float | None]:
     return out
 
 
-def _pct(xs: list[float], q: float) -> float | None:
-    import numpy as np
-
-    return float(np.percentile(xs, q)) if xs else None
-
-
 def summary(exps, results) -> list[str]:
     """Per experiment over its seeds: runs passing every check, time to formation (p50, p90
-    of the runs that formed) and a verdict against the paper's claim, which also holds the
-    claims that compare two experiments (FASTER)."""
+    over all its runs, a run that never formed counting as never) and a verdict against the
+    paper's claim, which also holds the claims that compare two experiments (FASTER)."""
+    from tools import sweep
+
     lines = ["| experiment | claim | seeds | all checks pass | formed | time to formation "
              "p50 / p90 | verdict |", "|---|---|---|---|---|---|---|"]
     p50: dict[str, float | None] = {}
@@ -380,19 +378,21 @@ def summary(exps, results) -> list[str]:
         passed = sum(all(_check(c, rep)[0] for c in e.checks) for _, rep in runs)
         times = formed_times(runs)
         ok_t = sorted(t for t in times if t is not None)
-        p50[e.name] = _pct(ok_t, 50)
-        rows.append((e, runs, passed, ok_t, times))
-    for e, runs, passed, ok_t, times in rows:
+        all_t = sweep.times_to_formation([{"time_to_formation": t} for t in times])
+        p50[e.name] = sweep._pct(all_t, 50)
+        rows.append((e, runs, passed, ok_t, times, all_t))
+    for e, runs, passed, ok_t, times, all_t in rows:
         verdict = ("match" if runs and passed == len(runs) else
                    f"**differs** ({len(runs) - passed} of {len(runs)} fail a check)")
         if e.name in FASTER and FASTER[e.name][0] in p50:
             other, what = FASTER[e.name]
-            a, b = p50[e.name], p50[other]
-            if a is None or b is None or not a < b:
+            a, b = p50[e.name], p50[other]  # None: never
+            if a is None or not a < (math.inf if b is None else b):
                 verdict = (f"**differs**: {what} in the paper; here p50 {_s(a)} against "
                            f"{_s(b)} ({other})" + ("" if verdict == "match" else f"; {verdict}"))
         lines.append(f"| {e.name} | {e.claim} | {len(runs)} | {passed} of {len(runs)} | "
-                     f"{len(ok_t)} of {len(times)} | {_s(_pct(ok_t, 50))} / {_s(_pct(ok_t, 90))} | "
+                     f"{len(ok_t)} of {len(times)} | {_s(sweep._pct(all_t, 50))} / "
+                     f"{_s(sweep._pct(all_t, 90))} | "
                      f"{verdict} |")
     return lines
 

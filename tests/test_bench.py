@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 
@@ -12,6 +13,8 @@ import pytest
 
 from swarm import scenario as sc
 from swarm.recording import samples
+from tests.helpers import ROOT
+from tools import bench
 from tools.bench_floor import trajectory
 
 pytestmark = pytest.mark.e2e
@@ -83,3 +86,15 @@ def test_bad_options_exit_2_naming_the_option(args, named, tmp_path):
     assert proc.returncode == 2
     assert named in proc.stderr.strip().splitlines()[-1]
     assert not out.exists()
+
+
+def test_the_performance_page_quotes_its_bench_json():
+    """docs/performance.md's table is the one its bench JSON (docs/bench/) renders, so the
+    page and its figures cannot drift apart."""
+    page = (ROOT / "docs" / "performance.md").read_text()
+    found = re.findall(r"<!-- bench: (\S+) -->\n```text\n(.*?)```\n<!-- /bench -->", page, re.S)
+    assert found, "docs/performance.md quotes no bench table"
+    for name, text in found:
+        res = json.loads((ROOT / "docs" / "bench" / name).read_text())
+        assert text.rstrip("\n") == bench.table(res), f"the table of {name} differs"
+        assert f"swarm bench --json docs/bench/{name}" in page

@@ -98,3 +98,13 @@ def test_the_performance_page_quotes_its_bench_json():
         res = json.loads((ROOT / "docs" / "bench" / name).read_text())
         assert text.rstrip("\n") == bench.table(res), f"the table of {name} differs"
         assert f"swarm bench --json docs/bench/{name}" in page
+
+
+def test_the_readme_quotes_the_figures_of_the_same_bench_json():
+    """README's table of figures: every row a bench run gives is the one `readme_rows`
+    renders from the JSON the README names."""
+    readme = (ROOT / "README.md").read_text()
+    (name,) = re.findall(r"\(docs/bench/(\S+\.json), as", readme)
+    res = json.loads((ROOT / "docs" / "bench" / name).read_text())
+    for row in bench.readme_rows(res):
+        assert row in readme, f"README.md does not quote, as its JSON renders it: {row}"

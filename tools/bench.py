@@ -242,6 +242,46 @@ def recorder_section(quick: bool) -> dict:
             "over_zenoh": bench_recorder.over_zenoh(6, ticks)}
 
 
+# --- the README's figures -------------------------------------------------------------------
+
+def readme_rows(res: dict) -> list[str]:
+    """The rows of the README's table of figures that a bench run gives (tests/test_bench.py
+    checks that the README quotes them as this renders them from its JSON)."""
+    lock, real, hosts = res["lockstep"], res["realtime"], res["hosts"]
+    rt = {n: r["world"] for n, r in real.items()}
+    held = [n for n in sorted(rt, key=int) if rt[n]["late_ticks"] == 0]
+    h100 = hosts["100"][str(max(int(k) for k in hosts["100"]))]
+    ctl = res["micro"]["controller"].values()
+    eng = res["engine"]
+    return [
+        f"| lockstep (this machine: {res['machine']['nproc']} cores; `swarm bench`, "
+        f"docs/performance.md) | N = 6: {lock['6']['window_tick_rate']:.0f} ticks/s "
+        f"(x{lock['6']['window_tick_rate'] * DT:.1f} real time); N = 24: "
+        f"{lock['24']['window_tick_rate']:.0f}; N = 96: {lock['96']['window_tick_rate']:.0f} |",
+        f"| realtime at dt = 20 ms | up to N = {held[-1]}, one process per robot: no late tick, "
+        f"sensor → command p99 {rt['6']['latency_p99_ms']:.1f} ms (N = 6) to "
+        f"{rt[held[-1]]['latency_p99_ms']:.1f} ms (N = {held[-1]}); 100 robots as "
+        f"{100 // h100['per_process']} hosts of {h100['per_process']} (`--robots-per-process "
+        f"{h100['per_process']}`): {100 * h100['world']['late_ticks'] / h100['world']['ticks']:.2f} "
+        f"% late, p99 {h100['world']['latency_p99_ms']:.1f} ms |",
+        f"| start-up to the first tick | N = 6: {lock['6']['startup_s']:.1f} s; N = 96: "
+        f"{lock['96']['startup_s']:.1f} s; 100 robots in hosts of {h100['per_process']}: "
+        f"{h100['startup_s']:.1f} s |",
+        f"| one controller step | {min(c['step_us'] for c in ctl):.0f}-"
+        f"{max(c['step_us'] for c in ctl):.0f} µs; {min(c['fixed_points_us'] for c in ctl):.0f}-"
+        f"{max(c['fixed_points_us'] for c in ctl):.0f} µs with the fixed-point search (done "
+        f"every 5th cycle) |",
+        f"| world step, 100 robots, 20 obstacles | "
+        f"{res['micro']['world_step_20_obstacles']['100']['step_us'] / 1000:.2f} ms |",
+        f"| recorder | {res['recorder']['over_zenoh']['messages_per_s']:,} messages/s behind "
+        .replace(",", " ") + f"Zenoh, {res['recorder']['over_zenoh']['dropped']} dropped |",
+        f"| the same run, `--engine inproc` | {eng['inproc_hexagon']['wall_s']:.1f} s whole "
+        f"({eng['inproc_hexagon']['ticks_per_s']:.0f} ticks/s), {eng['ratio_wall']:.2f} times the "
+        f"steps a second of Robotarium's simulator stepping its formation example (`swarm bench "
+        f"--sections engine`) |",
+    ]
+
+
 # --- the table -----------------------------------------------------------------------------
 
 def table(res: dict) -> str:

@@ -253,6 +253,8 @@ def readme_rows(res: dict) -> list[str]:
     h100 = hosts["100"][str(max(int(k) for k in hosts["100"]))]
     ctl = res["micro"]["controller"].values()
     eng = res["engine"]
+    rec = res["recorder"]["over_zenoh"]
+    rate = f"{rec['messages_per_s']:,}".replace(",", " ")  # 88 285, as the docs write numbers
     return [
         f"| lockstep (this machine: {res['machine']['nproc']} cores; `swarm bench`, "
         f"docs/performance.md) | N = 6: {lock['6']['window_tick_rate']:.0f} ticks/s "
@@ -273,8 +275,7 @@ def readme_rows(res: dict) -> list[str]:
         f"every 5th cycle) |",
         f"| world step, 100 robots, 20 obstacles | "
         f"{res['micro']['world_step_20_obstacles']['100']['step_us'] / 1000:.2f} ms |",
-        f"| recorder | {res['recorder']['over_zenoh']['messages_per_s']:,} messages/s behind "
-        .replace(",", " ") + f"Zenoh, {res['recorder']['over_zenoh']['dropped']} dropped |",
+        f"| recorder | {rate} messages/s behind Zenoh, {rec['dropped']} dropped |",
         f"| the same run, `--engine inproc` | {eng['inproc_hexagon']['wall_s']:.1f} s whole "
         f"({eng['inproc_hexagon']['ticks_per_s']:.0f} ticks/s), {eng['ratio_wall']:.2f} times the "
         f"steps a second of Robotarium's simulator stepping its formation example (`swarm bench "

@@ -63,6 +63,7 @@ EXPECT = {
     "swarm report kill.mcap": ["robot 1"],
     "swarm formation show my-wedge.toml": ["my-wedge: lead robot 1, 4 robots"],
     "swarm scenario list": ["hexagon-random"],
+    "swarm foxglove --layout swarm-layout.json": ["wrote swarm-layout.json"],
     "swarm scenario check posts.toml": ["posts.toml: valid"],
 }
 

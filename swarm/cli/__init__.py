@@ -284,6 +284,13 @@ def build_parser() -> argparse.ArgumentParser:
     fx.add_argument("--everything", action="store_true",
                     help="also serve the 50 Hz per-robot sensors, commands and poses")
     fx.add_argument("--quiet", action="store_true", help="no status line")
+    fx.add_argument("--layout", metavar="FILE.json",
+                    help="write a layout for Foxglove's app (arena, formation errors, speeds, "
+                         "events; Layouts > Import from file) and exit; with --prefix")
+    fx.add_argument("--robots", type=int, default=6,
+                    help="--layout: plot the speeds of robots 1..N (default 6)")
+    fx.add_argument("--teams", type=int, default=1,
+                    help="--layout: plot the errors of teams 1..N (default 1)")
 
     rep = sub.add_parser("report", help="metrics of a recording")
     rep.add_argument("file", metavar="FILE.mcap")

@@ -20,6 +20,7 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 from collections import deque
 
 from swarm import messages as m
@@ -304,6 +305,16 @@ def _url_host(host: str) -> str:
 
 
 def main(args) -> int:
+    if args.layout:
+        from swarm.view import foxglove_layout
+
+        text = foxglove_layout.dumps(args.robots, args.teams, args.prefix)
+        try:
+            Path(args.layout).write_text(text)
+        except OSError as e:
+            raise InputError(f"--layout: cannot write {args.layout}: {e.strerror}") from None
+        print(f"wrote {args.layout}: in Foxglove, Layouts > Import from file")
+        return 0
     if not 0 <= args.port <= 65535:
         raise InputError(f"--port: between 0 and 65535, got {args.port}")
     if not (math.isfinite(args.rate) and 0.01 <= args.rate <= 100):

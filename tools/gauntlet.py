@@ -126,6 +126,24 @@ def table(result: dict) -> list[str]:
     return out
 
 
+SIZES = ((3, 5), (6, 8), (9, 12))  # team sizes: where a family's failures lie
+
+
+def sizes_table(result: dict) -> list[str]:
+    """Passed of run per family and size of the run (its robots, every team)."""
+    head = " | ".join(f"{a}-{b} robots" for a, b in SIZES)
+    out = [f"| family | {head} |", "|---|" + "---|" * len(SIZES)]
+    fams = [*result["families"], "all"]
+    for name in fams:
+        rows = [r for r in result["runs"] if name == "all" or r["family"] == name]
+        cells = []
+        for a, b in SIZES:
+            got = [r for r in rows if a <= r["robots"] <= b]
+            cells.append(f"{sum(r['passed'] for r in got)} of {len(got)}" if got else "-")
+        out.append(f"| {name} | " + " | ".join(cells) + " |")
+    return out
+
+
 def render(result: dict) -> str:
     out = [f"# Gauntlet: seeds {result['seeds']}", "",
            f"`{result['command']}`", ""]
@@ -140,7 +158,7 @@ def render(result: dict) -> str:
            "collision. Time to formation: the first forming of the first S, over all runs (a "
            "run that never formed it counts as never; in `switch` and `failure` the first S "
            "often ends before it forms).", "",
-           *table(result)]
+           *table(result), "", "Passed by team size:", "", *sizes_table(result)]
     failed = [r for r in result["runs"] if not r["passed"]]
     out += ["", f"## Failed runs ({len(failed)})", ""]
     if failed:

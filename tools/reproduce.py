@@ -1,6 +1,8 @@
 """`swarm reproduce`: run every experiment of the paper's Sect. 5 in lockstep and write
 DIR/REPORT.md: for each one the figures (`swarm plot`) and the measured metrics
-(`swarm report`) beside the paper's claim, with a verdict for each acceptance criterion."""
+(`swarm report`) beside the paper's claim, with a verdict for each acceptance criterion;
+DIR/checks.md, the per-seed detail alone; and DIR/reproduce.json, what both are rendered
+from (docs/reproduction.md's summary table is checked against it)."""
 
 from __future__ import annotations
 
@@ -316,39 +318,77 @@ def run(out: Path, only: list[str] | None = None, quick: bool = False, jobs: int
     reports = {(todo[r["job"]][0].name, todo[r["job"]][1]): r["report"] for r in got}
     results = {e.name: [(seed, reports[(e.name, seed)]) for ee, seed, _, _ in todo if ee is e]
                for e in exps}
+    doc = document(exps, results, time.monotonic() - t0, quick, seeds, out)
+    (out / "reproduce.json").write_text(json.dumps(doc, indent=1) + "\n")
     path = out / "REPORT.md"
-    path.write_text(render(exps, results, time.monotonic() - t0, quick, out))
+    path.write_text(render(doc))
+    (out / "checks.md").write_text(checks_page(doc))
     return path
 
 
-def render(exps, results, wall: float, quick: bool, out: Path) -> str:
+def document(exps, results, wall: float, quick: bool, seeds: int | None,
+             out: Path) -> dict:
+    """What REPORT.md, checks.md and the docs' summary table are rendered from, kept as
+    reproduce.json so that a page quoting a figure can be checked against it."""
+    command = "swarm reproduce" + ("" if seeds is None else f" --seeds {seeds}") + (
+        " --quick" if quick else "")
+    exp_docs = []
+    for e in exps:
+        runs = []
+        for seed, rep in results.get(e.name, []):
+            runs.append({
+                "seed": seed,
+                "checks": [[c, *_check(c, rep)] for c in e.checks],
+                "formed": formed_times([(seed, rep)])[0],
+                "segments": [{k: s.get(k) for k in ("version", "formation", "lead",
+                                                     "time_to_formation", "mean_error",
+                                                     "max_error", "final_error")}
+                             for s in _segments(rep)]})
+        pngs = sorted(p.stem for p in (out / "figures" / e.name).glob("*.png"))
+        exp_docs.append({"name": e.name, "figures": e.figures, "claim": e.claim, "runs": runs,
+                         "plots": pngs})
+    return {"command": command, "quick": quick, "wall_s": round(wall, 1),
+            "experiments": exp_docs}
+
+
+def render(doc: dict) -> str:
+    """REPORT.md: the summary, then every check of every seed (checks_page)."""
     lines = ["# Reproducing Monteiro & Bicho (2010), Sect. 5", "",
-             f"Every experiment in lockstep ({'quick: 3 s each' if quick else 'full length'}), "
-             f"all in {wall:.0f} s of wall time. Figures from `swarm plot`, numbers from "
-             "`swarm report` (formed: every follower within 10 % of its own row's distance of "
-             "its slot, placed by its leader's true pose, and the shape whole, for 1 s; time to "
-             "formation p50 / p90 over all seeds, a seed that never formed counting as never).",
-             "",
-             *summary(exps, results), "",
-             "| experiment | paper | claim | criterion | seed | measured | verdict |",
-             "|---|---|---|---|---|---|---|"]
-    for e in exps:
-        for seed, rep in results.get(e.name, []):
-            for c in e.checks:
-                ok, txt = _check(c, rep)
-                lines.append(f"| {e.name} | {e.figures} | {e.claim} | {c} | {seed} | {txt} | "
-                             f"{'match' if ok else '**differs**'} |")
-    for e in exps:
-        lines += ["", f"## {e.name} ({e.figures})", "", e.claim, ""]
-        for seed, rep in results.get(e.name, []):
-            for s in _segments(rep):
-                lines.append(f"- seed {seed}, S v{s['version']} ({s['formation']}, lead {s['lead']}): "
-                             f"formed after {_s(s.get('time_to_formation'))}, mean "
-                             f"{_m(s.get('mean_error'))}, max {_m(s.get('max_error'))} once "
-                             f"formed, final {_m(s.get('final_error'))}")
-        lines.append("")
-        for png in sorted((out / "figures" / e.name).glob("*.png")):
-            lines.append(f"![{png.stem}](figures/{e.name}/{png.name})")
+             f"`{doc['command']}`: every experiment in lockstep "
+             f"({'quick: 3 s each' if doc['quick'] else 'full length'}), all in "
+             f"{doc['wall_s']:.0f} s of wall time. " + RULE, "", *summary(doc), ""]
+    return "\n".join(lines) + "\n" + checks_page(doc, heading=False)
+
+
+RULE = ("Formed: every follower within 10 % of its own row's distance of its slot, placed by "
+        "its leader's true pose, and the shape whole, for 1 s; time to formation p50 / p90 "
+        "over all seeds, a seed that never formed counting as never.")
+
+
+def checks_page(doc: dict, heading: bool = True) -> str:
+    """Every check of every seed with what was measured, each experiment's S segments, and
+    the figures of its first seed (figures/NAME/*.png beside the page)."""
+    lines = ([f"# Every check of every seed (`{doc['command']}`)", "",
+              "The per-seed detail behind the summary table of the reproduction page: each "
+              "experiment's criteria with what was measured and the verdict, then each "
+              "seed's formation segments and the first seed's figures. " + RULE, ""]
+             if heading else [])
+    lines += ["| experiment | paper | claim | criterion | seed | measured | verdict |",
+              "|---|---|---|---|---|---|---|"]
+    for e in doc["experiments"]:
+        for run in e["runs"]:
+            for c, ok, txt in run["checks"]:
+                lines.append(f"| {e['name']} | {e['figures']} | {e['claim']} | {c} | "
+                             f"{run['seed']} | {txt} | {'match' if ok else '**differs**'} |")
+    for e in doc["experiments"]:
+        lines += ["", f"## {e['name']} ({e['figures']})", "", e["claim"], ""]
+        for run in e["runs"]:
+            for s in run["segments"]:
+                lines.append(f"- seed {run['seed']}, S v{s['version']} ({s['formation']}, lead "
+                             f"{s['lead']}): formed after {_s(s['time_to_formation'])}, mean "
+                             f"{_m(s['mean_error'])}, max {_m(s['max_error'])} once formed, "
+                             f"final {_m(s['final_error'])}")
+        lines += ["", *(f"![{k}](figures/{e['name']}/{k}.png)" for k in e["plots"])]
     return "\n".join(lines) + "\n"
 
 
@@ -363,7 +403,7 @@ def formed_times(runs: list[tuple[int, dict]]) -> list[float | None]:
     return out
 
 
-def summary(exps, results) -> list[str]:
+def summary(doc: dict) -> list[str]:
     """Per experiment over its seeds: runs passing every check, time to formation (p50, p90
     over all its runs, a run that never formed counting as never) and a verdict against the
     paper's claim, which also holds the claims that compare two experiments (FASTER)."""
@@ -373,27 +413,26 @@ def summary(exps, results) -> list[str]:
              "p50 / p90 | verdict |", "|---|---|---|---|---|---|---|"]
     p50: dict[str, float | None] = {}
     rows = []
-    for e in exps:
-        runs = results.get(e.name, [])
-        passed = sum(all(_check(c, rep)[0] for c in e.checks) for _, rep in runs)
-        times = formed_times(runs)
-        ok_t = sorted(t for t in times if t is not None)
+    for e in doc["experiments"]:
+        runs = e["runs"]
+        passed = sum(all(ok for _, ok, _ in r["checks"]) for r in runs)
+        times = [r["formed"] for r in runs]
         all_t = sweep.times_to_formation([{"time_to_formation": t} for t in times])
-        p50[e.name] = sweep._pct(all_t, 50)
-        rows.append((e, runs, passed, ok_t, times, all_t))
-    for e, runs, passed, ok_t, times, all_t in rows:
+        p50[e["name"]] = sweep._pct(all_t, 50)
+        rows.append((e, runs, passed, times, all_t))
+    for e, runs, passed, times, all_t in rows:
         verdict = ("match" if runs and passed == len(runs) else
                    f"**differs** ({len(runs) - passed} of {len(runs)} fail a check)")
-        if e.name in FASTER and FASTER[e.name][0] in p50:
-            other, what = FASTER[e.name]
-            a, b = p50[e.name], p50[other]  # None: never
+        if e["name"] in FASTER and FASTER[e["name"]][0] in p50:
+            other, what = FASTER[e["name"]]
+            a, b = p50[e["name"]], p50[other]  # None: never
             if a is None or not a < (math.inf if b is None else b):
                 verdict = (f"**differs**: {what} in the paper; here p50 {_s(a)} against "
                            f"{_s(b)} ({other})" + ("" if verdict == "match" else f"; {verdict}"))
-        lines.append(f"| {e.name} | {e.claim} | {len(runs)} | {passed} of {len(runs)} | "
-                     f"{len(ok_t)} of {len(times)} | {_s(sweep._pct(all_t, 50))} / "
-                     f"{_s(sweep._pct(all_t, 90))} | "
-                     f"{verdict} |")
+        formed = sum(t is not None for t in times)
+        lines.append(f"| {e['name']} | {e['claim']} | {len(runs)} | {passed} of {len(runs)} | "
+                     f"{formed} of {len(times)} | {_s(sweep._pct(all_t, 50))} / "
+                     f"{_s(sweep._pct(all_t, 90))} | {verdict} |")
     return lines
 
 

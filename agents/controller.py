@@ -37,6 +37,9 @@ class Inputs:
     # follower knows its slot, which the slot dynamics need when the leader stands still
     leader_phi: float | None = None
     t: float | None = None  # s, simulated time of the cycle (for the plugins' terms only)
+    # vision, its leader lost from sight for longer than vision_hold: (distance, direction)
+    # of where it was last seen, which the follower drives to
+    last_seen: tuple[float, float] | None = None
 
 
 @dataclass(slots=True)
@@ -186,6 +189,11 @@ class Controller:
             v *= (1.0 - k) + k * max(0.0, math.cos(u.phi - psi_t))
             return ("lead", lambda ph: dyn.f_target(ph, psi_t, p.lambda_tar), v, p.alpha_col,
                     psi_t, dist)
+        if u.leader is None and u.last_seen is not None:
+            # a camera's leader out of sight: to where it was last seen, stopping l_d short
+            dist, psi_s = u.last_seen
+            return ("lost", lambda ph: dyn.f_target(ph, psi_s, p.lambda_tar),
+                    dyn.v_lead(dist, l_d, p.v_cruise, p.t_delta), p.alpha_col, psi_s, dist)
         if u.leader is None:  # leader silent beyond its hold time: slow down and stop
             return "lost", _zero, 0.0, p.alpha_col, None, None
         l, psi = u.leader

@@ -55,9 +55,9 @@ class RobotCycle:
                               np.random.default_rng([scenario.seed, rid]), terms=terms, robot=rid)
         x, y, phi = scenario.initial_poses()[rid]
         self.dr = DeadReckoning(x, y, phi)
-        p = self.ctl.params
-        self.track = LeaderTrack(p.vision_tau_min, p.vision_tau_max, p.vision_v_noise,
-                                 p.vision_v_heading, min(p.v_max, p.v_reverse_max))
+        # vision mode: a track of every robot the camera has seen, by its tag, so that a new
+        # leader (a re-plan, a swap) is taken over with its speed and heading already known
+        self.tracks: dict[int, LeaderTrack] = {}
         self.fp_count = 0
         self.ctl_dt = scenario.dt
         self.state_key: tuple | None = None  # (mode, leader, obstacle) of the last state sent
@@ -83,11 +83,25 @@ class RobotCycle:
         """Whether this cycle uses its leader's radio broadcast."""
         return row is not None and not s.halt and row[0] != 0 and not self.vision
 
+    def watch(self, s: m.Sensors) -> None:
+        """Vision: every blob the camera found this cycle onto its tag's track."""
+        dr = self.dr
+        for tag, d, b in s.blobs:
+            tr = self.tracks.get(tag)
+            if tr is None:
+                q = self.ctl.params
+                tr = self.tracks[tag] = LeaderTrack(q.vision_tau_min, q.vision_tau_max,
+                                                    q.vision_v_noise, q.vision_v_heading,
+                                                    min(q.v_max, q.v_reverse_max))
+            tr.update(tag, s.t, *place(dr.x, dr.y, dr.phi, d, b))
+
     def finish(self, s: m.Sensors, team, row, p: m.Pose | None):
         """The rest of the cycle, with the leader's broadcast `p` if `needs_leader`:
         (pose broadcast or None in vision mode, state or None when none is due, command)."""
-        target = leader = v_ref = leader_phi = None
+        target = leader = v_ref = leader_phi = last_seen = None
         phi = self.dr.phi
+        if self.vision:  # every robot, so that one that becomes a follower knows its leader
+            self.watch(s)
         if row is not None and not s.halt:
             if row[0] == 0:
                 if team["target"] is not None:
@@ -95,14 +109,19 @@ class RobotCycle:
                     target = (math.hypot(tx - self.dr.x, ty - self.dr.y),
                               math.atan2(ty - self.dr.y, tx - self.dr.x))
             elif self.vision:
-                if s.vision is not None:
-                    # in the dead-reckoning frame, as the radio's poses are: the leader's
-                    # place, speed and heading from its track there (agents/sighting.py)
-                    dr, tr = self.dr, self.track
-                    tr.update(row[0], s.t, *place(dr.x, dr.y, dr.phi, *s.vision))
-                    leader = (math.hypot(tr.x - dr.x, tr.y - dr.y),
-                              math.atan2(tr.y - dr.y, tr.x - dr.x))
-                    v_ref, leader_phi = tr.speed(), tr.heading
+                # in the dead-reckoning frame, as the radio's poses are: the leader's place,
+                # speed and heading from its track there (agents/sighting.py); the camera
+                # sees robots, and the follower picks its leader's tag out of them
+                dr = self.dr
+                tr = self.tracks.get(row[0])
+                if tr is not None:
+                    if s.t - tr.t <= self.ctl.params.vision_hold + 1e-9:
+                        x, y = tr.predict(s.t)  # unseen a while: carried on its track
+                        leader = (math.hypot(x - dr.x, y - dr.y), math.atan2(y - dr.y, x - dr.x))
+                        v_ref, leader_phi = tr.speed(), tr.heading
+                    else:
+                        last_seen = (math.hypot(tr.x - dr.x, tr.y - dr.y),
+                                     math.atan2(tr.y - dr.y, tr.x - dr.x))
             else:
                 age = s.t - p.t if p is not None else math.inf
                 if age <= self.ctl.params.leader_timeout + 1e-9:
@@ -115,7 +134,8 @@ class RobotCycle:
         self.fp_count += 1
         search = self.fp_count % FIXED_POINTS_EVERY == 1
         out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target,
-                                   leader_phi, s.t), fixed_points=search and self.states)
+                                   leader_phi, s.t, last_seen),
+                            fixed_points=search and self.states)
         pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
                                                out.speed)
         mode, lead = "stopped" if s.halt else out.mode, row[0] if row else -1

@@ -104,6 +104,11 @@ class LeaderTrack:
         if self.n == 0:
             self.x, self.y, self.vx, self.vy, self.t0 = px, py, 0.0, 0.0, t
             self.var, self.tau = 0.0, self.tau_min
+        elif t - self.t > self.tau_min:
+            # seen again after a gap (hidden, or out of range): what the leader did meanwhile
+            # is no camera error, so it is not measured as one; the place is taken as seen,
+            # the velocity and heading as they were
+            self.x, self.y = px, py
         else:
             dt = t - self.t
             g, h = gains(self.n, dt, self.tau)
@@ -135,6 +140,13 @@ class LeaderTrack:
             self.heading = wrap(moving + math.pi)  # backing up
         else:
             self.heading = moving
+
+    def predict(self, t: float) -> tuple[float, float]:
+        """Where the leader is at t by its track: the last place carried on at its velocity
+        once the track has settled (before, the velocity is noise), else the last place."""
+        if not self.settled(self.t):
+            return self.x, self.y
+        return self.x + self.vx * (t - self.t), self.y + self.vy * (t - self.t)
 
     def settled(self, t: float) -> bool:
         """Whether the track is as long as its time constant: before, the first few

@@ -23,6 +23,10 @@ class Body:
     range_max: float  # m, a reading of range_max means "nothing seen"
     max_speed: float  # m/s, wheel saturation
     noise: float  # relative std of an IR reading (0 = exact)
+    # m, centre to centre: the farthest robot the camera of vision mode finds. Sect. 5.3
+    # gives no figure, only that it works "in our arena"; ours is the 8 m square of the
+    # Sect. 5.3 scenarios, about 27 body diameters, and a Khepera's the same in diameters
+    camera_range: float = 8.0
 
     @property
     def radius(self) -> float:
@@ -48,7 +52,7 @@ BODIES: dict[str, Body] = {
         name="khepera", diameter=0.055, wheel_base=0.053,
         sensor_angles=_deg(-85, -45, -10, 10, 45, 85),
         sensor_width=math.radians(30), range_min=0.02, range_max=0.055,
-        max_speed=0.1, noise=0.05,
+        max_speed=0.1, noise=0.05, camera_range=1.5,
     ),
     # Sect. 5.3: the in-house "Gusmao" robots, 30 cm, nine Sharp GP2D12 (10 to 80 cm).
     "gusmao": Body(

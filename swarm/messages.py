@@ -201,7 +201,9 @@ class Sensors(Message):
     dt: Finite
     ir: Floats  # metres; the platform's range where nothing is seen
     odom: Pair  # (distance travelled, heading change) since the last tick
-    vision: Pair | None = None  # (distance, bearing in the robot frame) of its leader
+    # vision mode: the robots its camera sees, each (id tag, distance, bearing in the robot
+    # frame); the follower picks its leader's tag out of them
+    blobs: Annotated[tuple[tuple[int, Finite, Finite], ...], Meta(max_length=MAX_ARRAY)] = ()
     fver: int | None = None  # lockstep: the version of S in force at this tick
     halt: bool = False  # the robot's motors have failed (`swarm stop`): it cannot move
 

@@ -86,6 +86,12 @@ class Params:
     vision_v_heading: float = 0.01  # m/s
     vision_tau_min: float = 0.2  # s, ten 20 ms cycles
     vision_tau_max: float = 3.0  # s
+    # a leader the camera loses (hidden behind another robot, or out of range) is carried on
+    # its track, placed by the follower's odometry, for this long; then the follower drives
+    # to where it last saw it and stops there (mode "lost"). A robot crossing between two at
+    # cruise speed hides the leader for well under a second; 3 s carries a track of a few
+    # metres' error at most, by its speed's noise of vision_v_noise
+    vision_hold: float = 3.0  # s
 
     def __post_init__(self):
         if self.standing not in STANDING:

@@ -103,9 +103,11 @@ class Radio:
 
 @dataclass(frozen=True)
 class Vision:
-    # the camera's errors of Sect. 5.3 (world/sensors.py vision_reading); off, it reads the
-    # leader's true distance and bearing: how far the estimate carries without them
+    # the camera's errors of Sect. 5.3 (world/sensors.py camera); off, it reads true
+    # distances and bearings: how far the estimate carries without them
     noise: bool = True
+    range: float | None = None  # m; None: the platform's (Body.camera_range)
+    occluding_obstacles: bool = False  # True: obstacles hide robots too, not only robots
 
 
 @dataclass(frozen=True)
@@ -569,11 +571,18 @@ def _radio(d: Any) -> Radio:
 
 
 def _vision(d: Any) -> Vision:
-    _Reader(d, "vision", {"noise"})  # a table, no other key
-    noise = d.get("noise", True)
-    if not isinstance(noise, bool):
-        raise ScenarioError(f"vision.noise: expected true or false, got {_short(noise)}")
-    return Vision(noise)
+    _Reader(d, "vision", {"noise", "range", "occluding_obstacles"})  # a table, these keys
+    flags = {}
+    for key, default in (("noise", True), ("occluding_obstacles", False)):
+        flags[key] = d.get(key, default)
+        if not isinstance(flags[key], bool):
+            raise ScenarioError(f"vision.{key}: expected true or false, got {_short(flags[key])}")
+    rng = d.get("range")
+    if rng is not None and (isinstance(rng, bool) or not isinstance(rng, (int, float))
+                            or not math.isfinite(rng) or rng <= 0):
+        raise ScenarioError(f"vision.range: expected metres above 0, got {_short(rng)}")
+    return Vision(flags["noise"], None if rng is None else float(rng),
+                  flags["occluding_obstacles"])
 
 
 def _drift(r: _Reader) -> tuple[float, float]:
@@ -587,7 +596,8 @@ def _drift(r: _Reader) -> tuple[float, float]:
 _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delta", "alpha_obs",
              "alpha_col", "alpha_lin", "alpha_obl", "mu", "k_v", "t2c_obs", "v_cruise", "v_max",
              "lambda_tar", "leader_timeout", "v_stand", "v_approach", "slot_align",
-             "vision_v_noise", "vision_v_heading", "vision_tau_min", "vision_tau_max")
+             "vision_v_noise", "vision_v_heading", "vision_tau_min", "vision_tau_max",
+             "vision_hold")
 _NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "arrival_radius")
 _UNIT = ("track",)  # in [0, 1]
 

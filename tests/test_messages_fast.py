@@ -79,8 +79,9 @@ def messages(mod):
                                "velocity": pair}))
     scalar = st.one_of(st.none(), st.booleans(), INTS, FINITE, text)
     return st.one_of(
-        st.builds(mod.Sensors, INTS, FINITE, FINITE, floats, pair, st.none() | pair, st.none() | INTS,
-                  st.booleans()),
+        st.builds(mod.Sensors, INTS, FINITE, FINITE, floats, pair,
+                  st.lists(st.tuples(INTS, FINITE, FINITE), max_size=4).map(tuple),
+                  st.none() | INTS, st.booleans()),
         st.builds(mod.Cmd, INTS, FINITE, FINITE),
         st.builds(mod.Pose, INTS, FINITE, FINITE, FINITE, FINITE, FINITE),
         st.builds(mod.State, INTS, FINITE, FINITE, FINITE, FINITE, text, INTS, st.booleans(), FINITE,
@@ -173,7 +174,7 @@ def _mutate(data, d):
         elif what == "drop":
             d.pop(key, None)
         elif what == "add":
-            extra = ["extra", "vision", "fver", "halt", "obstacles", "epoch", "info"]
+            extra = ["extra", "blobs", "fver", "halt", "obstacles", "epoch", "info"]
             d[data.draw(st.sampled_from(extra))] = data.draw(SCALARS)
         elif isinstance(d.get(key), list) and what == "nested":
             d[key] = [data.draw(SCALARS) for _ in range(data.draw(st.integers(0, 5)))]

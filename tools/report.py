@@ -285,6 +285,24 @@ def failures(run: Run, series: list[Series]) -> list[dict]:
     return out
 
 
+def lost(run: Run) -> list[dict]:
+    """Each spell a follower spent in mode "lost", its leader neither heard (radio, beyond
+    leader_timeout) nor seen (a camera's, beyond vision_hold: hidden, or out of range):
+    robot, from, to (None: to the end of the run), by its recorded states."""
+    out = []
+    for rid, states in sorted(run.states.items()):
+        start = None
+        for s in states:
+            if s.mode == "lost" and start is None:
+                start = s.t
+            elif s.mode != "lost" and start is not None:
+                out.append({"robot": rid, "from": start, "to": s.t})
+                start = None
+        if start is not None:
+            out.append({"robot": rid, "from": start, "to": None})
+    return out
+
+
 def _last_move(run: Run, rid: int, before: float) -> float:
     last, prev = 0.0, None
     for tr in run.truth:
@@ -337,6 +355,7 @@ def analyse(path) -> dict:
         "clearance": {"robot_robot": cl["robot_robot"], "robot_obstacle": cl["robot_obstacle"]},
         "collisions": {"events": events, "overlaps": cl["overlaps"]},
         "failures": failures(run, series),
+        "lost": lost(run),
         "messages": messages(run),
     }
 
@@ -434,6 +453,11 @@ def render(r: dict) -> str:
                    f"after {f['detection_s']:.2f} s{wall}; team good again "
                    + ("never" if f["recovered_at"] is None else
                       f"at {f['recovered_at']:.2f} s, {f['recovery_s']:.2f} s after the failure"))
+    spells = r.get("lost", [])
+    out += ["", "Lost (a follower that neither hears nor sees its leader)"
+            + ("" if spells else ": none")]
+    out += [f"  robot {x['robot']}: {x['from']:.2f} s to "
+            + ("the end" if x["to"] is None else f"{x['to']:.2f} s") for x in spells[:20]]
     m = r["messages"]
     out += ["", f"Messages: {m['total']} samples on {len(m['keys'])} keys, {m['undecodable']} undecodable",
             f"  {'key':<28}{'count':>7}{'ticks':>14}{'missing':>9}  gaps"]

@@ -1,4 +1,5 @@
-"""Sensor models: IR ranges by ray casting, and the vision system's distance and bearing.
+"""Sensor models: IR ranges by ray casting, and the camera of vision mode (tagged robots in
+range and in view, each at a distance and bearing).
 
 Solids are the segment loops and circles of `obstacles.geometry()` plus the robots' discs. A
 ray that starts inside a solid reads 0 (a sensor buried in an obstacle, say one that moved
@@ -223,3 +224,60 @@ def vision_readings(poses, leaders, rng=None, dist_err: float = 0.10, bearing_er
         bearing = bearing + bearing_err * np.pi * u[1]
     bearing = wrap_angle(bearing)
     return np.where(has, dist, np.nan), np.where(has, bearing, np.nan)
+
+
+def camera(poses, radius: float, view_range: float, rng=None, dist_err: float = 0.10,
+           bearing_err: float = 0.05, present=None, segments=None, circles=None):
+    """What each robot's omnidirectional camera sees of the others: (seen (N, N) bool,
+    distances (N, N), bearings (N, N)); row i is robot i's camera, column j robot j's blob.
+
+    Robot j is seen by i when it is present, within view_range (centre to centre), not
+    wholly hidden behind a nearer robot (a blob partly in view is still found: robots are
+    discs of `radius`, and j is hidden when a nearer disc covers all of its angular width as
+    i sees it), and, when segments/circles are given, when the line of sight between their
+    centres meets no obstacle (obstacles hide nothing unless a scenario says so: the paper's
+    arena has shallow ones the camera looks over). Each blob carries Sect. 5.3's errors as `vision_reading` does; with rng,
+    two uniforms are drawn for every pair whether it is seen or not, so that the stream of a
+    run does not depend on who hides whom.
+    """
+    p = np.asarray(poses, float).reshape(-1, 3)
+    n = len(p)
+    here = np.ones(n, bool) if present is None else np.asarray(present, bool)
+    dx = p[None, :, 0] - p[:, None, 0]  # (i, j): from i to j
+    dy = p[None, :, 1] - p[:, None, 1]
+    dist = np.hypot(dx, dy)
+    seen = here[:, None] & here[None, :] & ~np.eye(n, dtype=bool) & (dist <= view_range)
+    if n > 2 and seen.any():
+        # k hides j from i when it is nearer and its angular half-width, as i sees it,
+        # covers j's direction plus j's own half-width
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ux, uy = dx / dist, dy / dist
+            along = ux[:, :, None] * dx[:, None, :] + uy[:, :, None] * dy[:, None, :]  # i, j, k
+            off = np.abs(ux[:, :, None] * dy[:, None, :] - uy[:, :, None] * dx[:, None, :])
+            half = np.arcsin(np.clip(radius / dist, 0.0, 1.0))  # (i, j) and (i, k) alike
+            apart = np.arctan2(off, along)
+        blocks = ((along > 0) & (dist[:, None, :] < dist[:, :, None])
+                  & (apart + half[:, :, None] <= half[:, None, :]) & here[None, None, :])
+        idx = np.arange(n)
+        blocks[:, idx, idx] = False  # j does not hide itself
+        blocks[idx, :, idx] = False  # nor does the viewer
+        seen &= ~blocks.any(axis=2)
+    if segments is not None and len(segments) and seen.any():
+        ii, jj = np.nonzero(seen)
+        hit = _segment_hits(p[ii, 0:1], p[ii, 1:2], dx[ii, jj][:, None], dy[ii, jj][:, None],
+                            segments)  # in units of the sight line's length
+        seen[ii[(hit < 1.0).any(axis=1)], jj[(hit < 1.0).any(axis=1)]] = False
+    if circles is not None and len(circles) and seen.any():
+        ii, jj = np.nonzero(seen)
+        cx, cy, r = circles[:, 0], circles[:, 1], circles[:, 2]
+        wx, wy = cx[None, :] - p[ii, 0:1], cy[None, :] - p[ii, 1:2]
+        ex, ey = dx[ii, jj][:, None], dy[ii, jj][:, None]
+        s = np.clip((wx * ex + wy * ey) / (ex * ex + ey * ey), 0.0, 1.0)
+        near = np.hypot(wx - s * ex, wy - s * ey) < r[None, :]
+        seen[ii[near.any(axis=1)], jj[near.any(axis=1)]] = False
+    bearing = np.arctan2(dy, dx) - p[:, None, 2]
+    if rng is not None:
+        u = rng.uniform(-1.0, 1.0, size=(2, n, n))
+        dist = dist * (1 + dist_err * u[0])
+        bearing = bearing + bearing_err * np.pi * u[1]
+    return seen, dist, wrap_angle(bearing)

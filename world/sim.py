@@ -63,20 +63,27 @@ class WorldSim:
             return self._still[0]
         return obs.geometry(self.obstacles, self.t if t is None else t)
 
-    def sense(self, leaders: dict[int, int] | None = None):
-        """(ir (N, S), vision {id: (distance, bearing)}) at the current tick. `leaders` maps
-        a robot to the robot it follows, for the camera of vision mode."""
+    def sense(self, camera: bool = False):
+        """(ir (N, S), blobs {id: ((tag, distance, bearing), ...)}) at the current tick: the
+        IR readings, and with `camera` (vision mode) what each robot's camera sees of the
+        others. The world does not pick a follower's leader out of them: the follower does,
+        by its tag, as a camera that finds colour blobs must."""
         segs, circs = self.geometry()
         ir = sen.ir_readings(self.poses, self.body, segs, circs, rng=self.rng_ir,
                              active=None if self.present.all() else self.present)
-        vision: dict[int, tuple[float, float]] = {}
-        if leaders:
-            rows = np.array([self.index.get(leaders.get(i, -1), -1) for i in self.ids])
-            rng = self.rng_vision if self.sc.vision.noise else None
-            d, b = sen.vision_readings(self.poses, rows, rng)
-            vision = {i: (float(d[k]), float(b[k])) for k, i in enumerate(self.ids)
-                      if rows[k] >= 0}
-        return ir, vision
+        blobs: dict[int, tuple] = {}
+        if camera:
+            v = self.sc.vision
+            seen, d, b = sen.camera(
+                self.poses, self.body.radius,
+                self.body.camera_range if v.range is None else v.range,
+                self.rng_vision if v.noise else None, present=self.present,
+                segments=segs if v.occluding_obstacles else None,
+                circles=circs if v.occluding_obstacles else None)
+            for k, i in enumerate(self.ids):
+                cols = np.flatnonzero(seen[k])
+                blobs[i] = tuple((self.ids[j], float(d[k, j]), float(b[k, j])) for j in cols)
+        return ir, blobs
 
     def step(self, speed: np.ndarray, omega: np.ndarray) -> list[int]:
         """Move every robot by its command over this tick's dt; return the ids that collided."""

@@ -265,14 +265,7 @@ class World:
     def publish_tick(self, pubs) -> None:
         sim = self.sim
         form = self.formation()
-        leaders = None
-        if self.sc.sensing == "vision" and form is not None:
-            leaders = {}
-            for team in form.teams:
-                for rid, row in team["rows"].items():
-                    if row[0] != 0:
-                        leaders[rid] = row[0]
-        ir, vision = sim.sense(leaders)
+        ir, blobs = sim.sense(self.sc.sensing == "vision")
         self.bus.put(self.t.truth, m.Truth(sim.tick, sim.t, sim.truth_robots(),
                                            sim.obstacle_centres()).to_wire(), block=self.lockstep)
         # the S in force: lockstep robots act on it; in realtime it informs (a supervisor
@@ -288,7 +281,7 @@ class World:
                 continue
             pubs[rid].put(m.Sensors(sim.tick, sim.t, sim.dt, tuple(ir[k].tolist()),
                                     (float(sim.odom[k, 0]), float(sim.odom[k, 1])),
-                                    vision.get(rid), fver, rid in self.halted).to_wire())
+                                    blobs.get(rid, ()), fver, rid in self.halted).to_wire())
 
     def missed(self) -> bool:
         """Realtime: whether a live robot that has been answering has no command for this

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 
 from swarm import formation as fm
 from swarm import messages as m
@@ -15,11 +16,25 @@ from swarm.errors import InputError
 from swarm.topics import Topics
 
 
-def request(args, req: m.Request, timeout: float = 5.0) -> dict:
-    """One control request; InputError (exit 2) if the supervisor refuses it."""
+MODE_LISTEN = 0.5  # s of robot states heard for `swarm status`: each robot sends 10 a second
+
+
+def request(args, req: m.Request, timeout: float = 5.0, modes: dict | None = None) -> dict:
+    """One control request; InputError (exit 2) if the supervisor refuses it. With `modes`,
+    also each robot's mode as its own states say ("lost": it neither hears nor sees its
+    leader), heard for MODE_LISTEN: the supervisor does not follow the robots' states."""
     try:
         with Bus(args.connect, connect_timeout=3.0) as bus:
-            replies = bus.query(Topics(args.prefix).query_control, req.to_wire(), timeout=timeout)
+            t = Topics(args.prefix)
+            if modes is not None:
+                def on_state(key, payload, attachment):
+                    try:
+                        modes[int(key.split("/")[-2])] = m.State.from_wire(payload).mode
+                    except (m.DecodeError, ValueError):
+                        pass  # a bad sample names no mode
+                bus.subscribe(t.state("*"), on_state)
+                time.sleep(MODE_LISTEN)
+            replies = bus.query(t.query_control, req.to_wire(), timeout=timeout)
     except BusError as e:
         raise SystemExit(_fail(f"{e} (is a swarm running? see swarm up)")) from None
     if not replies:
@@ -51,7 +66,10 @@ def formation_set(args) -> int:
 
 def main(args) -> int:
     if args.command == "status":
-        st = request(args, m.Status())
+        modes: dict[int, str] = {}
+        st = request(args, m.Status(), modes=modes)
+        for rid, r in st["robots"].items():
+            r["mode"] = modes.get(int(rid))
         if args.json:
             print(json.dumps(st))
             return 0
@@ -59,14 +77,14 @@ def main(args) -> int:
               + ", ".join("-" if e is None or math.isnan(e) else f"{e:.3f} m"
                           for e in st["formation_error"]))
         print(f"{'robot':>5} {'team':>4} {'alive':>5} {'leader':>6} {'dpsi(deg)':>9} {'l(m)':>6} "
-              f"{'dist err(m)':>11} {'bearing err(deg)':>16}")
+              f"{'dist err(m)':>11} {'bearing err(deg)':>16}  mode")
         for rid, r in st["robots"].items():
             row = r["row"] or [None, math.nan, math.nan]
             de = "-" if r["distance_error"] is None else f"{r['distance_error']:+.3f}"
             be = "-" if r["bearing_error"] is None else f"{math.degrees(r['bearing_error']):+.1f}"
             print(f"{rid:>5} {r['team']:>4} {'yes' if r['alive'] else 'no':>5} "
                   f"{'-' if row[0] is None else row[0]:>6} {math.degrees(row[1]):>9.1f} "
-                  f"{row[2]:>6.2f} {de:>11} {be:>16}")
+                  f"{row[2]:>6.2f} {de:>11} {be:>16}  {r['mode'] or '-'}")
         return 0
     if args.command == "kill":
         req = m.Kill(args.id, remove=bool(getattr(args, "remove", False)))

@@ -168,11 +168,7 @@ class InProc:
         if self.every and k and k % self.every == 0:
             self.ask({"op": "stall", "tick": k})
         form = self.form
-        leaders = None
-        if self.vision and form is not None:
-            leaders = {rid: row[0] for team in form.teams for rid, row in team["rows"].items()
-                       if row[0] != 0}
-        ir, vision = sim.sense(leaders)
+        ir, blobs = sim.sense(self.vision)
         robots = sim.truth_robots()
         truth = m.Truth(k, sim.t, robots, sim.obstacle_centres())
         wire = truth.to_wire() if encode or self.rec is not None else None
@@ -192,7 +188,7 @@ class InProc:
             if rid in dead:
                 continue
             stopped = rid in halted
-            s = m.Sensors(k, sim.t, sim.dt, tuple(ir[j]), tuple(odom[j]), vision.get(rid),
+            s = m.Sensors(k, sim.t, sim.dt, tuple(ir[j]), tuple(odom[j]), blobs.get(rid, ()),
                           fver, stopped)
             rc = self.robots[rid]
             team, row = rc.begin(s, form)

@@ -15,7 +15,7 @@ def samples(mod) -> list:
     return [
         mod.Sensors(3, 0.06, 0.02, (0.6,) * 9, (0.01, -0.002)),
         mod.Sensors(3, 0.06, 0.02, tuple(np.full(9, 0.5).tolist()), (f64(0.01), f64(0.0)),
-                    (1.5, -0.3), 2, True),
+                    ((2, 1.5, -0.3), (4, 2.0, 1.0)), 2, True),
         mod.Cmd(7, f64(0.3), -0.1), mod.Cmd(7, 0.3, np.float32(0.25)),
         mod.Pose(1, 0.02, 1.0, 2.0, -3.0, f64(0.3)),
         mod.State(5, 0.1, 0.2, f64(0.3), 0.01, "oblique", 1, np.bool_(False), f64(0.0), 0.3,
@@ -39,7 +39,7 @@ def samples(mod) -> list:
 
 GOOD = {
     m.Sensors: {"v": 1, "tick": 1, "t": 0.02, "dt": 0.02, "ir": [0.6, 0.5], "odom": [0.1, 0.0],
-                "vision": [1.0, 0.2], "fver": 3, "halt": False},
+                "blobs": [[2, 1.0, 0.2]], "fver": 3, "halt": False},
     m.Cmd: {"v": 1, "tick": 1, "speed": 0.1, "omega": 0.0},
     m.Pose: {"v": 1, "tick": 1, "t": 0.02, "x": 1.0, "y": 2.0, "phi": 0.5, "speed": 0.3},
     m.State: samples(m)[5].to_dict(),

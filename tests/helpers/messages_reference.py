@@ -68,6 +68,12 @@ def _pair(x: Any) -> tuple[float, float]:
     return t  # type: ignore[return-value]
 
 
+def _blob(x: Any) -> tuple[int, float, float]:
+    if not isinstance(x, list | tuple) or len(x) != 3:
+        raise DecodeError("expected (tag, distance, bearing)")
+    return (_int(x[0]), _float(x[1]), _float(x[2]))
+
+
 def _optional(check):
     def f(x: Any):
         return None if x is None else check(x)
@@ -238,15 +244,17 @@ class Sensors(Message):
     dt: float
     ir: tuple[float, ...]  # metres; the platform's range where nothing is seen
     odom: tuple[float, float]  # (distance travelled, heading change) since the last tick
-    vision: tuple[float, float] | None = None  # (distance, bearing in the robot frame) of its leader
+    # the camera's blobs (id tag, distance, bearing); this replaced the world's pick of the
+    # leader's (distance, bearing), `vision`, on purpose: the follower picks its leader's tag
+    blobs: tuple[tuple[int, float, float], ...] = ()
     fver: int | None = None  # lockstep: the version of S in force at this tick
     halt: bool = False  # the robot's motors have failed (`swarm stop`): it cannot move
 
     SPEC: ClassVar = {
         "tick": _int, "t": _float, "dt": _float, "ir": _floats, "odom": _pair,
-        "vision": _optional(_pair), "fver": _optional(_int), "halt": _bool,
+        "blobs": _list_of(_blob), "fver": _optional(_int), "halt": _bool,
     }
-    OPTIONAL: ClassVar = frozenset({"vision", "fver", "halt"})
+    OPTIONAL: ClassVar = frozenset({"blobs", "fver", "halt"})
 
 
 

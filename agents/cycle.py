@@ -92,7 +92,8 @@ class RobotCycle:
                 q = self.ctl.params
                 tr = self.tracks[tag] = LeaderTrack(q.vision_tau_min, q.vision_tau_max,
                                                     q.vision_v_noise, q.vision_v_heading,
-                                                    min(q.v_max, q.v_reverse_max))
+                                                    min(q.v_max, q.v_reverse_max),
+                                                    tau_h=q.vision_tau_h)
             tr.update(tag, s.t, *place(dr.x, dr.y, dr.phi, d, b))
 
     def finish(self, s: m.Sensors, team, row, p: m.Pose | None):
@@ -122,6 +123,13 @@ class RobotCycle:
                     else:
                         last_seen = (math.hypot(tr.x - dr.x, tr.y - dr.y),
                                      math.atan2(tr.y - dr.y, tr.x - dr.x))
+                elif s.blobs:
+                    # never seen (hidden from the start, or out of range): toward the robots
+                    # it does see, where its team is, so that the view changes
+                    pts = [place(dr.x, dr.y, dr.phi, d, b) for _, d, b in s.blobs]
+                    cx = sum(q[0] for q in pts) / len(pts)
+                    cy = sum(q[1] for q in pts) / len(pts)
+                    last_seen = (math.hypot(cx - dr.x, cy - dr.y), math.atan2(cy - dr.y, cx - dr.x))
             else:
                 age = s.t - p.t if p is not None else math.inf
                 if age <= self.ctl.params.leader_timeout + 1e-9:

@@ -96,6 +96,9 @@ class LeaderTrack:
     var: float = 0.0  # m^2, mean square residual per axis: the camera's error, measured
     tau: float = 0.0  # s, the time constant in use
     heading: float | None = None  # None until the leader has been seen moving
+    tau_h: float = 0.0  # s: the heading is read off the velocity averaged over this long
+    hvx: float = 0.0
+    hvy: float = 0.0
 
     def update(self, leader: int, t: float, px: float, py: float) -> None:
         """A sighting of `leader` at (px, py) at time t; another leader starts a new track."""
@@ -118,6 +121,9 @@ class LeaderTrack:
             self.y += self.vy * dt + g * ey
             self.vx += h / dt * ex
             self.vy += h / dt * ey
+            kh = 1.0 if self.tau_h <= 0 else min(1.0, dt / self.tau_h)
+            self.hvx += kh * (self.vx - self.hvx)
+            self.hvy += kh * (self.vy - self.hvy)
             # the residuals' mean square over about tau_max (all of them while fewer)
             k = max(1.0 / self.n, dt / self.tau_max)
             self.var += k * ((ex * ex + ey * ey) / 2 - self.var)
@@ -130,10 +136,10 @@ class LeaderTrack:
         self.n, self.t = self.n + 1, t
 
     def _turn(self, v_min: float, v_forwards: float) -> None:
-        v = math.hypot(self.vx, self.vy)
+        v = math.hypot(self.hvx, self.hvy)
         if v < v_min:
             return
-        moving = math.atan2(self.vy, self.vx)
+        moving = math.atan2(self.hvy, self.hvx)
         if self.heading is None or v > v_forwards:
             self.heading = moving
         elif abs(wrap(moving - self.heading)) > math.pi / 2:

@@ -92,6 +92,7 @@ class Params:
     # cruise speed hides the leader for well under a second; 3 s carries a track of a few
     # metres' error at most, by its speed's noise of vision_v_noise
     vision_hold: float = 3.0  # s
+    vision_tau_h: float = 1.0  # s
 
     def __post_init__(self):
         if self.standing not in STANDING:

@@ -597,7 +597,7 @@ _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delt
              "alpha_col", "alpha_lin", "alpha_obl", "mu", "k_v", "t2c_obs", "v_cruise", "v_max",
              "lambda_tar", "leader_timeout", "v_stand", "v_approach", "slot_align",
              "vision_v_noise", "vision_v_heading", "vision_tau_min", "vision_tau_max",
-             "vision_hold")
+             "vision_hold", "vision_tau_h")
 _NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "arrival_radius")
 _UNIT = ("track",)  # in [0, 1]
 

@@ -124,12 +124,19 @@ def test_a_hidden_leader_is_carried_on_its_track_then_sought(tmp_path):
     assert tr.x == pytest.approx(-1.5 + 2.0)
 
 
-def test_with_no_camera_a_follower_would_not_know_its_leader(tmp_path):
-    """The world no longer picks the leader: blobs of other robots give no leader."""
+def test_a_leader_never_seen_is_no_other_robot_and_is_sought_among_them(tmp_path):
+    """The world no longer picks the leader: blobs of other robots are not the leader, and a
+    follower that has never seen its own drives toward the robots it sees (its team is
+    there), so that its view changes; with nothing in view it stands."""
     rc, form = follower_cycle(tmp_path)
     for k in range(50):
-        mode, cmd = step(rc, form, k, ((3, 1.5, 0.0), (4, 2.0, 0.5)))
-    assert mode == "lost" and cmd.speed == 0.0 and set(rc.tracks) == {3, 4}
+        mode, cmd = step(rc, form, k, ((3, 2.5, 0.0), (4, 2.5, 0.5)))
+        assert mode == "lost" and cmd.speed > 0
+    assert set(rc.tracks) == {3, 4}
+    rc, form = follower_cycle(tmp_path)
+    for k in range(50):
+        mode, cmd = step(rc, form, k, ())
+    assert mode == "lost" and cmd.speed == 0.0
 
 
 # --- whole runs ------------------------------------------------------------------------------

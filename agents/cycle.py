@@ -17,6 +17,7 @@ from swarm import messages as m
 from swarm import plugins
 from swarm import scenario as sc
 from swarm.bodies import body
+from swarm.draws import u01
 from swarm.params import for_platform
 
 FIXED_POINTS_EVERY = 5  # cycles between two fixed-point searches (10 Hz at 20 ms)
@@ -172,15 +173,3 @@ def newest_usable(scenario: sc.Scenario, leader: int, follower: int, poses, newe
                 continue
         return poses[k]
     return None
-
-
-def u01(*keys: int) -> float:
-    """A uniform number in [0, 1) fixed by the keys (splitmix64): the radio's loss of one
-    broadcast on one link depends on nothing else, so a lossy lockstep run repeats."""
-    x = 0x9E3779B97F4A7C15
-    for k in keys:
-        x = (x ^ (k & 0xFFFFFFFFFFFFFFFF)) * 0xBF58476D1CE4E5B9 & 0xFFFFFFFFFFFFFFFF
-        x ^= x >> 31
-        x = (x * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
-        x ^= x >> 29
-    return (x >> 11) / float(1 << 53)

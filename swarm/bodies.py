@@ -23,6 +23,9 @@ class Body:
     range_max: float  # m, a reading of range_max means "nothing seen"
     max_speed: float  # m/s, wheel saturation
     noise: float  # relative std of an IR reading (0 = exact)
+    # the wheels' systematic odometry error, (scale error, heading bias in rad per metre
+    # travelled; world/kinematics.py odometry): what a scenario's `odometry_drift` defaults to
+    odometry_drift: tuple[float, float] = (0.0, 0.0)
 
     @property
     def radius(self) -> float:
@@ -49,6 +52,8 @@ BODIES: dict[str, Body] = {
         sensor_angles=_deg(-85, -45, -10, 10, 45, 85),
         sensor_width=math.radians(30), range_min=0.02, range_max=0.055,
         max_speed=0.1, noise=0.05,
+        # 1 % of the distance and 0.02 rad per metre: docs/paper.md, "Drift as wheels have it"
+        odometry_drift=(0.01, 0.02),
     ),
     # Sect. 5.3: the in-house "Gusmao" robots, 30 cm, nine Sharp GP2D12 (10 to 80 cm).
     "gusmao": Body(

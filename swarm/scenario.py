@@ -92,6 +92,7 @@ class TermSpec:
 
 
 MAX_RADIO_DELAY = 5.0  # s: a follower keeps that long of its leader's broadcasts
+MAX_TRACKER_LATENCY = 5.0  # s: the supervisor keeps that long of the world's truth
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,19 @@ class Vision:
     # the camera's errors of Sect. 5.3 (world/sensors.py vision_reading); off, it reads the
     # leader's true distance and bearing: how far the estimate carries without them
     noise: bool = True
+
+
+POSE_SOURCES = ("reported", "tracker")
+
+
+@dataclass(frozen=True)
+class Tracker:
+    # an overhead tracker (swarm/supervisor/knowledge.py): the truth of `latency` s ago, each
+    # coordinate with Gaussian noise of std `noise` (None: a thirtieth of the body's
+    # diameter, Scenario.tracker_noise) and the heading with `heading_noise`
+    noise: float | None = None  # m
+    heading_noise: float = 0.02  # rad
+    latency: float = 0.1  # s
 
 
 @dataclass(frozen=True)
@@ -124,7 +138,8 @@ class Scenario:
     radio: Radio = field(default_factory=Radio)
     vision: Vision = field(default_factory=Vision)
     params: dict = field(default_factory=dict)
-    odometry_drift: tuple[float, float] = (0.0, 0.0)  # (scale error, heading bias rad/m)
+    # (scale error, heading bias rad/m) as written; None: the platform's (`drift`)
+    odometry_drift: tuple[float, float] | None = None
     name: str = "scenario"
     # [arena] as read: ((width, height), centre, wall thickness); its four walls are the
     # last four of `obstacles`
@@ -134,6 +149,30 @@ class Scenario:
     # "fixed": the ids keep the rows as written
     assign: str = "auto"
     terms: tuple[TermSpec, ...] = ()  # extra heading / speed terms, in file order
+    # what the supervisor plans from, as written; None: by the sensing (`poses_from`)
+    pose_source: str | None = None
+    tracker: Tracker = field(default_factory=Tracker)
+
+    @property
+    def drift(self) -> tuple[float, float]:
+        """The odometry drift of the run: the scenario's, else the platform's wheels'."""
+        if self.odometry_drift is not None:
+            return self.odometry_drift
+        return tuple(body(self.robot).odometry_drift)
+
+    @property
+    def poses_from(self) -> str:
+        """Where the supervisor's poses come from: the scenario's `pose_source`, else the
+        robots' broadcasts in radio mode and the overhead tracker in vision mode."""
+        if self.pose_source is not None:
+            return self.pose_source
+        return "tracker" if self.sensing == "vision" else "reported"
+
+    @property
+    def tracker_noise(self) -> float:
+        """The tracker's position noise, m: as written, else a thirtieth of the body."""
+        t = self.tracker.noise
+        return body(self.robot).diameter / 30 if t is None else t
 
     @property
     def robots(self) -> list[int]:
@@ -218,7 +257,7 @@ def _layout(t: Team, rng: np.random.Generator, diameter: float, where: str) -> d
 # must agree with elsewhere in the file.
 _TOP = {"duration", "dt", "dt_jitter", "clock", "sensing", "seed", "robot", "team", "obstacle",
         "event", "on_failure", "radio", "vision", "params", "arena", "odometry_drift", "name", "assign",
-        "term"}
+        "term", "pose_source", "tracker"}
 _LAYOUT_KEYS = {  # which [team.start] keys each layout reads; any other is a mistake
     "line": {"at", "heading", "spacing", "order"},
     "column": {"at", "heading", "spacing", "order"},
@@ -388,6 +427,9 @@ def from_dict(data: dict, name: str = "scenario") -> Scenario:
         params=_params(data.get("params", {})),
         odometry_drift=_drift(r), name=r.text("name", name), arena=arena,
         assign=r.choice("assign", ["auto", "fixed"], "auto"), terms=terms,
+        pose_source=None if "pose_source" not in data else r.choice("pose_source",
+                                                                    list(POSE_SOURCES), None),
+        tracker=_tracker(data.get("tracker", {})),
     )
     _check_events(s, events)
     check_whole(s)
@@ -576,8 +618,19 @@ def _vision(d: Any) -> Vision:
     return Vision(noise)
 
 
-def _drift(r: _Reader) -> tuple[float, float]:
-    scale_err, bias = r.vec("odometry_drift", 2, (0.0, 0.0), "[scale error, rad per m]")
+def _tracker(d: Any) -> Tracker:
+    r = _Reader(d, "tracker", {"noise", "heading_noise", "latency"})
+    latency = r.num("latency", Tracker.latency, lo=0.0)
+    if latency > MAX_TRACKER_LATENCY:
+        raise ScenarioError(f"tracker.latency: at most {MAX_TRACKER_LATENCY:g} s, got {latency:g}")
+    return Tracker(r.num("noise", None, lo=0.0), r.num("heading_noise", Tracker.heading_noise,
+                                                        lo=0.0), latency)
+
+
+def _drift(r: _Reader) -> tuple[float, float] | None:
+    if "odometry_drift" not in r.d:
+        return None  # the platform's
+    scale_err, bias = r.vec("odometry_drift", 2, None, "[scale error, rad per m]")
     if not -1 < scale_err < 1:
         raise ScenarioError(f"odometry_drift: the scale error must be in (-1, 1), got {scale_err:g}")
     return scale_err, bias
@@ -797,6 +850,10 @@ def check_whole(s: Scenario) -> None:
     a random layout) clear of every obstacle, as moving ones are at t = 0, inside the arena
     and clear of each other; each target (of a team or an event) a place a body can reach,
     clear of the obstacles that do not move and inside the arena."""
+    if s.pose_source == "reported" and s.sensing == "vision":
+        raise ScenarioError("pose_source: reported needs the robots' pose broadcasts, and in "
+                            "vision mode they broadcast none (tracker plans from an overhead "
+                            "tracker)")
     rad = body(s.robot).radius
     poses = s.initial_poses()
     names = s.obstacle_names()

@@ -98,7 +98,7 @@ class WorldSim:
             moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
             ds_true = np.where(hit, np.sign(v) * moved, ds_true)
         dphi_true = kin.wrap_angle(new[:, 2] - self.poses[:, 2])
-        scale_err, bias = self.sc.odometry_drift
+        scale_err, bias = self.sc.drift
         ds, dphi = kin.odometry(ds_true, dphi_true, self.rng_odom, scale_err, bias)
         self.odom = np.column_stack([ds, dphi])
         self.poses, self.speed = new, np.where(hit, 0.0, v) if touched else v

@@ -220,7 +220,8 @@ def record_inproc(s: sc.Scenario, rec: Path) -> dict:
     from swarm.supervisor.recorder import Recorder
 
     r = Recorder(rec, {"scenario": s.name, "seed": s.seed, "clock": s.clock,
-                       "sensing": s.sensing, "robot": s.robot, "dt": s.dt, "engine": "inproc"})
+                       "sensing": s.sensing, "robot": s.robot, "dt": s.dt, "engine": "inproc",
+                       "pose_source": s.poses_from, "odometry_drift": list(s.drift)})
     try:
         return InProc(s, None, r).run()
     finally:

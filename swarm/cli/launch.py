@@ -532,7 +532,8 @@ def run_inproc(args, s: sc.Scenario, t_start: float) -> int:
 
         rec = Recorder(args.record, {"scenario": s.name, "seed": s.seed, "clock": s.clock,
                                      "sensing": s.sensing, "robot": s.robot, "dt": s.dt,
-                                     "engine": "inproc"})
+                                     "engine": "inproc", "pose_source": s.poses_from,
+                                     "odometry_drift": list(s.drift)})
     out = Children(args)  # its progress line and messages only: no child is started
     stop: list[str] = []
 

@@ -13,7 +13,10 @@ loop instead of Zenoh. What lockstep orders by messages, the loop orders by call
 2. the world senses; its truth of tick k goes to the supervisor (and the recording);
 3. each live robot's cycle on its sensors, the S version the world names and its leader's
    newest usable broadcast up to tick k-1 (agents.cycle.newest_usable);
-4. the world steps on the commands (zero for dead and stopped robots).
+4. the robots' pose broadcasts go to their followers and to the supervisor's `reported`
+   poses (swarm/supervisor/knowledge.py), which the events and stall check of tick k+1 plan
+   from, as a distributed supervisor hears them before the world's questions;
+5. the world steps on the commands (zero for dead and stopped robots).
 
 So its truth is byte for byte a `--clock lockstep` run's with the same seed and scenario
 (tests/test_inproc.py). The recording, written by the supervisor's recorder, holds the truth,
@@ -206,10 +209,12 @@ class InProc:
             if not stopped:
                 speed[j], omega[j] = cmd.speed, cmd.omega
         window = self.window
+        hear = self.sup.known.hear  # the supervisor's `reported` poses (a tracker: no-op)
         for rid, pose in out:
             q = self.poses[rid]  # broadcasts of tick k are heard from tick k+1 on
             q[pose.tick] = pose
             q.pop(pose.tick - window, None)
+            hear(rid, pose)
         for rid in sim.step(speed, omega):
             self.world_event("collision", rid)
         if sim.tick % INFO_EVERY == 0:

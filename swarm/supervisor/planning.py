@@ -1,8 +1,11 @@
 """Planning S: re-plans when robots come and go (`--on-failure`, swarm/supervisor/replan.py),
 slot assignment at the start and after a re-plan, and stall swaps (swarm/assign.py).
 
-It plans from the poses of a PoseSource: today the world's truth
-(swarm/supervisor/truth.py), later perhaps the poses robots report.
+It plans from the poses of a PoseSource, the scenario's `pose_source`
+(swarm/supervisor/knowledge.py): the robots' broadcasts or an overhead tracker, never the
+world's truth. The start assignment plans from the scenario's start poses, which every
+robot's dead reckoning starts from too. Each `assignment` event names its poses (`poses`:
+the source, or "start").
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from swarm.supervisor.presence import Presence
 
 
 class PoseSource(Protocol):
+    name: str  # "reported", "tracker" (the scenario's pose_source)
+
     def latest(self) -> tuple[float, dict[int, tuple]]:
         """The simulated time and every robot's (x, y, phi, speed), newest known."""
 
@@ -77,7 +82,7 @@ class Planning:
         for k, (f, got) in enumerate(assign.start_formations(self.sc)):
             if got is not None:
                 a.teams[k] = a.design[k] = f
-                self.event("assignment", None, **assign.event_info(k, got, "start"))
+                self.event("assignment", None, **assign.event_info(k, got, "start"), poses="start")
 
     def _matched(self, k: int, new: fm.Formation, why: str):
         """Team k's followers matched to the slots of `new` by where they stand (recorded as
@@ -91,7 +96,7 @@ class Planning:
                                       scale)
         if got is None or not got.better_by(assign.GAIN * scale):
             return None
-        self.event("assignment", None, **assign.event_info(k, got, why))
+        self.event("assignment", None, **assign.event_info(k, got, why), poses=self.poses.name)
         return got
 
     def assign_replanned(self, k: int, new: fm.Formation | None) -> fm.Formation | None:
@@ -115,8 +120,9 @@ class Planning:
     def stall_check(self, tick: int | None = None) -> dict:
         """A follower held away from its slot (no progress while its team is not formed):
         the team's followers are matched again and a new S goes out. Lockstep: the world asks
-        at fixed ticks and waits for the reply, which comes after the truth of the tick
-        before on the same link, so the check sees that truth and the run repeats."""
+        at fixed ticks and waits for the reply; the check plans from the poses of the tick
+        before (the source waits for them: swarm/supervisor/knowledge.py), so the run
+        repeats."""
         if self.sc.assign != "auto" or self.presence.run_over:
             return {"ok": True, "formation": None}
         from swarm import assign
@@ -132,14 +138,14 @@ class Planning:
                 a.teams[k] = got.formation
                 a.design[k] = assign.rename(a.design[k], got.mapping)
                 self.event("assignment", None, **assign.event_info(k, got, "stalled"),
-                           **({} if tick is None else {"tick": tick}))
+                           poses=self.poses.name, **({} if tick is None else {"tick": tick}))
             if not swaps:
                 return {"ok": True, "formation": None}
             msg = a.publish("stalled follower: slots matched again")
         return {"ok": True, "version": msg.version, "formation": msg.to_dict()}
 
     def realtime_stall_check(self) -> None:
-        """Realtime: the same check on the truth, every STALL_EVERY of sim time."""
+        """Realtime: the same check on the newest poses, every STALL_EVERY of sim time."""
         now = self.poses.latest()[0]
         if self.sc.assign != "auto" or now < self.next_stall - 1e-9:
             return

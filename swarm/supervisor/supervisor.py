@@ -9,10 +9,12 @@ re-plans on failure as `--on-failure` says, and records every sample on `swarm/*
 Each role is its own class, and this one composes them and runs the process:
 
   truth.py      TruthView   the world's truth as we hold it: poses, sim time, ticks
+  knowledge.py  Reported,   the poses planning reads (pose_source): the robots' broadcasts,
+                Tracker     or an overhead tracker's reading of the truth
   authority.py  Authority   S: teams, design, targets, versions, epoch, token
   guard.py      Guard       foreign S: checked, recorded, overridden
   presence.py   Presence    robots and the world alive, killed, the run's end
-  planning.py   Planning    re-plans, slot assignment, stall swaps (from a PoseSource)
+  planning.py   Planning    re-plans, slot assignment, stall swaps (from knowledge.py's poses)
   control.py    Control     the control queries and the scenario's events
   intake.py     Intake      every sample heard: queued, taken, recorded
 """
@@ -34,6 +36,7 @@ from swarm.supervisor.authority import Authority
 from swarm.supervisor.control import Control
 from swarm.supervisor.guard import Guard
 from swarm.supervisor.intake import Intake
+from swarm.supervisor.knowledge import source
 from swarm.supervisor.planning import Planning
 from swarm.supervisor.presence import Presence
 from swarm.supervisor.truth import TruthView
@@ -66,8 +69,11 @@ class Supervisor:
                                  # planning reads presence: bound once both exist
                                  replan=lambda why: self.planning.replan(why),
                                  clock=lambda: self.truth.t)
+        # what planning knows of the poses: never the truth (swarm/supervisor/knowledge.py)
+        self.known = source(scenario, self.truth, lambda: self.presence.alive.copy(),
+                            self.decoder)
         self.planning = Planning(scenario, on_failure, lock, event, self.authority,
-                                 self.presence, self.truth)
+                                 self.presence, self.known)
         self.control = Control(scenario, bus, topics, lock, event, self.authority,
                                self.presence, self.planning, self.truth)
         self.intake = Intake(topics, self.decoder, self.truth, recorder, self.stopping,
@@ -96,6 +102,7 @@ class Supervisor:
         # a sixth of a core here, and the router as much again to send them
         for key in ([t.everything] if self.rec is not None else [t.truth, t.event, t.formation]):
             bus.subscribe(key, self.intake.on_sample)
+        self.known.attach(bus, t)  # the robots' broadcasts, for a `reported` source
         threading.Thread(target=self.guard.loop, args=(self.stopping,), name="guard",
                          daemon=True).start()
         bus.queryable(t.query_formation, self.authority.on_query_formation)
@@ -141,7 +148,9 @@ def main(args) -> int:
         if args.record:
             rec = Recorder(args.record, {"scenario": scenario.name, "seed": scenario.seed,
                                          "clock": scenario.clock, "sensing": scenario.sensing,
-                                         "robot": scenario.robot, "dt": scenario.dt})
+                                         "robot": scenario.robot, "dt": scenario.dt,
+                                         "pose_source": scenario.poses_from,
+                                         "odometry_drift": list(scenario.drift)})
         with Bus(args.connect, extra=session_extra(scenario.clock)) as bus:
             sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec)
             signal.signal(signal.SIGTERM, lambda *_: sup.stopping.set())

@@ -1,9 +1,10 @@
 """The world's truth as the supervisor holds it: the newest poses and simulated time, the last
 truths by tick, and which ticks can be the world's.
 
-Planning and the control replies read poses only through `latest` and `before`
-(swarm/supervisor/planning.py's PoseSource), so that another source of poses, such as the
-ones robots report, can take this one's place.
+It is the supervisor's clock (the tick and simulated time of the newest truth) and what the
+status reply shows; planning reads the poses of the scenario's `pose_source` instead
+(swarm/supervisor/knowledge.py), which go by this clock: the overhead tracker reads these
+truths late and with noise, the robots' broadcasts are matched to its ticks.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ class TruthView:
         self.poses: dict[int, tuple] = {}
         self.t = 0.0
         self.recent: dict[int, m.Truth] = {}
+        self.keep = KEEP  # truths kept; a tracker with a latency may ask for more
 
     def fits(self, msg: m.Truth) -> bool:
         """Whether a truth sample can be the world's: robots of the scenario, and a tick a
@@ -42,7 +44,7 @@ class TruthView:
         self.poses, self.t = msg.robots, msg.t
         self.course.take(msg.tick)
         self.recent[msg.tick] = msg
-        self.recent.pop(msg.tick - KEEP, None)
+        self.recent.pop(msg.tick - self.keep, None)
 
     def latest(self) -> tuple[float, dict[int, tuple]]:
         return self.t, self.poses

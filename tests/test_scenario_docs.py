@@ -6,8 +6,9 @@ doc fails here: the top-level keys (`scenario._TOP`), the keys of each start lay
 (`scenario._LAYOUT_KEYS`), the obstacle kinds and their fields (`shapes.KINDS`,
 `shapes.FIELDS`), the event actions (`scenario._ACTIONS`, plus `t` and `team`, which
 `_event` reads beside them), the behaviour parameters (`dataclasses.fields(Params)`), and the
-radio and arena keys (the fields of `scenario.Radio`; the arena's are read from `_arena`'s
-`_Reader` by running it on an empty table, whose error lists the known keys).
+radio, vision and tracker keys and the arena's (the fields of `scenario.Radio`, `Vision` and
+`Tracker`; the arena's are read from `_arena`'s `_Reader` by running it on an empty table,
+whose error lists the known keys).
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ def test_every_field_the_loader_knows_is_documented():
         "event": {"t", "team", *sc._ACTIONS},
         "radio": {f.name for f in dataclasses.fields(sc.Radio)},
         "vision": {f.name for f in dataclasses.fields(sc.Vision)},
+        "tracker": {f.name for f in dataclasses.fields(sc.Tracker)},
         "arena": arena_keys(),
         "params": {f.name for f in dataclasses.fields(Params)},
         "team": {"formation", "robots", "target", "start", "scale"},

@@ -849,7 +849,8 @@ def check_whole(s: Scenario) -> None:
     """What no single field tells: the robots' bodies at the start (drawn with the seed for
     a random layout) clear of every obstacle, as moving ones are at t = 0, inside the arena
     and clear of each other; each target (of a team or an event) a place a body can reach,
-    clear of the obstacles that do not move and inside the arena."""
+    clear of the obstacles that do not move and inside the arena; a pose source the sensing
+    can feed."""
     if s.pose_source == "reported" and s.sensing == "vision":
         raise ScenarioError("pose_source: reported needs the robots' pose broadcasts, and in "
                             "vision mode they broadcast none (tracker plans from an overhead "

@@ -37,6 +37,7 @@ def summary(s: sc.Scenario) -> dict:
                    "thickness": s.arena[2]} if s.arena else None),
         "events": [_event(e) for e in s.events],
         "radio": {"loss": s.radio.loss, "delay": s.radio.delay, "jitter": s.radio.jitter},
+        "odometry_drift": list(s.drift), "pose_source": s.poses_from,
         "params": dict(s.params),
         "terms": [{"term": t.number, "name": t.name, "params": dict(t.params),
                    "robots": list(t.robots) if t.robots is not None else None} for t in s.terms],
@@ -87,6 +88,11 @@ def text(path: str, d: dict) -> str:
     if r["loss"] or r["delay"] or r["jitter"]:
         lines.append(f"  radio: loss {r['loss']:g}, delay {r['delay']:g} s, jitter "
                      f"{r['jitter']:g} s")
+    if any(d["odometry_drift"]):
+        scale, bias = d["odometry_drift"]
+        lines.append(f"  odometry drift: scale {scale:g}, heading {bias:g} rad/m")
+    if (d["pose_source"] == "tracker") != (d["sensing"] == "vision"):  # not the default
+        lines.append(f"  the supervisor plans from: {d['pose_source']} poses")
     if d["params"]:
         lines.append("  params: " + ", ".join(f"{k} = {v:g}" if isinstance(v, float | int)
                                               and math.isfinite(v) else f"{k} = {v}"

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 
+import pytest
 from mcap.reader import make_reader
 
 from swarm import assign
@@ -54,6 +55,8 @@ def _matching(f, poses, target) -> str:
     return assign.mapping_text(a.mapping) if a is not None and a.better_by(assign.GAIN) else ""
 
 
+@pytest.mark.e2e
+@pytest.mark.timing  # the distributed side repeats only if no bounded wait runs out
 def test_supervisor_plans_from_reported_poses(spawn, tmp_path):
     scn = tmp_path / "s.toml"
     scn.write_text(SCENARIO)

@@ -49,6 +49,11 @@ def _switch(path) -> m.Event:
     return got[0]
 
 
+def _metadata(path) -> dict:
+    with open(path, "rb") as f:
+        return {r.name: r.metadata for r in make_reader(f).iter_metadata()}["swarm"]
+
+
 def _matching(f, poses, target) -> str:
     """What the supervisor's rule makes of these poses (swarm/supervisor/planning.py)."""
     a = assign.assign_followers(f, poses, target)
@@ -87,13 +92,24 @@ def test_supervisor_plans_from_reported_poses(spawn, tmp_path):
     assert by_reports != by_truth, (by_reports, by_truth)
 
     # the file says where its supervisor's poses came from
-    with open(dist, "rb") as f:
-        meta = {r.name: r.metadata for r in make_reader(f).iter_metadata()}
-    assert meta["swarm"]["pose_source"] == "reported"
-    assert meta["swarm"]["odometry_drift"] == "[0.0, 0.3]"
+    meta = _metadata(dist)
+    assert meta["pose_source"] == "reported" and meta["odometry_drift"] == "[0.0, 0.3]"
 
     # the one-process engine hears the same broadcasts: the same truth, the same matching
     ta = [x.data for x in samples(one, ["swarm/world/truth"])]
     assert ta == [x.data for x in samples(dist, ["swarm/world/truth"])], \
         why_runs_differ(one, dist, [err_i, err_d])
     assert _switch(one).info == ev.info
+
+
+def test_a_vision_run_records_its_tracker_and_the_khepera_its_drift(spawn, tmp_path):
+    """Vision mode has no broadcasts: the supervisor's poses are the tracker's, and the
+    recording says so, with the platform's drift (the Khepera's by default)."""
+    scn = tmp_path / "v.toml"
+    scn.write_text('sensing = "vision"\nrobot = "khepera"\ndt = 0.06\nduration = 1.0\n'
+                   '[[team]]\nformation = "triangle"\nscale = 0.1\nrobots = [1, 2, 3]\n'
+                   'start = { layout = "line", spacing = 0.15 }\n')
+    rec = tmp_path / "v.mcap"
+    _up(spawn, "--engine", "inproc", "--scenario", str(scn), "--record", str(rec))
+    meta = _metadata(rec)
+    assert meta["pose_source"] == "tracker" and meta["odometry_drift"] == "[0.01, 0.02]"

@@ -8,7 +8,7 @@ re-plans on failure as `--on-failure` says, and records every sample on `swarm/*
 
 Each role is its own class, and this one composes them and runs the process:
 
-  truth.py      TruthView   the world's truth as we hold it: poses, sim time, ticks
+  truth.py      TruthView   the world's truth as we hold it: the clock (ticks, sim time), status
   knowledge.py  Reported,   the poses planning reads (pose_source): the robots' broadcasts,
                 Tracker     or an overhead tracker's reading of the truth
   authority.py  Authority   S: teams, design, targets, versions, epoch, token

@@ -182,7 +182,9 @@ def segments(run: Run, k: int, s: Series) -> list[dict]:
         del seg["_key"], seg["_shape"]
         stop = out[i + 1]["t_start"] if i + 1 < len(out) else math.inf  # half-open pieces
         sel = (s.t >= seg["t_start"] - 1e-9) & (s.t < stop - 1e-9)
-        spacing = float(np.nanmedian(s.spacing[sel])) if sel.any() else math.nan
+        # a team of one has no row distance: NaN, without numpy's warning of an all-NaN slice
+        sp = s.spacing[sel]
+        spacing = float(np.nanmedian(sp)) if np.isfinite(sp).any() else math.nan
         seg.update(spacing=spacing, threshold=GOOD * spacing)
         t0 = formed_at(s.t, s.formed, seg["t_start"], stop)
         seg["formed_at"] = t0

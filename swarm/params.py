@@ -92,6 +92,11 @@ class Params:
     # cruise speed hides the leader for well under a second; 3 s carries a track of a few
     # metres' error at most, by its speed's noise of vision_v_noise
     vision_hold: float = 3.0  # s
+    # the heading is read off the velocity averaged over vision_tau_h: read off the filter's
+    # own velocity, a leader stopping on its target left the direction of its last slow,
+    # noisy centimetres, and its standing follower's slot swung by l per radian of it. On the
+    # tuning seeds 1-20 with Sect. 5.3's errors, chain of three 13 -> 19 of 20, hexagon
+    # 14 -> 20 (1 and 2 s alike)
     vision_tau_h: float = 1.0  # s
 
     def __post_init__(self):

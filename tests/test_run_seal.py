@@ -109,3 +109,15 @@ def test_a_foreign_closing_report_does_not_end_the_re_planning(spawn, free_port,
     # the re-plan the forged report would have stopped: an S without robot 3 after its loss
     assert any(t >= lost[0].t and all(3 not in team["rows"] for team in f.teams)
                for t, f in run.formations), [(t, f.version) for t, f in run.formations]
+
+
+@pytest.mark.e2e
+@pytest.mark.timeout(120)
+def test_a_supervisor_that_records_nothing_takes_the_worlds_closing_report(spawn, free_port):
+    """Without a recording the supervisor hears no more than it needs, which must include
+    the world's info: without the seal it took the world's own report for a stranger's
+    ("dropped bad sample ... a closing report without the world's key")."""
+    child = up(spawn, free_port, "--n", "3", "--formation", "triangle", "--duration", "3")
+    assert child.wait(timeout=100) == 0, child.err[-10:]
+    said = "\n".join(child.out + child.err)
+    assert "bad sample" not in said and "Traceback" not in said, said[-2000:]

@@ -97,10 +97,13 @@ class Supervisor:
         # first: a liveliness query right after a liveliness subscriber is declared on the
         # same keys answers empty (zenoh 1.10, measured)
         self.authority.version = self.authority.version_in_force()
-        # without a recording it needs only the truth (poses, sim time) and the events:
-        # hearing every sample of every robot only to drop it cost a realtime run at N = 24
-        # a sixth of a core here, and the router as much again to send them
-        for key in ([t.everything] if self.rec is not None else [t.truth, t.event, t.formation]):
+        # without a recording it needs only the truth (poses, sim time), the events and the
+        # world's info (the seal its closing report opens: without it the run's end was
+        # refused as another session's, swarm/run_seal.py): hearing every sample of every
+        # robot only to drop it cost a realtime run at N = 24 a sixth of a core here, and the
+        # router as much again to send them
+        for key in ([t.everything] if self.rec is not None
+                    else [t.truth, t.event, t.formation, t.world_info]):
             bus.subscribe(key, self.intake.on_sample)
         self.known.attach(bus, t)  # the robots' broadcasts, for a `reported` source
         threading.Thread(target=self.guard.loop, args=(self.stopping,), name="guard",

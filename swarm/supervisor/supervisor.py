@@ -84,7 +84,16 @@ class Supervisor:
 
     def event(self, kind: str, robot: int | None = None, **info) -> None:
         """An event of ours, at the simulated time of the newest truth."""
-        self.bus.put(self.t.event, m.Event(self.truth.t, kind, robot, info).to_wire(), block=True)
+        try:
+            self.bus.put(self.t.event, m.Event(self.truth.t, kind, robot, info).to_wire(),
+                         block=True)
+        except RuntimeError as e:
+            from swarm.bus import BusError  # a bus in use: imported already
+
+            # a timer's event (the world's grace after its token went) due after we closed:
+            # nobody is left to tell; a closed bus at any other time is a real fault
+            if not (isinstance(e, BusError) and self.stopping.is_set()):
+                raise
 
     def realtime_truth(self) -> None:
         """Realtime, on each truth the writer handles: what goes by simulated time."""

@@ -131,7 +131,12 @@ class RobotCycle:
 
 def heard(scenario: sc.Scenario, leader: int, follower: int, tick: int) -> bool:
     """Whether `follower` hears `leader`'s broadcast of `tick` at all."""
-    loss = scenario.radio.loss
+    radio = scenario.radio
+    if radio.outages:
+        t = tick * scenario.dt
+        if any(t0 <= t < t1 for t0, t1 in radio.outages):
+            return False
+    loss = radio.loss
     return not (loss > 0 and u01(scenario.seed, leader, follower, tick) < loss)
 
 
@@ -156,7 +161,7 @@ def newest_usable(scenario: sc.Scenario, leader: int, follower: int, poses, newe
     follower by the time it acts on `newest_tick`'s: heard, and its delay in ticks passed.
     It depends on ticks alone, never on arrival times, so a lossy, slow radio repeats."""
     radio = scenario.radio
-    if not (radio.loss or radio.delay or radio.jitter):
+    if not (radio.loss or radio.delay or radio.jitter or radio.outages):
         # a perfect radio: the newest broadcast up to newest_tick, which is nearly always
         # that very tick's (the search below would find it first)
         p = poses.get(newest_tick)

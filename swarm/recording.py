@@ -126,6 +126,25 @@ def samples(path: str | Path, keys: list[str] | None = None, exclude: list[str] 
                              rec.publish_time, rec.sequence)
 
 
+# --- segments: one run recorded by several supervisors in turn --------------------------------
+
+
+def segment_path(path: str | Path, k: int) -> Path:
+    """Segment k (from 1) of a recording: FILE.mcap, then FILE.seg2.mcap, FILE.seg3.mcap..."""
+    p = Path(path)
+    return p if k == 1 else p.with_name(f"{p.stem}.seg{k}{p.suffix}")
+
+
+def segments(path: str | Path) -> list[Path]:
+    """The files of one run: FILE and the segments after it that exist (a supervisor
+    restarted under `swarm up --restart-supervisor` records into the next one)."""
+    out, k = [check_file(path)], 2
+    while segment_path(path, k).exists():
+        out.append(check_file(segment_path(path, k)))
+        k += 1
+    return out
+
+
 def is_complete(path: str | Path) -> bool:
     """True if the file reads to its footer (the recorder closed it)."""
     end = ReadEnd()
@@ -156,6 +175,8 @@ class Run:
     end: ReadEnd = field(default_factory=ReadEnd)
     formation_from: list[int] = field(default_factory=list)  # truth samples recorded before each S
     foreign: int = 0  # S on the formation key that no supervisor of the run issued (dropped)
+    # (file, how its read ended) of each segment read (segments()), the last one's in `end`
+    segment_ends: list[tuple[str, ReadEnd]] = field(default_factory=list)
 
     def in_force(self) -> list[tuple[float, m.FormationMsg]]:
         """(first sim time it governs, S), by version. An S recorded after truth tick k is in
@@ -188,11 +209,21 @@ class Run:
         return list(zip(self.events[:end], self.event_wall[:end], strict=True))
 
 
+def _all_samples(run: Run, path: str | Path) -> Iterator[Sample]:
+    """The samples of every segment of the run, in order (each file's own end kept)."""
+    for seg in segments(path):
+        end = ReadEnd()
+        yield from samples(seg, exclude=[VIZ_KEYS], end=end)
+        run.segment_ends.append((str(seg), end))
+        run.end = end
+
+
 def load(path: str | Path, with_states: bool = True) -> Run:
+    """The whole run recorded at `path`, every segment of it (segments())."""
     run = Run([], [], [], {}, None, {}, 0)
     sim_t = 0.0
     first = last = None
-    for s in samples(path, exclude=[VIZ_KEYS], end=run.end):
+    for s in _all_samples(run, path):
         run.counts[s.key] = run.counts.get(s.key, 0) + 1
         first = s.log_time if first is None else first
         last = s.log_time

@@ -99,6 +99,9 @@ class Radio:
     loss: float = 0.0  # probability that a pose broadcast is lost on a link
     delay: float = 0.0  # s, added to each broadcast on each link
     jitter: float = 0.0  # s: the delay is uniform in delay +- jitter (agents/cycle.latency)
+    # sim-time windows [t0, t1) in which every broadcast on every link is lost (a radio
+    # outage; `swarm chaos` draws them): a function of the tick, so a lockstep run repeats
+    outages: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -559,13 +562,36 @@ def _term(d: Any, k: int, robots: set[int]) -> TermSpec:
 
 
 def _radio(d: Any) -> Radio:
-    r = _Reader(d, "radio", {"loss", "delay", "jitter"})
+    r = _Reader(d, "radio", {"loss", "delay", "jitter", "outages"})
     loss = r.num("loss", 0.0, lo=0.0, hi=1.0)
     delay, jitter = r.num("delay", 0.0, lo=0.0), r.num("jitter", 0.0, lo=0.0)
     if delay + jitter > MAX_RADIO_DELAY:
         raise ScenarioError(f"radio.delay: delay + jitter at most {MAX_RADIO_DELAY:g} s, "
                             f"got {delay + jitter:g}")
-    return Radio(loss, delay, jitter)
+    return Radio(loss, delay, jitter, outages(d.get("outages", []), "radio.outages"))
+
+
+def outages(spec: Any, where: str) -> tuple[tuple[float, float], ...]:
+    """Radio outage windows: [[t0, t1], ...] (TOML) or "t0-t1,t0-t1" (--radio-outages),
+    each 0 <= t0 < t1, in sim seconds."""
+    if isinstance(spec, str):
+        try:
+            spec = [[float(x) for x in part.split("-")] for part in spec.split(",") if part]
+        except ValueError:
+            raise ScenarioError(f"{where}: expected T0-T1,T0-T1 in seconds, got {_short(spec)}"
+                                ) from None
+    if not isinstance(spec, list):
+        raise ScenarioError(f"{where}: expected a list of [t0, t1], got {_short(spec)}")
+    out = []
+    for k, w in enumerate(spec):
+        if (not isinstance(w, list | tuple) or len(w) != 2
+                or not all(isinstance(x, int | float) and not isinstance(x, bool) for x in w)):
+            raise ScenarioError(f"{where}[{k}]: expected [t0, t1], got {_short(w)}")
+        t0, t1 = float(w[0]), float(w[1])
+        if not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
+            raise ScenarioError(f"{where}[{k}]: expected 0 <= t0 < t1, got {_short(w)}")
+        out.append((t0, t1))
+    return tuple(sorted(out))
 
 
 def _vision(d: Any) -> Vision:
@@ -869,7 +895,7 @@ def override(s: Scenario, **changes) -> Scenario:
     """`s` with command-line values put in (clock, seed, sensing, dt, robot, duration, assign),
     each checked as in a file and named as its option, then `check_whole` again: another
     seed draws other random starts, another platform has another body."""
-    known = {"clock", "seed", "sensing", "dt", "robot", "duration", "assign"}
+    known = {"clock", "seed", "sensing", "dt", "robot", "duration", "assign", "radio_outages"}
     extra = sorted(set(changes) - known)
     if extra:
         raise ScenarioError(f"--{extra[0]}: not a scenario option")
@@ -882,8 +908,11 @@ def override(s: Scenario, **changes) -> Scenario:
         "robot": lambda: _platform(changes["robot"], "--robot"),
         "duration": lambda: r.num("--duration", positive=True),
         "assign": lambda: r.choice("--assign", ["auto", "fixed"], None),
+        "radio_outages": lambda: dataclasses.replace(
+            s.radio, outages=outages(changes["radio_outages"], "--radio-outages")),
     }
-    out = dataclasses.replace(s, **{k: checked[k]() for k in changes})
+    out = dataclasses.replace(s, **{("radio" if k == "radio_outages" else k): checked[k]()
+                                     for k in changes})
     try:
         check_whole(out)
     except ScenarioError as e:
@@ -906,7 +935,8 @@ def from_args(args) -> Scenario:
             raise InputError(f"--n: between 1 and 500 robots, got {n}")
         s = default(n, getattr(args, "formation", None) or "hexagon",
                        getattr(args, "duration", None))
-    changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot", "assign")
+    changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot", "assign",
+                                             "radio_outages")
                if getattr(args, k, None) is not None}
     if getattr(args, "duration", None) is not None:
         changes["duration"] = args.duration

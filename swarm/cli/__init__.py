@@ -51,6 +51,9 @@ def _run_args(p: argparse.ArgumentParser) -> None:
                         "stalled and at a switch (a scenario's default); fixed: the ids keep "
                         "the rows as written (the default of --n/--formation, whose line "
                         "start is laid out slot by slot already)")
+    p.add_argument("--radio-outages", metavar="T0-T1,...",
+                   help="sim-time windows in which every radio broadcast is lost (a "
+                        "scenario's radio.outages; `swarm chaos` draws them)")
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -106,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--robots-per-process", type=int, metavar="K",
                     help="run K robots in each robot process and Zenoh session (default 1: "
                          "one process a robot); each keeps its own keys and token")
+    up.add_argument("--restart-supervisor", action="store_true",
+                    help="start the supervisor again when it dies: it takes the swarm over "
+                         "(S, version, epoch) and records into the next segment of --record "
+                         "(FILE.seg2.mcap, ...; `swarm report|recover FILE` read them all)")
     up.add_argument("--quiet", action="store_true", help="no progress line")
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",
@@ -174,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_args(s)
     s.add_argument("--record", metavar="FILE.mcap")
     s.add_argument("--on-failure", choices=("keep", "reassign", "reshape"))
+    s.add_argument("--state", metavar="FILE",
+                   help="keep the S in force, its version and epoch in FILE; a supervisor "
+                        "started with a FILE left by one that died takes the swarm over "
+                        "from it (the same S, the next version, the same epoch)")
     _run_args(s)
     _connect(s)
 

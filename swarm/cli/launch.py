@@ -83,9 +83,9 @@ def child_args(args, endpoint: str) -> list[str]:
         if path is None or args.n is not None:
             out += ["--n", str(args.n or 6)]
         out += ["--formation", str(path.resolve()) if path else formation]
-    for flag in ("clock", "seed", "sensing", "duration", "dt", "robot", "assign"):
-        if getattr(args, flag) is not None:
-            out += [f"--{flag}", str(getattr(args, flag))]
+    for flag in ("clock", "seed", "sensing", "duration", "dt", "robot", "assign", "radio_outages"):
+        if getattr(args, flag, None) is not None:
+            out += [f"--{flag.replace('_', '-')}", str(getattr(args, flag))]
     return out
 
 
@@ -252,6 +252,10 @@ class Launcher(Children):
         self.lost: list[int] = []
         self.supervisor_lost = False
         self.monitor: Bus | None = None  # the launcher's own session, once open
+        self.common: list[str] = []  # every child's arguments (child_args)
+        self.segment = 0  # the recording segment of the supervisor running now
+        self.state_dir: str | None = None  # --restart-supervisor: the supervisors' state file
+        self.restarts = 0
 
     def start(self) -> None:
         a = self.args
@@ -287,12 +291,8 @@ class Launcher(Children):
         common = child_args(a, self.endpoint)
         if getattr(a, "no_robots", False):
             self.open_monitor()  # before the supervisor: its first S is not asked for again
-        sup = ["swarm.cli", "supervisor", *common]
-        if a.record:
-            sup += ["--record", a.record]
-        if a.on_failure:
-            sup += ["--on-failure", a.on_failure]
-        self.spawn("supervisor", sup, user="supervisor")
+        self.common = common
+        self.spawn_supervisor()
         if getattr(a, "no_robots", False):
             # lockstep: the world starts ticking only with every robot there, and waits for
             # them a limited time: start it once they have all joined
@@ -301,6 +301,39 @@ class Launcher(Children):
         else:
             self.spawn_robots(self.sc.robots, getattr(a, "robots_per_process", None) or 1, common)
         self.spawn("world", ["swarm.cli", "world", *common], None, user="world")
+
+    def spawn_supervisor(self) -> subprocess.Popen:
+        """The supervisor; under --restart-supervisor each one after the first takes the
+        swarm over from the state file and records into the next segment."""
+        a = self.args
+        sup = ["swarm.cli", "supervisor", *self.common]
+        self.segment += 1
+        if a.record:
+            from swarm.recording import segment_path
+
+            sup += ["--record", str(segment_path(a.record, self.segment))]
+        if a.on_failure:
+            sup += ["--on-failure", a.on_failure]
+        if getattr(a, "restart_supervisor", False):
+            if self.state_dir is None:
+                self.state_dir = tempfile.mkdtemp(prefix="swarm-state-")
+            sup += ["--state", str(Path(self.state_dir) / "supervisor.json")]
+        self.ended.discard("supervisor")
+        return self.spawn("supervisor", sup, user="supervisor")
+
+    def supervisor_died(self, sup: subprocess.Popen) -> None:
+        """Not vital: robots keep the S they hold and the world keeps ticking; only
+        re-planning and recording pause. Started again under --restart-supervisor."""
+        if getattr(self.args, "restart_supervisor", False) and not self.stopping.is_set():
+            self.restarts += 1
+            self.say(f"the supervisor died ({how_ended(sup)}); starting it again "
+                     f"(restart {self.restarts}: it takes the swarm over)")
+            self.spawn_supervisor()
+            return
+        # the file is readable up to here
+        self.supervisor_lost = True
+        self.say(f"the supervisor died ({how_ended(sup)}); the robots keep their "
+                 "last S, without re-planning or recording")
 
     def wait_robots(self) -> bool:
         """--no-robots: wait for the scenario's robots to join from elsewhere, showing which
@@ -458,11 +491,8 @@ class Launcher(Children):
                     self.stop_reason = f"router died ({how_ended(router)})"
                     break
                 for _, sup in self.newly_ended(["supervisor"]):
-                    # not vital: robots keep the S they hold and the world keeps ticking;
-                    # only re-planning and recording end (the file is readable up to here)
-                    self.supervisor_lost = True
-                    self.say(f"the supervisor died ({how_ended(sup)}); the robots keep their "
-                             "last S, without re-planning or recording")
+                    self.supervisor_died(sup)
+                self.tend()
                 self.latest_truth()  # 20 a second: where the rate shown counts from
                 if not self.args.quiet and self.line_due():
                     self.show(self.progress(t0, self.tty))
@@ -477,6 +507,9 @@ class Launcher(Children):
             self.stop_reason = "the supervisor died during the run"
         return 0 if self.stop_reason in (None, "done", "signal") else 1
 
+    def tend(self) -> None:
+        """Once per poll of watch(): for a subclass to act on the run (swarm chaos)."""
+
     def shutdown(self) -> None:
         """World first (no more ticks), then robots, then the supervisor (it closes the
         recording), the router last."""
@@ -484,6 +517,8 @@ class Launcher(Children):
             self.monitor.close()
         robots = [n for n in self.procs if n.startswith("robot")]
         self.stop_groups([["world", "view", "foxglove"], robots, ["supervisor"], ["router"]])
+        if self.state_dir is not None:
+            shutil.rmtree(self.state_dir, ignore_errors=True)
 
 
 def error_now(formation: m.FormationMsg, robots: dict) -> float:

@@ -46,6 +46,14 @@ class Authority:
         self.token = None
         self.issued: collections.OrderedDict[int, bytes] = collections.OrderedDict()
         self.own: frozenset[bytes] = frozenset()
+        self.state_path = None  # --state FILE: what the next supervisor takes over (takeover.py)
+
+    def take_over(self, held) -> None:
+        """Go on from a dead supervisor's state (takeover.Held): its epoch, its S, its
+        version or the one the world names, whichever is higher."""
+        self.epoch = held.epoch
+        self.version = max(self.version, held.version)
+        self.teams, self.design, self.targets = list(held.teams), list(held.design), list(held.targets)
 
     def publish(self, why: str) -> m.FormationMsg:
         with self.lock:
@@ -54,6 +62,11 @@ class Authority:
                            "name": f.name} for k, f in enumerate(self.teams) if f is not None)
             self.msg = m.FormationMsg(self.version, teams, self.epoch)
             wire = self.msg.to_wire()
+            if self.state_path is not None:  # before it goes out: a kill in between loses no S
+                from swarm.supervisor import takeover
+
+                takeover.save(self.state_path, self.epoch, self.version, self.teams,
+                              self.design, self.targets)
             self.issued[self.version] = wire
             while len(self.issued) > ISSUED:
                 self.issued.popitem(last=False)

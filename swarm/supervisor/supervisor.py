@@ -24,12 +24,14 @@ import signal
 import sys
 import threading
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from swarm import messages as m
 from swarm import scenario as sc
 from swarm.decoding import Decoder
 from swarm.scenario import Scenario
+from swarm.supervisor import takeover
 from swarm.supervisor.authority import Authority
 from swarm.supervisor.control import Control
 from swarm.supervisor.guard import Guard
@@ -50,7 +52,7 @@ RECHECK = 1.0  # s between two presence re-checks
 
 class Supervisor:
     def __init__(self, scenario: Scenario, bus: Bus, topics: Topics, on_failure: str,
-                 recorder: Recorder | None = None):
+                 recorder: Recorder | None = None, state: Path | None = None):
         self.sc, self.bus, self.t = scenario, bus, topics
         self.rec = recorder
         # one lock for every role: a re-plan, say, holds it from the loss it follows to
@@ -61,6 +63,9 @@ class Supervisor:
         self.truth = TruthView(scenario)
         event = self.event
         self.authority = Authority(scenario, bus, topics, lock, event)
+        self.authority.state_path = state
+        self.held = takeover.load(state, len(scenario.teams)) if state is not None else None
+        self.bad_seen = 0  # bad samples dropped so far, reported once a RECHECK
         self.guard = Guard(topics.formation, scenario.robots, self.authority, self.decoder, event)
         self.presence = Presence(bus, topics, lock, event, self.authority,
                                  # planning reads presence: bound once both exist
@@ -91,6 +96,16 @@ class Supervisor:
         # first: a liveliness query right after a liveliness subscriber is declared on the
         # same keys answers empty (zenoh 1.10, measured)
         self.authority.version = self.authority.version_in_force()
+        if self.held is not None:
+            self.authority.take_over(self.held)
+            # who is alive now, before the liveliness subscriber reports them one by one: a
+            # re-plan on the first of them would drop the others from S
+            try:
+                now = bus.alive_now(t.alive_role("robot"), timeout=1.0)
+            except Exception:  # noqa: BLE001 - BusError: found by the subscriber instead
+                now = set()
+            self.presence.alive = {r for r in map(t.robot_id_of, now) if r is not None}
+            self.presence.ever_alive = set(self.sc.robots)  # a token coming is a return
         # without a recording it needs only the truth (poses, sim time) and the events:
         # hearing every sample of every robot only to drop it cost a realtime run at N = 24
         # a sixth of a core here, and the router as much again to send them
@@ -104,8 +119,15 @@ class Supervisor:
         bus.watch_liveliness(t.alive_role("world"), self.presence.on_world_liveliness)
         # the token first: robots and the world take our S once they know our epoch
         self.authority.declare()
-        self.planning.assign_start()
-        self.authority.publish("start")
+        if self.held is None:
+            self.planning.assign_start()
+            self.authority.publish("start")
+        else:
+            log.warning("supervisor: taking the swarm over at S version %d, epoch %d",
+                        self.authority.version, self.authority.epoch)
+            self.authority.publish("taken over")
+            # robots that died while no supervisor ran never come up again: planned out now
+            self.planning.replan("taken over: robots gone while no supervisor ran")
         # swarm.supervisor.replan imports scipy (half a second): not on the way to the first tick, but
         # in realtime ready before a robot fails (a re-plan must follow a loss within 100 ms).
         # Lockstep imports it at the first re-plan: the world waits for that answer, so a late
@@ -117,7 +139,18 @@ class Supervisor:
             threading.Thread(target=_import_replan, name="import-replan", daemon=True).start()
         while not self.stopping.wait(RECHECK):
             self.presence.recheck()
+            self.report_bad()
         return 0
+
+    def report_bad(self) -> None:
+        """Bad samples dropped since the last check, as one event (at most one a RECHECK):
+        junk on the bus is seen by the swarm, not only counted in the last log line."""
+        total = self.decoder.total_bad
+        if total > self.bad_seen:
+            keys = sorted(self.decoder.bad, key=self.decoder.bad.get, reverse=True)[:3]
+            self.event("bad_samples", None, n=total - self.bad_seen, total=total,
+                       keys=",".join(keys))
+            self.bad_seen = total
 
     def finish(self) -> None:
         """After the bus is closed (no more samples): the writer's backlog, all of it."""
@@ -143,7 +176,8 @@ def main(args) -> int:
                                          "clock": scenario.clock, "sensing": scenario.sensing,
                                          "robot": scenario.robot, "dt": scenario.dt})
         with Bus(args.connect, extra=session_extra(scenario.clock)) as bus:
-            sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec)
+            state = Path(args.state) if getattr(args, "state", None) else None
+            sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec, state)
             signal.signal(signal.SIGTERM, lambda *_: sup.stopping.set())
             signal.signal(signal.SIGINT, lambda *_: sup.stopping.set())
             code = sup.run()

@@ -17,12 +17,14 @@ killed or frozen is its robots failing: their tokens go with its session.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import signal
 import sys
 import threading
 import time
 
+from agents.cycle import DeadReckoning
 from agents.robot import Robot, bus_options
 from swarm import scenario as sc
 from swarm.bus import Bus, BusError
@@ -154,6 +156,25 @@ class Host:
             self.stop()
 
 
+def start_poses(specs: list[str], ids: list[int]) -> dict[int, tuple[float, float, float]]:
+    """--at ID=X,Y,PHI: the pose dead reckoning starts from instead of the scenario's start
+    (a robot rejoining a running swarm: its new process knows its pose as the first one knew
+    the start, Sect. 5.2)."""
+    out = {}
+    for spec in specs:
+        rid, _, pose = spec.partition("=")
+        try:
+            rid_i, xyz = int(rid), tuple(float(v) for v in pose.split(","))
+        except ValueError:
+            raise sc.ScenarioError(f"--at: expected ID=X,Y,PHI, got {spec!r}") from None
+        if len(xyz) != 3 or not all(map(math.isfinite, xyz)):
+            raise sc.ScenarioError(f"--at: expected ID=X,Y,PHI (finite), got {spec!r}")
+        if rid_i not in ids:
+            raise sc.ScenarioError(f"--at: robot {rid_i} is not one of this process's")
+        out[rid_i] = xyz
+    return out
+
+
 def main(args) -> int:
     from swarm.ids import parse_ids
 
@@ -165,9 +186,13 @@ def main(args) -> int:
         raise sc.ScenarioError(f"{flag}: robot {missing[0]} is not in the scenario (robots: "
                                f"{', '.join(map(str, scenario.robots))})")
     name = f"robot {ids[0]}" if len(ids) == 1 else f"robots {args.ids}"
+    at = start_poses(getattr(args, "at", None) or [], ids)
     try:
         with Bus(args.connect, **bus_options(scenario)) as bus:
             host = Host(ids, scenario, bus, Topics(args.prefix))
+            for r in host.robots:  # a robot started into a running swarm is told where it is
+                if r.id in at:
+                    r.rc.dr = DeadReckoning(*at[r.id])
             signal.signal(signal.SIGTERM, host.stop)
             signal.signal(signal.SIGINT, host.stop)
             return host.run()

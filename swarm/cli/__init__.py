@@ -173,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--ids", metavar="IDS",
                        help="robot ids (1-3,7): these robots in this one process and Zenoh "
                             "session, each with its own keys, token and subscriptions")
+    r.add_argument("--at", action="append", metavar="ID=X,Y,PHI",
+                   help="start dead reckoning from this pose, not the scenario's start (a "
+                        "robot rejoining a running swarm; repeatable)")
     _scenario_args(r)
     _run_args(r)
     _connect(r)
@@ -373,6 +376,34 @@ def build_parser() -> argparse.ArgumentParser:
                                    description="Measure the swarm on this machine; print a "
                                                "table and write JSON."))
 
+    ch = sub.add_parser(
+        "chaos", help="a realtime swarm under a schedule of faults; a report of each",
+        description="Run a realtime swarm (as swarm up, the supervisor restarted when it dies) "
+                    "and inject faults: one every --every from a seed, or those of a "
+                    "--schedule file. Killed robots come back as new processes. Writes "
+                    "OUT/chaos.json, OUT/chaos.md and OUT/chaos.png (faults against the "
+                    "formation error) and the recording OUT/run.mcap (and its segments). Exit 0 "
+                    "when every fault was detected and recovered from, the recording lost "
+                    "nothing a fault does not explain and no process was left behind.")
+    _scenario_args(ch)
+    _run_args(ch)
+    ch.add_argument("--every", default="10s", metavar="T",
+                    help="time between two faults drawn from --seed (default 10s)")
+    ch.add_argument("--faults", default="kill,freeze,resume,host-kill,supervisor,router,"
+                    "radio-burst,link-cut,junk,foreign-s", metavar="KINDS",
+                    help="kinds to draw, comma-separated (default all: kill, freeze, resume, "
+                         "host-kill, supervisor, router, radio-burst, link-cut, junk, foreign-s)")
+    ch.add_argument("--schedule", metavar="FILE",
+                    help="the faults from a file instead: a line 'T KIND' each (T in s), or JSON "
+                         "[{\"at\": T, \"kind\": K}, ...]")
+    ch.add_argument("--on-failure", choices=("keep", "reassign", "reshape"),
+                    help="re-planning when a robot fails (default reassign)")
+    ch.add_argument("--listen", metavar="ENDPOINT", default=DEFAULT_ENDPOINT,
+                    help=f"where the router listens (default {DEFAULT_ENDPOINT})")
+    ch.add_argument("--prefix", default="swarm", help="key prefix of the swarm")
+    ch.add_argument("--quiet", action="store_true", help="no progress line")
+    ch.add_argument("--out", required=True, metavar="DIR", help="folder for the report and recording")
+
     rec = sub.add_parser("recover", help="rewrite a truncated recording as a valid indexed file")
     rec.add_argument("file", metavar="IN.mcap")
     rec.add_argument("-o", "--output", metavar="OUT.mcap", required=True)
@@ -399,6 +430,7 @@ COMMANDS = {
     "plot": "tools.plot:main",
     "report": "tools.report:main",
     "recover": "tools.recover:main",
+    "chaos": "swarm.cli.chaos:main",
     "reproduce": "tools.reproduce:main",
     "sweep": "tools.sweep:main",
     "gauntlet": "tools.gauntlet:main",

@@ -256,6 +256,9 @@ class Launcher(Children):
         self.segment = 0  # the recording segment of the supervisor running now
         self.state_dir: str | None = None  # --restart-supervisor: the supervisors' state file
         self.restarts = 0
+        self.extra_listen: list[str] = []  # more endpoints for the router (swarm chaos)
+        self.router_argv: list[str] = []
+        self.restarting: set[str] = set()  # vital children stopped on purpose, back soon
 
     def start(self) -> None:
         a = self.args
@@ -274,8 +277,11 @@ class Launcher(Children):
             # `swarm router` itself, quiet: its presence lines would fill an unread pipe
             router_argv = ["swarm.cli", "router", "--listen", a.listen, "--quiet",
                            "--clock", self.sc.clock, "--prefix", a.prefix]
+            for ep in self.extra_listen:
+                router_argv += ["--listen", ep]
             if getattr(a, "secure", False):
                 router_argv += self.make_secrets()
+            self.router_argv = router_argv
             router = self.spawn("router", router_argv, subprocess.PIPE)
             # before the others: started beside nine importing processes, the router took
             # over 2 s to accept a session on a loaded machine (tests/test_control_e2e.py)
@@ -487,7 +493,7 @@ class Launcher(Children):
                         time.sleep(1.0)
                     break
                 router = self.procs.get("router")
-                if router is not None and router.poll() is not None:
+                if router is not None and router.poll() is not None and "router" not in self.restarting:
                     self.stop_reason = f"router died ({how_ended(router)})"
                     break
                 for _, sup in self.newly_ended(["supervisor"]):

@@ -2,8 +2,9 @@
 
 A drawn schedule puts one fault every `every` seconds from `first` on, in rounds: each round
 is the kinds asked for in a seeded random order (so over a long run every kind comes about
-equally often, and each at least once a round), with a `resume` always after the round's
-`freeze` (it resumes the robot that froze). A file lists one fault a line, `T KIND` (T in
+equally often, and each at least once a round), with a `resume` right after the round's
+`freeze` (it resumes the robot that froze: a robot frozen longer falls far behind the team,
+and a lead robot frozen for a minute left its team 25 m to come back for). A file lists one fault a line, `T KIND` (T in
 seconds from the start, `#` starts a comment), or is JSON: [{"at": T, "kind": KIND}, ...].
 """
 
@@ -30,7 +31,9 @@ KINDS = {
     "junk": "JUNK_S of undecodable and ill-formed samples on every key of the swarm",
     "foreign-s": "an outsider's valid S (a column) with the live epoch copied, version + 10^6",
 }
-RESPAWN_S = 5.0  # a killed robot's new process is started this long after the kill
+# a killed robot's new process is started this long after the kill: the team goes on at up
+# to 0.4 m/s meanwhile, and the new process has that far to catch up
+RESPAWN_S = 3.0
 ROUTER_DOWN_S = 0.5
 RADIO_S = 3.0
 LINK_S = 3.0
@@ -79,7 +82,7 @@ def parse_every(text: str) -> float:
 
 def draw(seed: int, every: float, duration: float, kinds: list[str],
          first: float = FIRST_S) -> list[Fault]:
-    """One fault every `every` s from `first` to RECOVER_TAIL before the end, kinds in rounds."""
+    """One fault every `every` s from `first` until `every` before the end, kinds in rounds."""
     rng = random.Random(seed)
     out: list[Fault] = []
     t = first
@@ -93,11 +96,10 @@ def draw(seed: int, every: float, duration: float, kinds: list[str],
 
 
 def _round(rng: random.Random, kinds: list[str]) -> list[str]:
-    order = list(kinds)
+    order = [k for k in kinds if k != "resume"]
     rng.shuffle(order)
-    if "resume" in order and order.index("resume") < order.index("freeze"):
-        i, j = order.index("resume"), order.index("freeze")
-        order[i], order[j] = order[j], order[i]
+    if "resume" in kinds:  # right after its freeze: a robot frozen longer falls far behind
+        order.insert(order.index("freeze") + 1, "resume")
     return order
 
 

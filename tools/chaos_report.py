@@ -193,18 +193,28 @@ def _s(x) -> str:
     return "-" if x is None else f"{x:.2f} s"
 
 
+def table(rep: dict) -> list[str]:
+    """Per kind: faults, detected, detection and recovery times; then all of them. The rows
+    docs/reliability.md quotes (tests/test_chaos_docs.py checks them against the JSON)."""
+    out = ["| kind | faults | detected | detection p50 | detection max | recovered | "
+           "recovery p50 | recovery p99 | recovery max |", "|---|---|---|---|---|---|---|---|---|"]
+    for k, v in rep["kinds"].items():
+        out.append(f"| {k} | {v['faults']} | {v['detected']} | {_s(v['detection_p50_s'])} | "
+                   f"{_s(v['detection_max_s'])} | {v['recovered']} | {_s(v['recovery_p50_s'])} | "
+                   f"{_s(v['recovery_p99_s'])} | {_s(v['recovery_max_s'])} |")
+    out.append(f"| all | {rep['faults_applied']} | {rep['detected']} | | | {rep['recovered']} | "
+               f"{_s(rep['recovery_p50_s'])} | {_s(rep['recovery_p99_s'])} | "
+               f"{_s(rep['recovery_max_s'])} |")
+    return out
+
+
 def markdown(rep: dict) -> str:
     out = [f"# Chaos run: {rep['scenario']}, {rep['robots']} robots, {rep['duration_s']:g} s", "",
            summary(rep).removeprefix("swarm chaos: ").capitalize() + ".", ""]
     if rep["skipped_kinds"]:
         out += ["Kinds left out on this machine: " + "; ".join(
             f"{k} ({why})" for k, why in rep["skipped_kinds"].items()), ""]
-    out += ["| kind | faults | detected | detection p50 | detection max | recovered | "
-            "recovery p50 | recovery p99 | recovery max |", "|---|---|---|---|---|---|---|---|---|"]
-    for k, v in rep["kinds"].items():
-        out.append(f"| {k} | {v['faults']} | {v['detected']} | {_s(v['detection_p50_s'])} | "
-                   f"{_s(v['detection_max_s'])} | {v['recovered']} | {_s(v['recovery_p50_s'])} | "
-                   f"{_s(v['recovery_p99_s'])} | {_s(v['recovery_max_s'])} |")
+    out += table(rep)
     fe = rep["formation_error"]
     out += ["", f"Formation error over the run ({fe['samples']} samples, one every 0.1 s): mean "
             f"{fe['mean_m']} m, median {fe['p50_m']} m, max {fe['max_m']} m; formed "

@@ -18,7 +18,6 @@ last tick it needs.
 from __future__ import annotations
 
 import logging
-import math
 import os
 import signal
 import threading
@@ -54,9 +53,6 @@ def bus_options(scenario: sc.Scenario) -> dict:
 TICKS_AHEAD = 5000  # a sensor tick this far past the last one is no world's
 FOLLOWS = 50  # realtime: ticks within which a sample confirms an unexpected tick before it
 POSE_AHEAD = 250  # ticks a leader's broadcast may be ahead of our own sensors (a lagging follower)
-# s: the world keeps moving a robot on its last command this long after it came
-# (world/world.py's WATCHDOG; tests/test_chaos_plan.py checks they agree), then stops it
-WORLD_WATCHDOG = 0.25
 
 
 def sensors_fault(s: m.Sensors, body, scenario: sc.Scenario) -> str | None:
@@ -105,7 +101,7 @@ class Robot:
         self.failure: BaseException | None = None
         self.last_sensors: tuple[float, int] | None = None  # (monotonic time, tick) of the newest
         self.sensor_tick: int | None = None  # the newest tick taken (acted on or integrated)
-        self.last_cmd: m.Cmd | None = None  # the command sent last (realtime: lost_ticks)
+        self.enc: tuple[float, float] | None = None  # the encoder counts of that tick
         self.tick_candidate: int | None = None  # realtime: an unexpected tick, if the next follows
         self.halted = False  # the watchdog has stopped us; the next sensor message resumes
         self.world_over = False  # the world has said the run is over: silence is expected
@@ -246,7 +242,6 @@ class Robot:
         if state is not None:
             self.pub_state.put(state.to_wire())
         self.pub_cmd.put(cmd.to_wire())
-        self.last_cmd = cmd
 
     def watchdog(self) -> None:
         """Realtime: stop (zero command) once the sensors have been silent SENSOR_TIMEOUT s.
@@ -293,22 +288,21 @@ class Robot:
             if not (first and self.tick_candidate == s.tick):  # the first waits for the next
                 self.decoder.drop(msg.key, f"implausible sensors: {why}")
             return None
-        if not self.lockstep and not first and s.tick > self.sensor_tick + 1:
-            self.lost_ticks(s.tick - self.sensor_tick - 1)
+        if s.enc is not None:
+            if self.enc is not None and not first and s.tick > self.sensor_tick + 1:
+                self.lost_samples(s)
+            self.enc = s.enc
         self.sensor_tick = s.tick
         return s
 
-    def lost_ticks(self, n: int) -> None:
-        """Realtime: sensor samples that never came (a link cut, a router restarted, one
-        the router dropped). Their encoder increments are lost, and so would be for good
-        the distance and turn the world moved us meanwhile: on our last command, until its
-        watchdog stopped us. Dead reckoning takes that motion from the command instead."""
-        if self.last_cmd is None:
-            return
-        dt = self.sc.dt
-        moving = min(n, math.ceil(WORLD_WATCHDOG / dt - 1e-9))
-        for _ in range(moving):
-            self.rc.dr.update(self.last_cmd.speed * dt, self.last_cmd.omega * dt)
+    def lost_samples(self, s: m.Sensors) -> None:
+        """Realtime: sensor samples that never came (a link cut, a router restarted, one the
+        router dropped). Their encoder increments would be lost from dead reckoning for
+        good, and a heading off by a degree puts the robot metres off after a few hundred;
+        the encoder counts tell how far it went and turned meanwhile (one arc)."""
+        ds = s.enc[0] - self.enc[0] - s.odom[0]
+        dphi = s.enc[1] - self.enc[1] - s.odom[1]
+        self.rc.dr.update(ds, dphi)
 
     def _tick_fault(self, tick: int) -> str | None:
         """Why this tick cannot be the world's next. Ticks go up, a little at a time. In

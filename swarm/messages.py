@@ -204,6 +204,35 @@ class Sensors(Message):
     vision: Pair | None = None  # (distance, bearing in the robot frame) of its leader
     fver: int | None = None  # lockstep: the version of S in force at this tick
     halt: bool = False  # the robot's motors have failed (`swarm stop`): it cannot move
+    # realtime: (distance, heading change) summed since the start, as wheel encoders count:
+    # a sample that never comes (a link cut, a router restarted) costs dead reckoning
+    # nothing. Not sent when None (lockstep, whose samples all come): the bytes stay as they were
+    enc: Pair | None = None
+
+    def to_wire(self) -> bytes:
+        if self.enc is None:
+            return _ENC.encode(_SensorsWire(self.tick, self.t, self.dt, self.ir, self.odom,
+                                            self.vision, self.fver, self.halt))
+        return _ENC.encode(self)
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        if self.enc is None:
+            del d["enc"]
+        return d
+
+
+class _SensorsWire(Message):
+    """Sensors without `enc`, for the wire: the fields in the same order, so the same bytes."""
+
+    tick: int
+    t: Finite
+    dt: Finite
+    ir: Floats
+    odom: Pair
+    vision: Pair | None = None
+    fver: int | None = None
+    halt: bool = False
 
 
 class Cmd(Message):

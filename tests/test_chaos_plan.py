@@ -77,11 +77,3 @@ def test_bad_input_exits_2_with_one_line(tmp_path, args, says):
     assert len(lines) == 1 and says in lines[0], r.stderr
     assert not (tmp_path / "o").exists()  # nothing started, nothing written
 
-
-def test_robots_know_the_worlds_command_watchdog():
-    """A realtime robot takes the motion of sensor samples that never came from its last
-    command, for as long as the world keeps moving it on one (agents/robot.py lost_ticks)."""
-    from agents.robot import WORLD_WATCHDOG
-    from world.world import WATCHDOG
-
-    assert WORLD_WATCHDOG == WATCHDOG

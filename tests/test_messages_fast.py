@@ -43,7 +43,9 @@ def same(new, old) -> bool:
         return (type(x).__name__, x)
     a, b = fields_of(new), fields_of(old)
     if type(new).__name__ == "FormationMsg":
-        assert a.pop("epoch") is None  # the one new field
+        assert a.pop("epoch") is None  # the new fields, absent from the reference
+    if type(new).__name__ == "Sensors":
+        assert a.pop("enc") is None
     return type(new).__name__ == type(old).__name__ and norm(a) == norm(b)
 
 
@@ -127,8 +129,8 @@ def _bad_geometry(obstacles) -> bool:
 def _rebuild(new):
     """The reference module's message with the same arguments."""
     kw = fields_of(new)
-    if kw.pop("epoch", None) is not None:
-        raise AssertionError("no epoch in the reference")
+    if kw.pop("epoch", None) is not None or kw.pop("enc", None) is not None:
+        raise AssertionError("no epoch nor enc in the reference")
     return getattr(ref, type(new).__name__)(**kw)
 
 
@@ -327,6 +329,19 @@ def test_epoch_is_optional_and_left_off_the_wire_when_none():
     assert back.row_of(2) == (back.teams[0], (1, 0.5, 1.5)) and back.row_of(9) is None
     with pytest.raises(m.DecodeError, match="FormationMsg.epoch"):
         m.FormationMsg.from_dict({**with_epoch.to_dict(), "epoch": True})
+
+
+def test_encoder_counts_are_optional_and_left_off_the_wire_when_none():
+    """Sensors.enc (the realtime world's encoder counts): lockstep samples keep their bytes."""
+    old = samples(m)[0]
+    assert old.enc is None and old.to_wire() == samples(ref)[0].to_wire()
+    counted = m.Sensors(*[getattr(old, f) for f in old.__struct_fields__[:-1]], enc=(12.5, -0.75))
+    d = m.unpack(counted.to_wire())
+    assert list(d)[-1] == "enc" and d["enc"] == [12.5, -0.75]
+    assert m.Sensors.from_wire(counted.to_wire()) == counted
+    assert m.pack(counted.to_dict()) == counted.to_wire()
+    with pytest.raises(m.DecodeError, match="Sensors.enc"):
+        m.Sensors.from_dict({**counted.to_dict(), "enc": [1.0, float("nan")]})
 
 
 def test_decoded_teams_and_obstacles_are_dicts_as_before():

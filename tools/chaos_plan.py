@@ -4,8 +4,9 @@ A drawn schedule puts one fault every `every` seconds from `first` on, in rounds
 is the kinds asked for in a seeded random order (so over a long run every kind comes about
 equally often, and each at least once a round), with a `resume` right after the round's
 `freeze` (it resumes the robot that froze: a robot frozen longer falls far behind the team,
-and a lead robot frozen for a minute left its team 25 m to come back for). A file lists one fault a line, `T KIND` (T in
-seconds from the start, `#` starts a comment), or is JSON: [{"at": T, "kind": KIND}, ...].
+and a lead robot frozen for a minute left its team 25 m to come back for). A file lists one
+fault a line, `T KIND` (T in seconds from the start, `#` starts a comment), or is JSON:
+[{"at": T, "kind": KIND}, ...].
 """
 
 from __future__ import annotations

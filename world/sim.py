@@ -41,6 +41,7 @@ class WorldSim:
         self.rng_vision = np.random.default_rng([seed, 103])
         self.rng_dt = np.random.default_rng([seed, 104])
         self.odom = np.zeros((len(self.ids), 2))  # (ds, dphi) of the last step, as encoders read
+        self.enc = np.zeros((len(self.ids), 2))  # the same summed since the start (encoder counts)
         self.present = np.ones(len(self.ids), bool)  # False: the body was taken out (remove)
         self.tick, self.t = 0, 0.0
         self.dt = self._next_dt()
@@ -101,6 +102,7 @@ class WorldSim:
         scale_err, bias = self.sc.odometry_drift
         ds, dphi = kin.odometry(ds_true, dphi_true, self.rng_odom, scale_err, bias)
         self.odom = np.column_stack([ds, dphi])
+        self.enc += self.odom
         self.poses, self.speed = new, np.where(hit, 0.0, v) if touched else v
         self.t, self.tick = t_next, self.tick + 1
         self.dt = self._next_dt()

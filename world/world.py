@@ -286,9 +286,11 @@ class World:
         for rid, k in sim.index.items():
             if rid in self.dead:
                 continue
+            # realtime samples can be lost on the way: the encoder counts go with each
+            enc = None if self.lockstep else (float(sim.enc[k, 0]), float(sim.enc[k, 1]))
             pubs[rid].put(m.Sensors(sim.tick, sim.t, sim.dt, tuple(ir[k].tolist()),
                                     (float(sim.odom[k, 0]), float(sim.odom[k, 1])),
-                                    vision.get(rid), fver, rid in self.halted).to_wire())
+                                    vision.get(rid), fver, rid in self.halted, enc).to_wire())
 
     def missed(self) -> bool:
         """Realtime: whether a live robot that has been answering has no command for this

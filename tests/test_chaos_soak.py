@@ -25,7 +25,8 @@ pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 def test_two_minutes_of_every_fault(spawn, tmp_path):
     port = find_free_port()
     out = tmp_path / "chaos"
-    run = spawn(swarm("chaos", "--n", "6", "--duration", "120", "--every", "10s", "--seed", "3",
+    run = spawn(swarm("chaos", "--n", "6", "--assign", "auto", "--duration", "120", "--every", "10s",
+                      "--seed", "3",
                       "--listen", f"tcp/127.0.0.1:{port}", "--quiet", "--out", str(out)))
     code = run.wait(timeout=360)
     rep = json.loads((out / "chaos.json").read_text())
@@ -51,9 +52,14 @@ def test_two_minutes_of_every_fault(spawn, tmp_path):
     r = subprocess.run(swarm("recover", str(out / "run.mcap"), "-o", str(whole)),
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0 and "2 segments" in r.stdout, r.stdout + r.stderr
+    ticks = set()
     with open(whole, "rb") as f:
-        ticks = sorted({m.Truth.from_wire(msg.data).tick for _, ch, msg in
-                        make_reader(f).iter_messages(topics=["swarm/world/truth"])})
+        for _, _, msg in make_reader(f).iter_messages(topics=["swarm/world/truth"]):
+            try:
+                ticks.add(m.Truth.from_wire(msg.data).tick)
+            except m.DecodeError:  # the junk published on the truth key is recorded too
+                pass
+    ticks = sorted(ticks)
     rec = rep["recording"]
     assert len(ticks) == rec["truth_recorded"]
     assert ticks[-1] - ticks[0] + 1 - len(ticks) == rec["missing"]

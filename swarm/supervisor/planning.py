@@ -51,7 +51,7 @@ class Planning:
                     continue  # nobody of this team came or went
                 from swarm.supervisor import replan  # realtime: imported in the background (run())
 
-                if active == members:
+                if active == members and self._lead_in_place(cur, design):
                     # the whole team is back (after a router restart every token goes and
                     # returns, in any order): its S as designed, not a patched one
                     new = design
@@ -65,6 +65,20 @@ class Planning:
             if changed:
                 a.publish(why)
         return changed
+
+    def _lead_in_place(self, cur: fm.Formation, design: fm.Formation) -> bool:
+        """Whether the design's lead robot can lead again: it leads now, or it stands within
+        a row's distance of the robot leading now. A lead robot frozen for 10 s comes back
+        4 m behind its team; made lead again, the whole team turned back for it (16 s to
+        form again where fitting it in behind took a few)."""
+        if cur.lead == design.lead:
+            return True
+        poses = self.poses.latest()[1]
+        a, b = poses.get(design.lead), poses.get(cur.lead)
+        if a is None or b is None:
+            return True
+        reach = max((r.l for r in design.rows.values() if r.leader != 0), default=1.0)
+        return math.hypot(a[0] - b[0], a[1] - b[1]) <= reach
 
     def assign_start(self) -> None:
         """`assign = "auto"`: followers take the slots nearest where the scenario starts them

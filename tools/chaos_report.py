@@ -148,6 +148,7 @@ def build(log: dict, record: str) -> dict:
     lost = lost_windows(record, applied)
     finite = err[np.isfinite(err)] if len(err) else err
     rep = {
+        "command": log.get("command"),
         "scenario": log["scenario"], "robots": len(log["robots"]), "duration_s": log["duration"],
         "seed": log["seed"], "every": log["every"], "schedule": log["schedule"],
         "skipped_kinds": log["skipped"], "wall_s": log["wall_s"],
@@ -206,6 +207,28 @@ def table(rep: dict) -> list[str]:
                f"{_s(rep['recovery_p50_s'])} | {_s(rep['recovery_p99_s'])} | "
                f"{_s(rep['recovery_max_s'])} |")
     return out
+
+
+def docs_block(rep: dict) -> list[str]:
+    """What docs/reliability.md quotes of a soak: the command, the figures, the table."""
+    kinds = rep["kinds"]
+    rec = rep["recording"]
+    lines = [f"`{rep['command']}`: {rep['faults_applied']} faults in {rep['duration_s']:g} s "
+             f"(each kind {min(v['faults'] for v in kinds.values())}-"
+             f"{max(v['faults'] for v in kinds.values())} times), {rep['detected']} detected, "
+             f"{rep['recovered']} recovered (the formation held again): recovery p50 "
+             f"{_s(rep['recovery_p50_s'])}, p99 {_s(rep['recovery_p99_s'])}, max "
+             f"{_s(rep['recovery_max_s'])}; {rep['supervisor_restarts']} supervisor restarts, "
+             f"{len(rec['segments'])} recording segments; the recording lacks "
+             f"{rec['missing']} of {rec['truth_recorded'] + rec['missing']} truth ticks in "
+             f"{len(rec['windows'])} windows, {len(rec['unexplained'])} of them unexplained by a "
+             f"fault; {len(rep['leftover_processes'])} processes left behind.", ""]
+    return lines + table(rep)
+
+
+def slim(rep: dict) -> dict:
+    """The report without its 0.1 s timeline: what docs/chaos/ keeps."""
+    return {k: v for k, v in rep.items() if k != "timeline"}
 
 
 def markdown(rep: dict) -> str:
@@ -280,3 +303,26 @@ def write(rep: dict, out: Path) -> None:
     (out / "chaos.json").write_text(json.dumps(rep, indent=1, allow_nan=False))
     (out / "chaos.md").write_text(markdown(rep))
     figure(rep, out / "chaos.png")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """python -m tools.chaos_report OUT DOCS.json FIGURE.png [COMMAND]: a `swarm chaos` run's
+    report made again from OUT/chaos-log.json and its recording, for the docs (COMMAND: the
+    command line it was run with, if the log does not name it)."""
+    import sys
+
+    args = argv if argv is not None else sys.argv[1:]
+    out, docs_json, fig = args[:3]
+    log = json.loads((Path(out) / "chaos-log.json").read_text())
+    if len(args) > 3:
+        log["command"] = log.get("command") or args[3]
+    rep = build(log, str(Path(out) / "run.mcap"))
+    write(rep, Path(out))
+    Path(docs_json).write_text(json.dumps(slim(rep), indent=1) + "\n")
+    figure(rep, Path(fig))
+    print("\n".join(docs_block(rep)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -17,6 +17,7 @@ import json
 import math
 import os
 import random
+import shlex
 import signal
 import subprocess
 import sys
@@ -27,7 +28,15 @@ from pathlib import Path
 from swarm import formation as fm
 from swarm import messages as m
 from swarm import scenario as sc
-from swarm.cli.launch import PY, Launcher, _die_with_parent, _port_free, _readline, error_now
+from swarm.cli.launch import (
+    PY,
+    Launcher,
+    _die_with_parent,
+    _port_free,
+    _readline,
+    error_now,
+    event_of,
+)
 from swarm.errors import InputError
 from tools import chaos_plan as plan
 from tools import chaos_report
@@ -123,7 +132,7 @@ class ChaosLauncher(Launcher):
 
     def on_event(self, key, payload, attachment):
         super().on_event(key, payload, attachment)
-        e = m.Event.from_wire(payload) if payload else None
+        e = event_of(payload)  # junk on the event key is the recorder's to keep, not ours
         if e is None or self.wall0 is None:
             return
         with self.lock:
@@ -368,7 +377,8 @@ def main(args) -> int:
         if link is not None:
             link.remove()
     with launcher.lock:
-        log = {"scenario": s.name, "robots": list(s.robots), "duration": args.duration,
+        log = {"command": "swarm " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+               "scenario": s.name, "robots": list(s.robots), "duration": args.duration,
                "seed": args.seed, "every": args.every if not args.schedule else None,
                "schedule": args.schedule, "skipped": skipped, "faults": launcher.log,
                "heard": launcher.heard, "timeline": launcher.timeline,

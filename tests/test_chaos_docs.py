@@ -24,7 +24,14 @@ def test_the_quoted_soak_is_its_json():
 
 
 def test_the_soak_meets_its_acceptance():
+    """Half an hour at one fault every 10 s, every kind at least 10 times: every fault
+    detected and recovered from, recovery p99 under 10 s, the recording complete but for
+    the stretches the report names and explains, no process left behind."""
     rep = json.loads((ROOT / "docs" / "chaos" / "soak.json").read_text())
-    assert rep["faults_applied"] >= 170 and all(v["faults"] >= 10 for v in rep["kinds"].values())
-    assert rep["detected"] == rep["faults_applied"]
+    assert rep["duration_s"] >= 1800 and rep["faults_applied"] >= 170
+    assert not rep["skipped_kinds"] and all(v["faults"] >= 10 for v in rep["kinds"].values())
+    assert rep["detected"] == rep["recovered"] == rep["faults_applied"]
+    assert rep["recovery_p99_s"] < 10.0
+    assert rep["recording"]["unexplained"] == [] and rep["leftover_processes"] == []
+    assert rep["ok"]
     assert (ROOT / "docs" / "figures" / "chaos-soak.png").exists()

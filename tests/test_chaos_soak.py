@@ -9,12 +9,14 @@ business (docs/reliability.md), not asserted here."""
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 
 import pytest
 from mcap.reader import make_reader
 
 from swarm import messages as m
+from swarm.recording import load, samples
 from tests.helpers import find_free_port, swarm, swarm_pids
 from tools import chaos_plan as plan
 
@@ -63,5 +65,31 @@ def test_two_minutes_of_every_fault(spawn, tmp_path):
     rec = rep["recording"]
     assert len(ticks) == rec["truth_recorded"]
     assert ticks[-1] - ticks[0] + 1 - len(ticks) == rec["missing"]
+    # the supervisor taken over: the same epoch, the next version, the very same S
+    run_ = load(out / "run.mcap")
+    took = [e for e in run_.events if e.kind == "formation" and e.info.get("why") == "taken over"]
+    assert len(took) == 1, [e.info for e in run_.events if e.kind == "formation"]
+    by = {(f.epoch, f.version): f for _, f in run_.formations}
+    new = by[(took[0].info["epoch"], took[0].info["version"])]
+    before = max((f for f in by.values() if f.version < new.version), key=lambda f: f.version)
+    assert new.epoch == before.epoch and new.version == before.version + 1
+    assert new.teams == before.teams  # no jump in S
+
+    # every robot's own pose (its broadcast, dead reckoning) is where the world has it at
+    # the end: the samples lost to the link cut and the router restart cost it nothing
+    truth = {tr.tick: tr.robots for tr in run_.truth[-200:]}
+    poses: dict[int, m.Pose] = {}
+    for smp in samples(whole, ["swarm/robot/*/pose"]):
+        try:
+            p = m.Pose.from_wire(smp.data)
+        except m.DecodeError:  # junk on the pose keys
+            continue
+        rid = int(smp.key.split("/")[2])
+        if p.tick in truth and rid in truth[p.tick] and (rid not in poses or p.tick > poses[rid].tick):
+            poses[rid] = p
+    assert set(poses) == set(run_.truth[-1].robots), poses
+    for rid, p in poses.items():
+        x, y = truth[p.tick][rid][:2]
+        assert math.hypot(p.x - x, p.y - y) < 0.05, (rid, p, truth[p.tick][rid])
     assert (out / "chaos.md").read_text().startswith("# Chaos run")
     assert (out / "chaos.png").stat().st_size > 10_000

@@ -196,3 +196,17 @@ def test_remove_event_is_validated():
     with pytest.raises(sc.ScenarioError, match=r"event\[1\]\.remove: robot 9"):
         sc.from_dict({"team": [{"formation": "column", "robots": [1, 2]}],
                       "event": [{"t": 1.0, "remove": 9}]})
+
+
+def test_encoder_counts_are_the_odometry_summed():
+    """WorldSim.enc (realtime sensors' `enc`): each tick's encoder increments added up, so a
+    robot that missed samples takes the difference of two counts for what it missed."""
+    s = sc.from_dict({"team": [{"formation": "column", "robots": [1, 2],
+                                "start": {"layout": "column", "spacing": 1.0}}],
+                      "odometry_drift": [0.02, 0.01]})
+    w = WorldSim(s)
+    total = np.zeros((2, 2))
+    for k in range(60):
+        w.step(np.array([0.3, 0.2]), np.array([0.1 * math.sin(k / 7), -0.2]))
+        total += w.odom
+    assert np.allclose(w.enc, total, atol=1e-12) and abs(w.enc[0, 0]) > 0.3

@@ -263,38 +263,49 @@ COLORS = {"kill": "tab:red", "host-kill": "darkred", "freeze": "tab:blue", "resu
 
 
 def figure(rep: dict, path: Path) -> None:
+    """The formation error over the run with each fault (a line, shaded until the formation
+    held again) and the recording's lost stretches (black at the top); below, the first
+    120 s of faults closer up (a long run's lines crowd together)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     tl = rep["timeline"]
-    fig, ax = plt.subplots(figsize=(14, 4.5))
-    if tl:
-        t = [x[0] for x in tl]
-        e = [math.nan if x[1] is None else x[1] for x in tl]
-        ax.plot(t, e, lw=0.7, color="tab:blue", label="formation error (36)")
-    top = max([x[1] for x in tl if x[1] is not None] or [1.0])
-    seen = set()
-    for f in rep["faults"]:
-        if "skipped" in f:
-            continue
-        c = COLORS.get(f["kind"], "tab:gray")
-        ax.axvline(f["at"], color=c, lw=0.8, alpha=0.8,
-                   label=None if f["kind"] in seen else f["kind"])
-        seen.add(f["kind"])
-        if f.get("recovered_at") is not None:
-            ax.axvspan(f["at"], f["recovered_at"], color=c, alpha=0.08)
-    for w in rep["recording"]["windows"]:
-        ax.axvspan(w["from"], w["to"], ymin=0.95, ymax=1.0, color="k")
-    ax.set_ylim(0, top * 1.05)
-    ax.set_xlabel("run time (s)")
-    ax.set_ylabel("formation error (m)")
-    ax.set_title("Faults (lines; shaded until the formation held again) against the formation "
-                 "error; black bars at the top: truth the recording lost")
-    ax.legend(loc="upper right", fontsize=7, ncol=6)
+    applied = [f for f in rep["faults"] if "skipped" not in f]
+    start = applied[0]["at"] - 5 if applied else 0.0
+    spans = [(None, None), (start, start + 120)] if tl and tl[-1][0] > start + 200 else [(None, None)]
+    fig, axes = plt.subplots(len(spans), 1, figsize=(14, 4.2 * len(spans)), squeeze=False)
+    for ax, (a, b) in zip(axes[:, 0], spans, strict=True):
+        pts = [x for x in tl if (a is None or a <= x[0] <= b)]
+        e = [math.nan if x[1] is None else x[1] for x in pts]
+        ax.plot([x[0] for x in pts], e, lw=0.7, color="tab:blue", label="formation error (36)")
+        top = max([v for v in e if math.isfinite(v)] or [1.0])
+        seen = set()
+        for f in applied:
+            if a is not None and not a <= f["at"] <= b:
+                continue
+            c = COLORS.get(f["kind"], "tab:gray")
+            ax.axvline(f["at"], color=c, lw=0.6 if a is None else 1.0, alpha=0.7,
+                       label=None if f["kind"] in seen else f["kind"])
+            seen.add(f["kind"])
+            if f.get("recovered_at") is not None:
+                ax.axvspan(f["at"], f["recovered_at"], color=c, alpha=0.08)
+        for w in rep["recording"]["windows"]:
+            if a is None or a <= w["from"] <= b:
+                ax.axvspan(w["from"], w["to"], ymin=0.95, ymax=1.0, color="k")
+        ax.set_ylim(0, top * 1.05)
+        if a is not None:
+            ax.set_xlim(a, b)
+        ax.set_xlabel("run time (s)")
+        ax.set_ylabel("formation error (m)")
+        ax.legend(loc="upper right", fontsize=7, ncol=6)
+    axes[0, 0].set_title("Faults (lines; shaded until the formation held again) against the "
+                         "formation error; black at the top: truth the recording lost")
+    if len(spans) > 1:
+        axes[1, 0].set_title("The first 120 s of faults")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
 
 

@@ -460,6 +460,8 @@ class Launcher(Children):
             self.stats = e.info
         elif e.kind == "robot_lost" and e.robot is not None and self.stats is None:
             self.lost.append(e.robot)
+        elif e.kind == "robot_up" and e.robot in self.lost:  # back (a new process, a link)
+            self.lost = [r for r in self.lost if r != e.robot]
 
     def error_now(self) -> float:
         if self.latest_truth() is None or self.formation is None:

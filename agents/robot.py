@@ -101,6 +101,7 @@ class Robot:
         self.failure: BaseException | None = None
         self.last_sensors: tuple[float, int] | None = None  # (monotonic time, tick) of the newest
         self.sensor_tick: int | None = None  # the newest tick taken (acted on or integrated)
+        self.enc: tuple[float, float] | None = None  # the encoder counts of that tick
         self.tick_candidate: int | None = None  # realtime: an unexpected tick, if the next follows
         self.halted = False  # the watchdog has stopped us; the next sensor message resumes
         self.world_over = False  # the world has said the run is over: silence is expected
@@ -287,8 +288,21 @@ class Robot:
             if not (first and self.tick_candidate == s.tick):  # the first waits for the next
                 self.decoder.drop(msg.key, f"implausible sensors: {why}")
             return None
+        if s.enc is not None:
+            if self.enc is not None and not first and s.tick > self.sensor_tick + 1:
+                self.lost_samples(s)
+            self.enc = s.enc
         self.sensor_tick = s.tick
         return s
+
+    def lost_samples(self, s: m.Sensors) -> None:
+        """Realtime: sensor samples that never came (a link cut, a router restarted, one the
+        router dropped). Their encoder increments would be lost from dead reckoning for
+        good, and a heading off by a degree puts the robot metres off after a few hundred;
+        the encoder counts tell how far it went and turned meanwhile (one arc)."""
+        ds = s.enc[0] - self.enc[0] - s.odom[0]
+        dphi = s.enc[1] - self.enc[1] - s.odom[1]
+        self.rc.dr.update(ds, dphi)
 
     def _tick_fault(self, tick: int) -> str | None:
         """Why this tick cannot be the world's next. Ticks go up, a little at a time. In

@@ -51,6 +51,9 @@ def _run_args(p: argparse.ArgumentParser) -> None:
                         "stalled and at a switch (a scenario's default); fixed: the ids keep "
                         "the rows as written (the default of --n/--formation, whose line "
                         "start is laid out slot by slot already)")
+    p.add_argument("--radio-outages", metavar="T0-T1,...",
+                   help="sim-time windows in which every radio broadcast is lost (a "
+                        "scenario's radio.outages; `swarm chaos` draws them)")
 
 
 def _scenario_args(p: argparse.ArgumentParser) -> None:
@@ -106,6 +109,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--robots-per-process", type=int, metavar="K",
                     help="run K robots in each robot process and Zenoh session (default 1: "
                          "one process a robot); each keeps its own keys and token")
+    up.add_argument("--restart-supervisor", action="store_true",
+                    help="start the supervisor again when it dies: it takes the swarm over "
+                         "(S, version, epoch) and records into the next segment of --record "
+                         "(FILE.seg2.mcap, ...; `swarm report|recover FILE` read them all)")
     up.add_argument("--quiet", action="store_true", help="no progress line")
     up.add_argument("--view", action="store_true", help="also serve the live view (swarm view)")
     up.add_argument("--view-port", type=int, default=8080, metavar="PORT",
@@ -166,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--ids", metavar="IDS",
                        help="robot ids (1-3,7): these robots in this one process and Zenoh "
                             "session, each with its own keys, token and subscriptions")
+    r.add_argument("--at", action="append", metavar="ID=X,Y,PHI",
+                   help="start dead reckoning from this pose, not the scenario's start (a "
+                        "robot rejoining a running swarm; repeatable)")
     _scenario_args(r)
     _run_args(r)
     _connect(r)
@@ -174,6 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
     _scenario_args(s)
     s.add_argument("--record", metavar="FILE.mcap")
     s.add_argument("--on-failure", choices=("keep", "reassign", "reshape"))
+    s.add_argument("--state", metavar="FILE",
+                   help="keep the S in force, its version and epoch in FILE; a supervisor "
+                        "started with a FILE left by one that died takes the swarm over "
+                        "from it (the same S, the next version, the same epoch)")
     _run_args(s)
     _connect(s)
 
@@ -369,6 +383,34 @@ def build_parser() -> argparse.ArgumentParser:
                                    description="Measure the swarm on this machine; print a "
                                                "table and write JSON."))
 
+    ch = sub.add_parser(
+        "chaos", help="a realtime swarm under a schedule of faults; a report of each",
+        description="Run a realtime swarm (as swarm up, the supervisor restarted when it dies) "
+                    "and inject faults: one every --every from a seed, or those of a "
+                    "--schedule file. Killed robots come back as new processes. Writes "
+                    "OUT/chaos.json, OUT/chaos.md and OUT/chaos.png (faults against the "
+                    "formation error) and the recording OUT/run.mcap (and its segments). Exit 0 "
+                    "when every fault was detected and recovered from, the recording lost "
+                    "nothing a fault does not explain and no process was left behind.")
+    _scenario_args(ch)
+    _run_args(ch)
+    ch.add_argument("--every", default="10s", metavar="T",
+                    help="time between two faults drawn from --seed (default 10s)")
+    ch.add_argument("--faults", default="kill,freeze,resume,host-kill,supervisor,router,"
+                    "radio-burst,link-cut,junk,foreign-s", metavar="KINDS",
+                    help="kinds to draw, comma-separated (default all: kill, freeze, resume, "
+                         "host-kill, supervisor, router, radio-burst, link-cut, junk, foreign-s)")
+    ch.add_argument("--schedule", metavar="FILE",
+                    help="the faults from a file instead: a line 'T KIND' each (T in s), or JSON "
+                         "[{\"at\": T, \"kind\": K}, ...]")
+    ch.add_argument("--on-failure", choices=("keep", "reassign", "reshape"),
+                    help="re-planning when a robot fails (default reassign)")
+    ch.add_argument("--listen", metavar="ENDPOINT", default=DEFAULT_ENDPOINT,
+                    help=f"where the router listens (default {DEFAULT_ENDPOINT})")
+    ch.add_argument("--prefix", default="swarm", help="key prefix of the swarm")
+    ch.add_argument("--quiet", action="store_true", help="no progress line")
+    ch.add_argument("--out", required=True, metavar="DIR", help="folder for the report and recording")
+
     rec = sub.add_parser("recover", help="rewrite a truncated recording as a valid indexed file")
     rec.add_argument("file", metavar="IN.mcap")
     rec.add_argument("-o", "--output", metavar="OUT.mcap", required=True)
@@ -395,6 +437,7 @@ COMMANDS = {
     "plot": "tools.plot:main",
     "report": "tools.report:main",
     "recover": "tools.recover:main",
+    "chaos": "swarm.cli.chaos:main",
     "reproduce": "tools.reproduce:main",
     "sweep": "tools.sweep:main",
     "gauntlet": "tools.gauntlet:main",

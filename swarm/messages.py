@@ -214,7 +214,7 @@ class Sensors(Message):
     def to_wire(self) -> bytes:
         if self.enc is None:
             return _ENC.encode(_SensorsWire(self.tick, self.t, self.dt, self.ir, self.odom,
-                                            self.vision, self.fver, self.halt))
+                                            self.blobs, self.fver, self.halt))
         return _ENC.encode(self)
 
     def to_dict(self) -> dict:
@@ -232,7 +232,7 @@ class _SensorsWire(Message):
     dt: Finite
     ir: Floats
     odom: Pair
-    vision: Pair | None = None
+    blobs: Annotated[tuple[tuple[int, Finite, Finite], ...], Meta(max_length=MAX_ARRAY)] = ()
     fver: int | None = None
     halt: bool = False
 

@@ -80,7 +80,7 @@ class Controller:
         than the step itself; the robot asks for them every few cycles."""
         p, b = self.params, self.body
         lets = dyn.obstacle_forcelets(u.ir, b.sensor_angles, p, b.radius, b.sensor_width,
-                                      b.range_max)
+                                      b.range_max, b.range_min)
         u_obs = dyn.u_obstacles(u.phi, u.phi, lets) if lets else 0.0
         in_obs = bool(lets) and u_obs > 0
         d_min = min(d for d in u.ir if d < b.range_max - 1e-9) if lets else b.range_max
@@ -89,7 +89,7 @@ class Controller:
         if self.terms and mode not in ("stopped", "arrived"):
             f_form, v_d = self._with_terms(u, mode, f_form, v_d)
         if in_obs:  # eq. (22): the obstacle term dominates the velocity
-            v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs), p.alpha_obs
+            v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs, b.range_min), p.alpha_obs
 
         q = p.q_wander if mode == "wander" else p.q_stoch
         # settled on its slot a robot sits at an attractor with nowhere to go: the noise, there

@@ -71,20 +71,29 @@ def f_target(phi, psi_tar: float, lam: float):
 
 
 def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_width: float,
-                       range_max: float) -> list[tuple[float, float, float]]:
+                       range_max: float, range_min: float = 0.0
+                       ) -> list[tuple[float, float, float]]:
     """(theta_s, lambda_s, sigma_s) of the repulsive force-let of each sensor that sees
     something (docs/paper.md, erratum 4); its direction is psi_s = phi + theta_s.
 
     lambda_s = beta1 exp(-d_s / beta2); sigma_s = arctan(tan(dtheta/2) + R / (R + d_s)). A
     sensor reading its full range saw nothing and erects no force-let: otherwise a robot in
     open space would be pushed by every sensor at beta1 exp(-range / beta2). Scalar maths:
-    for nine sensors it is several times faster than numpy."""
+    for nine sensors it is several times faster than numpy.
+
+    sigma_s, the angle the obstacle (grown by the robot's radius) takes up, is measured from
+    the sensor's shortest reading `range_min`, not from the rim: a sensor reads range_min
+    for anything at or inside it, so at that reading the obstacle may be touching, and is
+    taken to be. A Khepera's IR reads 2 cm for a box against its rim; with sigma_s of 2 cm
+    (40 deg, not 52) the box beside its heading fell outside the repulsion range and the
+    robot drove its shoulder into it. lambda_s stays the reading's, the strongest being
+    beta1 exp(-range_min / beta2), which keeps the hierarchy (26) (hierarchy_holds)."""
     half = math.tan(sensor_width / 2)
     out = []
     for d, theta in zip(ranges, sensor_angles, strict=True):
         if d < range_max - 1e-9:
             out.append((theta, p.beta1 * math.exp(-d / p.beta2),
-                        math.atan(half + radius / (radius + d))))
+                        math.atan(half + radius / (radius + max(0.0, d - range_min)))))
     return out
 
 
@@ -157,9 +166,12 @@ def v_line_invariant(psi: float, phi: float, v_ref: float, k_v: float) -> float:
     return v_ref * (1 + k_v * e) if e >= 0 else v_ref * (1 - abs(e))
 
 
-def v_obstacle(d_min: float, t2c: float) -> float:
-    """Eq. (24): a constant time to contact with the nearest sensed obstruction."""
-    return d_min / t2c
+def v_obstacle(d_min: float, t2c: float, range_min: float = 0.0) -> float:
+    """Eq. (24): a constant time to contact with the nearest sensed obstruction, its distance
+    counted from the sensor's shortest reading: at range_min the obstruction may be touching
+    (obstacle_forcelets), and v = range_min / t2c (2.9 mm/s for a Khepera) pushed a robot on
+    into a box it was already against."""
+    return max(0.0, d_min - range_min) / t2c
 
 
 def v_lead(dist: float, radius: float, v_cruise: float, t_delta: float) -> float:

@@ -73,6 +73,9 @@ class Controller:
     _phi_l: float | None = None
     _phi_l_of: int = -1
     _backing: bool = False  # standing: backing into a slot behind it
+    # the obstacle encounter in force: (heading at its start, its force-lets then, age in s);
+    # None outside a repulsion range (_turned)
+    _met: tuple | None = None
 
     def step(self, u: Inputs, fixed_points: bool | None = None) -> Output:
         """One cycle. `fixed_points` (default: the controller's setting) also finds the
@@ -98,7 +101,9 @@ class Controller:
         # f_stoch: white noise, so the heading change over dt has std sqrt(q dt) and the
         # rate std sqrt(q / dt) (docs/paper.md, erratum 8)
         noise = math.sqrt(q / u.dt) * float(self.rng.standard_normal()) if q > 0 else 0.0
-        omega = f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0) + noise
+        turned = self._turned(u.phi, u.dt, lets, in_obs)
+        omega = (f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0)
+                 + turned(u.phi) + noise)
         if mode == "stopped":
             omega, v_d = 0.0, 0.0
         elif mode == "arrived":  # at the target: no noise turning the formation round
@@ -115,13 +120,49 @@ class Controller:
             phi0 = u.phi
 
             def field_(ph):
-                return f_form(ph) + dyn.f_obstacles(ph, phi0, lets)
+                return f_form(ph) + dyn.f_obstacles(ph, phi0, lets) + turned(ph)
 
             a, r = dyn.fixed_points(field_, centre=phi0)
             att, rep = tuple(a), tuple(r)
         half = b.wheel_base / 2
         return Output(speed, omega, speed - half * omega, speed + half * omega, mode, in_obs,
                       float(u_obs), v_d, psi, l, att, rep)
+
+    def _turned(self, phi: float, dt: float, lets, in_obs: bool):
+        """The heading term that puts back what the sensors' turning with the robot takes out
+        of eqs. (19)-(20) (beyond the paper): a function of the heading, 0 at the heading the
+        robot had when its encounter began.
+
+        Eq. (19) erects each force-let at phi + theta_s, fixed in the world while the heading
+        relaxes, so that a heading straight at an obstacle is a repeller. But the sensors turn
+        with the robot, and where turning does not change what they read (a wide obstacle
+        filling both front sensors, or readings clipped at range_min) the force-lets turn with
+        it: their pushes cancel at every heading, and the repeller ahead is neutral. The
+        target or slot behind the obstacle then holds the robot on it. Three Kheperas in a line
+        (khepera-line-obstacle): R3 faced its box for 8 s with attractors at +-95 deg either
+        side, its two front sensors at 2.0 cm, and crept into it; a paper-sim follower faced
+        a failed robot's body for 7 s (leader-failure-hex3-body, seeds 5 and 10). So the
+        force-lets that began the encounter (the heading entering a repulsion range) are held
+        where they were in the world, and the difference between them there and them turned
+        with the robot is added: zero where the robot has not turned, the world-fixed
+        repeller once it has. Where the readings do follow the turn the term adds to a push
+        the fresh readings already give (the robot turns away somewhat faster: the safe way
+        round). The encounter ends outside the repulsion range; one older than t2c_obs (the
+        time to reach the obstacle) is begun again, as the robot has moved since."""
+        if not in_obs:
+            self._met = None
+            return _zero
+        met = self._met
+        if met is None or met[2] >= self.params.t2c_obs:
+            self._met = (phi, lets, 0.0)
+            return _zero
+        phi0, then, age = met
+        self._met = (phi0, then, age + dt)
+
+        def f(ph):
+            return dyn.f_obstacles(ph, phi0, then) - dyn.f_obstacles(ph, phi, then)
+
+        return f
 
     def _reverse_limit(self, ir) -> float:
         """The top reverse speed, v_reverse_max, slowed to 0 as the sensors that look

@@ -245,7 +245,7 @@ class Controller:
             else:
                 v_d, alpha = dyn.v_column(l, l_d, v_ref, p.t_delta), p.alpha_obl
         if p.track > 0 and u.leader_phi is not None:
-            f, v_d = self._tracking(u, f, v_d, v_ref, lam, dpsi, l_d)
+            f, v_d = self._tracking(u, f, v_d, v_ref, lam, dpsi, l_d, sees)
         w = (dyn.standing_weight(v_ref, p.v_stand)
              if p.standing == "slot" and u.leader_phi is not None else 0.0)
         if w > 0:
@@ -253,12 +253,22 @@ class Controller:
         return kind, f, v_d, alpha, psi, l
 
     def _tracking(self, u: Inputs, f_paper, v_paper: float, v_ref: float, lam: float,
-                  dpsi: float, l_d: float):
+                  dpsi: float, l_d: float, sees: bool = False):
         """The row's terms blended with slot tracking (beyond the paper): a heading attractor
         at dyn.v_track's heading (lambda the row's), and its speed along the robot's heading.
         At the slot, in step with the leader, both agree with the row's. The weight, `track`
         at cruise speed, fades with the leader's speed: as the leader stops, the row's terms
-        and the standing extension take over, as without tracking."""
+        and the standing extension take over, as without tracking.
+
+        Its speed along the heading is negative where the heading is more than 90 deg off
+        dyn.v_track's: in the open that is a robot turning round, which should not drive
+        away meanwhile. But where the sensors see something, the obstacles may be what holds
+        the heading there, going round them; backing (blind, and at most v_reverse_max) then
+        stands the robot still beside the obstacle for good: a follower next to a failed
+        robot's body, at 104 deg to its slot, stood there from 55 s to the end of the run
+        (leader-failure-hex3-body, seeds 5 and 10). There the row's own speed holds, which
+        drives round the obstacle as the paper's robots do (eq. (22) still slows it inside
+        a repulsion range)."""
         p = self.params
         l, psi = u.leader
         phi_l = self._smoothed_leader_phi(u)
@@ -274,7 +284,10 @@ class Controller:
         def f(ph):
             return (1.0 - k) * f_paper(ph) + k * dyn.f_column(ph, psi_v, lam)
 
-        return f, (1.0 - k) * v_paper + k * v_v * math.cos(u.phi - psi_v)
+        along = math.cos(u.phi - psi_v)
+        if sees and along < 0.0:
+            return f, v_paper
+        return f, (1.0 - k) * v_paper + k * v_v * along
 
     def _smoothed_leader_phi(self, u: Inputs) -> float:
         """The leader's heading through a first-order filter of time constant track_tau.

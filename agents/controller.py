@@ -82,8 +82,9 @@ class Controller:
         attractors and repellers of the heading dynamics at this moment, which costs more
         than the step itself; the robot asks for them every few cycles."""
         p, b = self.params, self.body
+        r_min = b.range_min if p.blind_contact else 0.0
         lets = dyn.obstacle_forcelets(u.ir, b.sensor_angles, p, b.radius, b.sensor_width,
-                                      b.range_max, b.range_min)
+                                      b.range_max, r_min)
         u_obs = dyn.u_obstacles(u.phi, u.phi, lets) if lets else 0.0
         in_obs = bool(lets) and u_obs > 0
         d_min = min(d for d in u.ir if d < b.range_max - 1e-9) if lets else b.range_max
@@ -92,7 +93,7 @@ class Controller:
         if self.terms and mode not in ("stopped", "arrived"):
             f_form, v_d = self._with_terms(u, mode, f_form, v_d)
         if in_obs:  # eq. (22): the obstacle term dominates the velocity
-            v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs, b.range_min), p.alpha_obs
+            v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs, r_min), p.alpha_obs
 
         q = p.q_wander if mode == "wander" else p.q_stoch
         # settled on its slot a robot sits at an attractor with nowhere to go: the noise, there
@@ -263,12 +264,11 @@ class Controller:
         Its speed along the heading is negative where the heading is more than 90 deg off
         dyn.v_track's: in the open that is a robot turning round, which should not drive
         away meanwhile. But where the sensors see something, the obstacles may be what holds
-        the heading there, going round them; backing (blind, and at most v_reverse_max) then
-        stands the robot still beside the obstacle for good: a follower next to a failed
-        robot's body, at 104 deg to its slot, stood there from 55 s to the end of the run
-        (leader-failure-hex3-body, seeds 5 and 10). There the row's own speed holds, which
-        drives round the obstacle as the paper's robots do (eq. (22) still slows it inside
-        a repulsion range)."""
+        the heading there, going round them, and backing takes the robot back to them. With
+        `track_round` (the Khepera's default: it backs blind, no sensor facing back) the
+        row's own speed holds there, forward only, which drives round the obstacle as the
+        paper's robots do (eq. (22) still slows it inside a repulsion range): R3 of
+        khepera-line-obstacle, turned away from its box, backed into it at v_reverse_max."""
         p = self.params
         l, psi = u.leader
         phi_l = self._smoothed_leader_phi(u)
@@ -285,8 +285,8 @@ class Controller:
             return (1.0 - k) * f_paper(ph) + k * dyn.f_column(ph, psi_v, lam)
 
         along = math.cos(u.phi - psi_v)
-        if sees and along < 0.0:
-            return f, v_paper
+        if p.track_round and sees and along < 0.0:
+            return f, max(0.0, v_paper)
         return f, (1.0 - k) * v_paper + k * v_v * along
 
     def _smoothed_leader_phi(self, u: Inputs) -> float:

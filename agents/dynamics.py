@@ -81,10 +81,10 @@ def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_w
     open space would be pushed by every sensor at beta1 exp(-range / beta2). Scalar maths:
     for nine sensors it is several times faster than numpy.
 
-    sigma_s, the angle the obstacle (grown by the robot's radius) takes up, is measured from
-    the sensor's shortest reading `range_min`, not from the rim: a sensor reads range_min
-    for anything at or inside it, so at that reading the obstacle may be touching, and is
-    taken to be. A Khepera's IR reads 2 cm for a box against its rim; with sigma_s of 2 cm
+    With `range_min` (the caller's, under params.blind_contact) sigma_s, the angle the
+    obstacle (grown by the robot's radius) takes up, is measured from the sensor's shortest
+    reading, not from the rim: a sensor reads range_min for anything at or inside it, so at
+    that reading the obstacle may be touching, and is taken to be. A Khepera's IR reads 2 cm for a box against its rim; with sigma_s of 2 cm
     (40 deg, not 52) the box beside its heading fell outside the repulsion range and the
     robot drove its shoulder into it. lambda_s stays the reading's, the strongest being
     beta1 exp(-range_min / beta2), which keeps the hierarchy (26) (hierarchy_holds)."""
@@ -168,9 +168,9 @@ def v_line_invariant(psi: float, phi: float, v_ref: float, k_v: float) -> float:
 
 def v_obstacle(d_min: float, t2c: float, range_min: float = 0.0) -> float:
     """Eq. (24): a constant time to contact with the nearest sensed obstruction, its distance
-    counted from the sensor's shortest reading: at range_min the obstruction may be touching
-    (obstacle_forcelets), and v = range_min / t2c (2.9 mm/s for a Khepera) pushed a robot on
-    into a box it was already against."""
+    counted from `range_min` (params.blind_contact: at the sensor's shortest reading the
+    obstruction may be touching, obstacle_forcelets; v = range_min / t2c, 2.9 mm/s for a
+    Khepera, pushed a robot on into a box it was already against)."""
     return max(0.0, d_min - range_min) / t2c
 
 

@@ -76,6 +76,27 @@ class Params:
     # of more than agents/controller.TURN passes faster). By the raw heading (0) the sway of a
     # column of seven grew link by link to 10 deg at its tail; 1.5 s: 1.2 deg (test_chains)
     track_tau: float = 1.5
+    # Beyond the paper: a reading at the sensor's shortest range (Body.range_min, where it is
+    # clipped) counts as a contact: the force-let's width sigma_s (20) and eq. (24)'s time to
+    # contact are measured from range_min (agents/dynamics.py obstacle_forcelets,
+    # v_obstacle). On for the Khepera, whose IR reads 2 cm for a box against its rim (range_min
+    # 2 cm, its radius 2.75 cm, beta2 2.5 cm): khepera-line-obstacle's R3 crept into its box
+    # at 0.02 / t2c_obs = 2.9 mm/s and took a box 12 deg beside its heading for clear; with it
+    # on (and track_round), 0 collisions in 10 seeds, 6185 collision ticks without. Off
+    # elsewhere: paper-sim reads down to 0 (no difference), and Gusmao robots (10 cm) with it
+    # formed later or not at all behind a lead wandering among the walls (vision-column seeds
+    # 1-4, first formed at 11.4, 17.6, 19.7, 10.3 s without it; never, never, 85.1, 10.3 s
+    # with it).
+    blind_contact: bool = False
+    # Beyond the paper: with slot tracking on, where the sensors see something and the
+    # heading is more than 90 deg off the tracking velocity, the row's own speed (forward
+    # only) replaces tracking's (negative) one (agents/controller.py _tracking). On for the
+    # Khepera: R3, turned away from its box, backed blind into it (v_reverse_max, no rear
+    # sensors; 347-422 collision ticks a seed without it). Off for paper-sim, whose rear
+    # sensors stop its backing: there, teams crossing each other drove on at the row's speed
+    # beside the other team (gauntlet tuning seeds 1-40, crossing: draws 14, 20 and 30 formed
+    # and held without it, not with it).
+    track_round: bool = False
     # Vision mode (beyond the paper): a follower estimates its leader's velocity from the
     # camera's sightings placed by its own odometry (agents/sighting.py). The filter's time
     # constant, in [vision_tau_min, vision_tau_max], is set by the camera's error, measured,
@@ -148,6 +169,8 @@ def khepera(dt: float = 0.06) -> Params:
         standing="slot", v_stand=0.0025, v_approach=0.02, arrival_radius=0.01,
         # paper-sim's scaled by cruise speed; ten 60 ms cycles
         vision_v_noise=0.0004, vision_v_heading=0.0005, vision_tau_min=0.6,
+        # IR clipped at 2 cm, six sensors all facing forward (the fields say why)
+        blind_contact=True, track_round=True,
     )
 
 

@@ -76,14 +76,18 @@ class Controller:
     _phi_l: float | None = None
     _phi_l_of: int = -1
     _backing: bool = False  # standing: backing into a slot behind it
+    # the obstacle encounter in force: (heading at its start, its force-lets then, age in s);
+    # None outside a repulsion range (_turned)
+    _met: tuple | None = None
 
     def step(self, u: Inputs, fixed_points: bool | None = None) -> Output:
         """One cycle. `fixed_points` (default: the controller's setting) also finds the
         attractors and repellers of the heading dynamics at this moment, which costs more
         than the step itself; the robot asks for them every few cycles."""
         p, b = self.params, self.body
+        r_min = b.range_min if p.blind_contact else 0.0
         lets = dyn.obstacle_forcelets(u.ir, b.sensor_angles, p, b.radius, b.sensor_width,
-                                      b.range_max)
+                                      b.range_max, r_min)
         u_obs = dyn.u_obstacles(u.phi, u.phi, lets) if lets else 0.0
         in_obs = bool(lets) and u_obs > 0
         d_min = min(d for d in u.ir if d < b.range_max - 1e-9) if lets else b.range_max
@@ -92,7 +96,7 @@ class Controller:
         if self.terms and mode not in ("stopped", "arrived"):
             f_form, v_d = self._with_terms(u, mode, f_form, v_d)
         if in_obs:  # eq. (22): the obstacle term dominates the velocity
-            v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs), p.alpha_obs
+            v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs, r_min), p.alpha_obs
 
         q = p.q_wander if mode == "wander" else p.q_stoch
         # settled on its slot a robot sits at an attractor with nowhere to go: the noise, there
@@ -101,7 +105,9 @@ class Controller:
         # f_stoch: white noise, so the heading change over dt has std sqrt(q dt) and the
         # rate std sqrt(q / dt) (docs/paper.md, erratum 8)
         noise = math.sqrt(q / u.dt) * float(self.rng.standard_normal()) if q > 0 else 0.0
-        omega = f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0) + noise
+        turned = self._turned(u.phi, u.dt, lets, in_obs)
+        omega = (f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0)
+                 + turned(u.phi) + noise)
         if mode == "stopped":
             omega, v_d = 0.0, 0.0
         elif mode == "arrived":  # at the target: no noise turning the formation round
@@ -118,13 +124,49 @@ class Controller:
             phi0 = u.phi
 
             def field_(ph):
-                return f_form(ph) + dyn.f_obstacles(ph, phi0, lets)
+                return f_form(ph) + dyn.f_obstacles(ph, phi0, lets) + turned(ph)
 
             a, r = dyn.fixed_points(field_, centre=phi0)
             att, rep = tuple(a), tuple(r)
         half = b.wheel_base / 2
         return Output(speed, omega, speed - half * omega, speed + half * omega, mode, in_obs,
                       float(u_obs), v_d, psi, l, att, rep)
+
+    def _turned(self, phi: float, dt: float, lets, in_obs: bool):
+        """The heading term that puts back what the sensors' turning with the robot takes out
+        of eqs. (19)-(20) (beyond the paper): a function of the heading, 0 at the heading the
+        robot had when its encounter began.
+
+        Eq. (19) erects each force-let at phi + theta_s, fixed in the world while the heading
+        relaxes, so that a heading straight at an obstacle is a repeller. But the sensors turn
+        with the robot, and where turning does not change what they read (a wide obstacle
+        filling both front sensors, or readings clipped at range_min) the force-lets turn with
+        it: their pushes cancel at every heading, and the repeller ahead is neutral. The
+        target or slot behind the obstacle then holds the robot on it. Three Kheperas in a line
+        (khepera-line-obstacle): R3 faced its box for 8 s with attractors at +-95 deg either
+        side, its two front sensors at 2.0 cm, and crept into it; a paper-sim follower faced
+        a failed robot's body for 7 s (leader-failure-hex3-body, seeds 5 and 10). So the
+        force-lets that began the encounter (the heading entering a repulsion range) are held
+        where they were in the world, and the difference between them there and them turned
+        with the robot is added: zero where the robot has not turned, the world-fixed
+        repeller once it has. Where the readings do follow the turn the term adds to a push
+        the fresh readings already give (the robot turns away somewhat faster: the safe way
+        round). The encounter ends outside the repulsion range; one older than t2c_obs (the
+        time to reach the obstacle) is begun again, as the robot has moved since."""
+        if not in_obs:
+            self._met = None
+            return _zero
+        met = self._met
+        if met is None or met[2] >= self.params.t2c_obs:
+            self._met = (phi, lets, 0.0)
+            return _zero
+        phi0, then, age = met
+        self._met = (phi0, then, age + dt)
+
+        def f(ph):
+            return dyn.f_obstacles(ph, phi0, then) - dyn.f_obstacles(ph, phi, then)
+
+        return f
 
     def _reverse_limit(self, ir) -> float:
         """The top reverse speed, v_reverse_max, slowed to 0 as the sensors that look
@@ -212,7 +254,7 @@ class Controller:
             else:
                 v_d, alpha = dyn.v_column(l, l_d, v_ref, p.t_delta), p.alpha_obl
         if p.track > 0 and u.leader_phi is not None:
-            f, v_d = self._tracking(u, f, v_d, v_ref, lam, dpsi, l_d)
+            f, v_d = self._tracking(u, f, v_d, v_ref, lam, dpsi, l_d, sees)
         w = (dyn.standing_weight(v_ref, p.v_stand)
              if p.standing == "slot" and u.leader_phi is not None else 0.0)
         if w > 0:
@@ -220,12 +262,21 @@ class Controller:
         return kind, f, v_d, alpha, psi, l
 
     def _tracking(self, u: Inputs, f_paper, v_paper: float, v_ref: float, lam: float,
-                  dpsi: float, l_d: float):
+                  dpsi: float, l_d: float, sees: bool = False):
         """The row's terms blended with slot tracking (beyond the paper): a heading attractor
         at dyn.v_track's heading (lambda the row's), and its speed along the robot's heading.
         At the slot, in step with the leader, both agree with the row's. The weight, `track`
         at cruise speed, fades with the leader's speed: as the leader stops, the row's terms
-        and the standing extension take over, as without tracking."""
+        and the standing extension take over, as without tracking.
+
+        Its speed along the heading is negative where the heading is more than 90 deg off
+        dyn.v_track's: in the open that is a robot turning round, which should not drive
+        away meanwhile. But where the sensors see something, the obstacles may be what holds
+        the heading there, going round them, and backing takes the robot back to them. With
+        `track_round` (the Khepera's default: it backs blind, no sensor facing back) the
+        row's own speed holds there, forward only, which drives round the obstacle as the
+        paper's robots do (eq. (22) still slows it inside a repulsion range): R3 of
+        khepera-line-obstacle, turned away from its box, backed into it at v_reverse_max."""
         p = self.params
         l, psi = u.leader
         phi_l = self._smoothed_leader_phi(u)
@@ -241,7 +292,10 @@ class Controller:
         def f(ph):
             return (1.0 - k) * f_paper(ph) + k * dyn.f_column(ph, psi_v, lam)
 
-        return f, (1.0 - k) * v_paper + k * v_v * math.cos(u.phi - psi_v)
+        along = math.cos(u.phi - psi_v)
+        if p.track_round and sees and along < 0.0:
+            return f, max(0.0, v_paper)
+        return f, (1.0 - k) * v_paper + k * v_v * along
 
     def _smoothed_leader_phi(self, u: Inputs) -> float:
         """The leader's heading through a first-order filter of time constant track_tau.

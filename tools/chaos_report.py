@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from swarm.recording import load
+from tools.report import HOLD, formed_at
 
-HOLD = 1.0  # s formed, to count as held (tools/report.py's HOLD)
 SIGNS = {"kill": "robot_lost", "host-kill": "robot_lost", "freeze": "robot_lost",
          "link-cut": "robot_lost", "resume": "robot_up", "supervisor": "supervisor_exit",
          "radio-burst": "leader_lost", "junk": "bad_samples", "foreign-s": "foreign_formation"}
@@ -71,18 +71,8 @@ def ready(f: dict, det: float | None, heard: list[dict]) -> float | None:
 
 
 def held_at(t: np.ndarray, ok: np.ndarray, start: float) -> float | None:
-    """First time >= start from which ok holds for HOLD."""
-    since = None
-    for ti, good in zip(t, ok, strict=True):
-        if ti < start - 1e-9:
-            continue
-        if not good:
-            since = None
-        elif since is None:
-            since = ti
-        if since is not None and ti - since >= HOLD - 1e-9:
-            return float(since)
-    return None
+    """First time >= start from which ok holds for HOLD: `swarm report`'s forming rule."""
+    return formed_at(t, ok, start, math.inf)
 
 
 def lost_windows(record: str, faults: list[dict]) -> dict:

@@ -199,6 +199,11 @@ def gusmao(dt: float = 0.053) -> Params:
         standing="slot", v_stand=0.02, v_approach=0.15, arrival_radius=0.05,
         # paper-sim's scaled by cruise speed; ten 53 ms cycles
         vision_v_noise=0.003, vision_v_heading=0.004, vision_tau_min=0.5,
+        # its lead robot wanders and turns at the walls: averaged over 1 s the heading lagged
+        # the turns, and in vision-oblique seed 1 the follower ran into its leader (346
+        # ticks in contact), in vision-column seed 2 it grazed a wall; over 0.3 s, seeds 1-10
+        # of both, no contact (0.0001 s alike)
+        vision_tau_h=0.3,
     )
 
 

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 
 import pytest
 
@@ -50,3 +52,90 @@ def test_every_figure_the_prose_quotes_is_measured():
         figures += [f"{a} {unit}", f"{b} {unit}"]
     missing = [f for f in figures if f not in measured]
     assert not missing, f"docs/reproduction.md quotes figures no run measured: {missing}"
+
+
+# --- figures in the prose, against the JSON they were measured into ---------------------------
+
+def kept(name: str):
+    """A JSON file kept under docs/."""
+    return json.loads((ROOT / "docs" / name).read_text())
+
+
+def prose(page: str) -> str:
+    """A page's text with its line breaks and runs of spaces as single spaces."""
+    return " ".join((ROOT / page).read_text().split())
+
+
+def assert_quotes(page: str, *phrases: str) -> None:
+    text = prose(page)
+    missing = [p for p in phrases if " ".join(p.split()) not in text]
+    assert not missing, f"{page} does not say, as its JSON has it: {missing}"
+
+
+BENCH = "bench/2026-12-24.json"
+
+
+def test_the_multi_host_digests_are_those_a_run_gives_now(tmp_path):
+    """The kept digests are the same for the split run and the single one, and the in-process
+    engine (the same truth, byte for byte) gives that digest today."""
+    from tools import truth_digest
+    split, single = kept("multi-host/truth.json")
+    assert split["sha256"] == single["sha256"] and split["truth_samples"] == 500
+    rec = tmp_path / "inproc.mcap"
+    r = subprocess.run([sys.executable, "-m", "swarm.cli", "up", "--engine", "inproc",
+                        "--scenario", str(ROOT / "scenarios" / "hexagon-random.toml"),
+                        "--duration", "10", "--record", str(rec), "--quiet"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    now = truth_digest.digest(str(rec))
+    assert (now["truth_samples"], now["sha256"]) == (split["truth_samples"], split["sha256"])
+
+
+def test_the_multi_host_prose_figures_are_the_jsons():
+    cut = kept("multi-host/cut-link.json")
+    rt, ls = kept("multi-host/split-realtime.json"), kept("multi-host/split-lockstep.json")
+    bench = kept(BENCH)
+    lock6 = bench["lockstep"]["6"]
+    router = {n: bench["lockstep"][n]["processes"]["router"]["cpu_ms_per_tick"] for n in ("6", "48")}
+    per_robot_tick = [router["6"] / 6, router["48"] / 48]
+    robot_ticks = [int(n) * v["window_tick_rate"] for n, v in bench["lockstep"].items()]
+
+    def key(doc, kind):  # mean payload of one per-robot key a tick
+        xs = [v for k, v in doc["bandwidth"]["per_key_bytes_per_tick"].items()
+              if k.endswith("/" + kind)]
+        return sum(xs) / len(xs)
+
+    def per_s(doc, way):
+        return doc["wire_per_robot_per_tick"][way] * doc["world"]["ticks_per_s"] / 1000
+
+    both = per_s(rt, "in") + per_s(rt, "out")
+    trunk = key(rt, "sensors") + key(rt, "cmd")
+    assert_quotes(
+        "docs/multi-host.md",
+        f"lost {cut['lost_after_cut_ms']} ms after the cut, back {cut['back_after_up_ms']} ms",
+        f"together {lock6['processes']['total']['cpu_ms_per_tick']:.2f} ms at six robots",
+        f"p50 {bench['realtime']['6']['world']['latency_p50_ms']:.2f} ms, p99 "
+        f"{bench['realtime']['6']['world']['latency_p99_ms']:.2f} ms for six robots",
+        f"load average at {rt['load_average'][0]}",
+        f"it was p50 {rt['world']['latency_p50_ms']:.1f} ms, p99 {rt['world']['latency_p99_ms']:.1f}"
+        f" ms, and {rt['world']['late_ticks']} of {rt['ticks']} ticks were late",
+        f"its sensors ({key(ls, 'sensors'):.0f} B a tick in lockstep, {key(rt, 'sensors'):.0f} B in"
+        " realtime", f"its leader's pose ({key(ls, 'pose'):.0f} B)",
+        f"its command ({key(ls, 'cmd'):.0f} B), pose ({key(ls, 'pose'):.0f} B) and state "
+        f"({key(ls, 'state'):.0f} B a tick", f"truth ({ls['bandwidth']['truth_per_tick']:.0f} B a tick",
+        f"between about {round(min(robot_ticks), -2):.0f} and {round(max(robot_ticks), -2):.0f}"
+        " robot-ticks",
+        f"4000 x {(ls['wire_per_robot_per_tick']['in'] + ls['wire_per_robot_per_tick']['out']) / 1000:.2f}"
+        f" kB",
+        f"50 x {per_s(rt, 'out'):.1f} = {50 * per_s(rt, 'out') / 1000:.2f} MB/s in and 50 x "
+        f"{per_s(rt, 'in'):.1f} = {50 * per_s(rt, 'in') / 1000:.2f} MB/s out, about "
+        f"{50 * both * 8 / 1000:.0f} Mbit/s",
+        f"about {min(per_robot_tick):.2f}-{max(per_robot_tick):.2f} ms a robot-tick",
+        f"{router['6']:.2f} ms a tick at six robots, {router['48']:.2f} ms at 48",
+        f"1000 x {both:.1f} kB/s = {both:.1f} MB/s, about {round(both * 8, -2):.0f} Mbit/s",
+        f"({bench['recorder']['over_zenoh']['messages_per_s']} messages/s behind Zenoh)",
+        f"({trunk:.0f} B a robot-tick of payload in realtime: {trunk * 50 * 50 / 1e6:.2f} MB/s)",
+        f"1000 x {trunk:.0f} B x 50 = {trunk * 1000 * 50 / 1e6:.1f} MB/s")
+    # what the page says of the bench's realtime runs
+    late = {n: v["world"]["late_ticks"] for n, v in bench["realtime"].items()}
+    assert late["48"] == 0 and late["96"] > 0.01 * bench["realtime"]["96"]["world"]["ticks"]

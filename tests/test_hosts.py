@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -25,6 +26,7 @@ from swarm.bus import Bus
 from swarm.recording import load
 from swarm.topics import Topics
 from tests.helpers import wait_for
+from tests.helpers.figures import keep
 from tests.helpers.recordings import first_held, formed_by_hand
 from tests.helpers.runs import RUN, single_run, split_run
 from tools import bandwidth
@@ -151,6 +153,17 @@ def test_swarm_over_namespaces_survives_a_cut_link(hosts, spawn, free_port):
         back = next(t for k, r, t in events if k == "robot_up" and r == 3 and t >= t_up)
         print(f"link restored -> robot 3 back after {(back - t_up) * 1e3:.0f} ms")
         wait(lambda: 3 in versions[-1].teams[0]["rows"], 5, "robot 3 fitted back in")
+        keep("cut-link", "tests/test_hosts.py -k cut_link", lease_ms=1000,
+             lost_after_cut_ms=round((lost - t_cut) * 1e3), back_after_up_ms=round((back - t_up) * 1e3))
+
+
+def world_stats(line: str) -> dict:
+    """`swarm up`'s closing line as numbers: ticks/s, latency p50 and p99 (ms), late ticks."""
+    got = re.search(r"([\d.]+) ticks/s; sensor->command latency p50 ([\d.]+) ms, p99 ([\d.]+) "
+                    r"ms; late ticks (\d+)", line)
+    assert got, line
+    return {"ticks_per_s": float(got[1]), "latency_p50_ms": float(got[2]),
+            "latency_p99_ms": float(got[3]), "late_ticks": int(got[4])}
 
 
 def _in(ns: str) -> list[str]:
@@ -179,8 +192,14 @@ def test_split_commands_over_namespaces(hosts, spawn, free_port, tmp_path, clock
     print(f"\n{clock}: {n} ticks in {wall:.1f} s (the whole run, start-up included); per "
           f"robot on the wire: in {per_robot[0] / n:.0f} B/tick, out {per_robot[1] / n:.0f} "
           f"B/tick (hosts r1, r2: {got})")
-    print(next((e for e in procs["up"].err if "ticks/s;" in e), "no world stats"))
-    pay = bandwidth.count(tmp_path / "split.mcap")["mean_robot"]
+    stats = next((e for e in procs["up"].err if "ticks/s;" in e), "no world stats")
+    print(stats)
+    counted = bandwidth.count(tmp_path / "split.mcap")
+    pay = counted["mean_robot"]
+    keep(f"split-{clock}", f"tests/test_hosts.py -k 'split and {clock}'", clock=clock,
+         duration_s=float(duration), ticks=n, wall_s=round(wall, 1), world=world_stats(stats),
+         wire_per_robot_per_tick={"in": round(per_robot[0] / n), "out": round(per_robot[1] / n)},
+         bandwidth={k: v for k, v in counted.items() if k != "file"})
     print(f"{clock}: per robot, payloads only: in {pay['in_per_tick']:.0f} B/tick, out "
           f"{pay['out_per_tick']:.0f} B/tick (python -m tools.bandwidth)")
     assert n > 100

@@ -24,6 +24,8 @@ def _with_command(lines: Callable[[dict], list[str]]) -> Callable[[dict], list[s
 
 
 def _seeds(seeds: list[int]) -> str:
+    if len(seeds) == 1:
+        return str(seeds[0])
     return (f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1))
             else ",".join(map(str, seeds)))
 
@@ -53,6 +55,62 @@ def _toml(v) -> str:
     return str(v).lower() if isinstance(v, bool) else str(v)
 
 
+def _sweep_command(doc: dict) -> str:
+    sets = " ".join(f"--set {k}={','.join(_toml(v) for v in vs)}" for k, vs in doc["set"].items())
+    return f"swarm sweep --scenario {doc['scenario']} --seeds {_seeds(doc['seeds'])} {sets}"
+
+
+def sweep_errors(doc: dict) -> list[str]:
+    """A `swarm sweep` summary.json: its command, then a row per run (the values set, when it
+    formed, its formation error over the last 10 s and at the end)."""
+    def shown(k: str, v) -> str:
+        name = k.split(".")[-1]
+        if k.endswith(".loss"):
+            return f"{name} {v * 100:g} %"
+        return f"{name} {_toml(v)}" + (" s" if k.endswith((".delay", ".jitter")) else "")
+
+    out = [f"`{_sweep_command(doc)}`", "",
+           "| run | formed at | mean formation error, last 10 s | at the end |",
+           "|---|---|---|---|"]
+    for r in doc["runs"]:
+        formed = f"{r['time_to_formation']:.2f} s" if r["formed"] else "never"
+        out.append(f"| {', '.join(shown(k, r[k]) for k in doc['set'])}, seed {r['seed']} | "
+                   f"{formed} | {r['error_last_10s']:.3f} m | {r['final_error']:.3f} m |")
+    return out
+
+
+def digest_lines(doc) -> list[str]:
+    """`python -m tools.truth_digest FILE ... --json`: its lines as the tool prints them."""
+    rows = doc if isinstance(doc, list) else [doc]
+    width = max(len(r["file"]) for r in rows)
+    return ["```text", *(f"{r['file']:<{width}}  {r['sha256']} ({r['truth_samples']} samples)"
+                         for r in rows), "```"]
+
+
+def report_formation(doc: dict) -> list[str]:
+    """`swarm report --json` of a run: the Formation table of its text report."""
+    from tools import report
+    text = report.render(doc)
+    part = text[text.index("\nFormation"):].strip("\n").split("\n\n")[0]
+    return ["```", *part.splitlines(), "```"]
+
+
+def bandwidth_rows(docs: list[dict]) -> list[str]:
+    """tests/test_hosts.py's split runs (SWARM_FIGURES): per robot, on the wire and in
+    payloads, in and out, a tick and a second; a row per clock."""
+    out = ["| clock | on the wire, in / out per tick | in / out per second | payloads, in / out per tick |",
+           "|---|---|---|---|"]
+    for d in docs:
+        wire, pay, rate = d["wire_per_robot_per_tick"], d["bandwidth"]["mean_robot"], \
+            d["world"]["ticks_per_s"]
+        kbs = [wire[k] * rate / 1000 for k in ("in", "out")]
+        mbit = " / ".join(f"{x * 8 / 1000:.2f}" for x in kbs)
+        out.append(f"| {d['clock']} ({rate:.0f} ticks/s) | {wire['in']} / {wire['out']} B | "
+                   f"**{kbs[0]:.1f} / {kbs[1]:.1f} kB/s** ({mbit} Mbit/s) | "
+                   f"{pay['in_per_tick']:.0f} / {pay['out_per_tick']:.0f} B |")
+    return out
+
+
 # kind -> (folder of its JSON files, renderer)
 KINDS: dict[str, tuple[Path, Callable[[dict], list[str]]]] = {
     "reproduce": (DOCS / "reproduction", _with_command(reproduce.summary)),
@@ -60,6 +118,10 @@ KINDS: dict[str, tuple[Path, Callable[[dict], list[str]]]] = {
     "gauntlet-sizes": (DOCS / "gauntlet", gauntlet.sizes_table),
     "drift": (DOCS / "gauntlet", _with_command(drift.table)),
     "sweep": (DOCS / "vision", sweep_rows),
+    "sweep-errors": (DOCS, sweep_errors),
+    "digest": (DOCS, digest_lines),
+    "report": (DOCS, report_formation),
+    "bandwidth": (DOCS, bandwidth_rows),
 }
 BLOCK = re.compile(r"<!-- (?P<kind>[a-z-]+): (?P<file>\S+) -->\n(?P<body>.*?)<!-- /(?P=kind) -->",
                    re.S)
@@ -72,8 +134,11 @@ def blocks(text: str) -> list[tuple[str, str, str]]:
 
 
 def rendered(kind: str, name: str) -> str:
+    """The block's text; `name` is a JSON file in the kind's folder, or several, comma
+    separated, given to the renderer as a list."""
     folder, render = KINDS[kind]
-    return "\n".join(render(json.loads((folder / name).read_text()))) + "\n"
+    docs = [json.loads((folder / n).read_text()) for n in name.split(",")]
+    return "\n".join(render(docs if "," in name else docs[0])) + "\n"
 
 
 def refresh(text: str) -> str:

@@ -16,6 +16,7 @@ from swarm.bus import Bus
 from swarm.recording import error_series, load, samples
 from swarm.topics import Topics
 from tests.helpers import swarm, swarm_pids, up, wait_for
+from tests.helpers.figures import keep
 
 pytestmark = pytest.mark.e2e
 
@@ -220,5 +221,9 @@ def test_failure_detection_times(spawn, free_port):
         assert lost < 1.0 + 0.5
         back = wait_kind("robot_up", t0 + lost, 15) - t0
         print(f"SIGCONT -> robot_up again {back * 1e3:.0f} ms after the freeze began")
+        keep("failure-detection", "tests/test_control_e2e.py::test_failure_detection_times",
+             sigkill_kills=len(d), sigkill_lost_p50_ms=round(float(np.percentile(d, 50)), 1),
+             sigkill_lost_p99_ms=round(float(np.percentile(d, 99)), 1), lease_ms=1000,
+             sigstop_lost_ms=round(lost * 1e3), sigcont_up_after_freeze_ms=round(back * 1e3))
     child.proc.send_signal(signal.SIGTERM)
     assert child.wait(timeout=30) == 0

@@ -139,3 +139,74 @@ def test_the_multi_host_prose_figures_are_the_jsons():
     # what the page says of the bench's realtime runs
     late = {n: v["world"]["late_ticks"] for n, v in bench["realtime"].items()}
     assert late["48"] == 0 and late["96"] > 0.01 * bench["realtime"]["96"]["world"]["ticks"]
+
+
+def _span(xs, fmt: str) -> str:
+    return f"{min(xs):{fmt}}-{max(xs):{fmt}}"
+
+
+def test_the_reliability_faults_table_is_the_jsons():
+    fd, cut = kept("reliability/failure-detection.json"), kept("multi-host/cut-link.json")
+    world, rr = kept("reliability/world-killed.json"), kept("reliability/router-restart.json")
+    sk = kept("reliability/supervisor-kills.json")
+    soak = kept("chaos/soak.json")
+    sup = [f for f in soak["faults"] if f["kind"] == "supervisor"]
+    window = {k: [w["to"] - w["from"] for w in soak["recording"]["windows"]
+                  if w["cause"].startswith(k)] for k in ("supervisor", "router")}
+    assert len(window["supervisor"]) == len(sup) == soak["supervisor_restarts"]
+    assert_quotes(
+        "docs/reliability.md",
+        f"SIGKILLed, {fd['sigkill_kills']} times | its liveliness token vanishes",
+        f"p50 {fd['sigkill_lost_p50_ms']} ms, p99 {fd['sigkill_lost_p99_ms']} ms to the event",
+        f"lost after {fd['sigstop_lost_ms']} ms; `robot_up` again "
+        f"{fd['sigcont_up_after_freeze_ms'] - fd['sigstop_lost_ms']} ms after SIGCONT",
+        f"lost after {cut['lost_after_cut_ms']} ms (lease {cut['lease_ms']} ms); back "
+        f"{cut['back_after_up_ms']} ms after the link came up",
+        f"stop commands {_span(world['stop_command_after_last_sensors_ms'].values(), 'd')} ms "
+        "after each robot's last sensor message",
+        f"supervisor SIGKILLed, {sk['kills']} times in one run",
+        f"recordings end p50 {sk['recording_ends_before_kill_s']['p50']:.2f} s, max "
+        f"{sk['recording_ends_before_kill_s']['max']:.2f} s before the kill over {sk['kills']} kills",
+        f"made all {sk['recovered']} complete",
+        f"robots moved {_span(sk['moved_over_gaps_m'].values(), '.1f')} m in all over the gaps, "
+        f"p50 {sk['gaps_p50_s']:.2f} s each",
+        f"held again {_span([f['recovery_s'] for f in sup], '.2f')} s after the kill; the "
+        f"recording lacks {_span(window['supervisor'], '.1f')} s of truth around each kill (the "
+        f"{len(sup)} supervisor kills",
+        f"truth again {rr['truth_after_restart_ms']} ms after the router's restart, every robot's "
+        f"commands {rr['every_robots_cmd_after_restart_ms']} ms",
+        f"Each supervisor kill cost the recording {_span(window['supervisor'], '.1f')} s of truth, "
+        f"each router restart {_span(window['router'], '.1f')} s")
+    assert sk["recovered"] == sk["kills"]
+
+
+def test_the_view_page_says_what_the_bench_measured_of_96_robots():
+    rate = kept(BENCH)["lockstep"]["96"]["window_tick_rate"]
+    assert_quotes("docs/view.md", f"A lockstep swarm of 96 robot processes runs at {rate:.1f} ticks/s")
+    assert kept(BENCH)["realtime"]["96"]["world"]["late_ticks"] > 0  # "a realtime one falls behind"
+
+
+def test_the_reliability_bad_input_and_foreign_s_figures_are_the_jsons():
+    lock, rt = kept("reliability/fuzz-lockstep.json"), kept("reliability/fuzz-realtime.json")
+    plain, secure = kept("reliability/foreign-plain.json"), kept("reliability/foreign-secure.json")
+    ms = plain["override_ms"]
+    assert lock["truth_identical"] and lock["samples"] == 30000 and lock["run_s"] == 30
+    assert plain["override_ms"]["not_overridden"] == 0 and plain["highest_is_supervisors"]
+    assert secure["foreign_s"] == secure["robots_dropped"] == secure["world_bad_samples"] == 0
+    assert rt["states_off_supervisor_s"] == plain["states_off_supervisor_s"] == 0
+    assert_quotes(
+        "docs/reliability.md",
+        f"the fuzzer `{lock['fuzzer']}`, the world dropped the {lock['world_bad_samples']} it got, "
+        f"and the supervisor overrode {lock['foreign_formation_events']} valid foreign S",
+        f"the fuzzer `{rt['fuzzer']}`", f"{rt['truth_ticks']} truth ticks; mean error over the "
+        f"last 10 s {rt['error_last_10s_m']:.3f} m; the world dropped and counted "
+        f"{rt['world_bad_samples']}; the supervisor overrode {rt['foreign_formation_events']} "
+        f"valid foreign S ({rt['foreign_formation_events']} `foreign_formation` events)",
+        f"{plain['foreign_s']} foreign S, {plain['foreign_formation_events']} `foreign_formation` "
+        f"events, each overridden: the supervisor's next S {ms['median']:.2f} ms later (median, "
+        f"max {ms['max']:.2f} ms, recording time), {plain['override_ticks_max']} world ticks later",
+        f"the highest version at the end ({plain['highest_version']}) is the supervisor's",
+        f"leader of the column S; mean error over the last 10 s {plain['error_last_s']:.3f} m",
+        f"the world none; mean error over the last 10 s {secure['error_last_s']:.3f} m",
+        f"the {ms['median']:.2f} ms (median; {ms['max']:.2f} ms at most) of (b)")
+    assert plain["sent"] == plain["foreign_s"] and secure["sent"] == 10

@@ -15,6 +15,7 @@ import pytest
 
 from swarm.recording import error_series, load, samples
 from tests.helpers import find_free_port, swarm, swarm_pids, up
+from tests.helpers.figures import keep
 
 pytestmark = pytest.mark.e2e
 
@@ -161,13 +162,16 @@ def test_world_sigkilled_robots_stop_and_the_launcher_fails(spawn, free_port, tm
     assert sorted(x.split()[1] for x in stopped) == ["1:", "2:", "3:"], child.err[-10:]
     run = load(rec)
     assert any(e.kind == "world_lost" for e in run.events), [e.kind for e in run.events]
+    stop_ms = {}
     for rid in (1, 2, 3):
         sensors = [s.log_time for s in samples(rec, [f"swarm/robot/{rid}/sensors"])]
         cmds = list(samples(rec, [f"swarm/robot/{rid}/cmd"]))
         last = msgpack.unpackb(cmds[-1].data)
         assert (last["speed"], last["omega"]) == (0.0, 0.0), last
-        print(f"robot {rid}: stop command {(cmds[-1].log_time - sensors[-1]) / 1e6:.0f} ms "
-              f"after its last sensor message")
+        stop_ms[str(rid)] = round((cmds[-1].log_time - sensors[-1]) / 1e6)
+        print(f"robot {rid}: stop command {stop_ms[str(rid)]} ms after its last sensor message")
+    keep("world-killed", "tests/test_e2e.py::test_world_sigkilled_robots_stop_and_the_launcher_fails",
+         sensor_silence_s=0.4, stop_command_after_last_sensors_ms=stop_ms)
 
 
 def _truth_count(path) -> int:

@@ -12,6 +12,7 @@ import time
 import pytest
 
 from tests.helpers import swarm_pids, up, wait_for
+from tests.helpers.figures import keep
 from tools.s_integrity import analyse
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
@@ -58,6 +59,12 @@ with Bus(ep) as bus:
 DURATION = "22"
 
 
+def integrity(r: dict) -> dict:
+    """What docs/reliability.md quotes of `python -m tools.s_integrity` (tools.s_integrity)."""
+    return {k: (round(v, 3) if isinstance(v, float) else v) for k, v in r.items()
+            if k not in ("off_examples", "supervisor_epochs")}
+
+
 def start(spawn, port, rec, *flags):
     ep = f"tcp/127.0.0.1:{port}"
     child = up(spawn, port, *flags, "--n", "6", "--formation", "hexagon", "--clock", "realtime",
@@ -79,6 +86,8 @@ def test_foreign_s_is_overridden_each_time_on_a_plain_bus(spawn, free_port, tmp_
           f"{r['override_ms']} ms, at most {r['override_ticks_max']} world ticks later, states "
           f"off the supervisor's S {r['states_off_supervisor_s']}, error over the last 10 s "
           f"{r['error_last_s']:.3f} m")
+    keep("foreign-plain", "tests/test_foreign_formation.py -k plain_bus", run_s=int(DURATION),
+         sent=10, **integrity(r))
     assert r["foreign_s"] == r["foreign_valid"] == 10
     assert r["foreign_formation_events"] == 10
     assert r["override_ms"]["not_overridden"] == 0
@@ -113,6 +122,9 @@ def test_foreign_s_never_reaches_a_robot_on_a_secure_bus(spawn, free_port, tmp_p
     print(f"sent {sum(sent)} foreign S; the supervisor's recording holds {r['foreign_s']}, "
           f"robots logged {sum('not the live supervisor' in x for x in child.err)} drops; "
           f"error over the last 10 s {r['error_last_s']:.3f} m")
+    keep("foreign-secure", "tests/test_foreign_formation.py -k secure_bus", run_s=int(DURATION),
+         sent=sum(sent), robots_dropped=sum("not the live supervisor" in x for x in child.err),
+         **integrity(r))
     assert sent == [5, 5]
     # the supervisor hears everything on the bus: what it never recorded, no robot heard
     assert r["foreign_s"] == 0 and r["foreign_formation_events"] == 0

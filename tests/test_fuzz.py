@@ -20,6 +20,7 @@ from swarm import messages as m
 from swarm.decoding import Decoder
 from swarm.recording import load
 from tests.helpers import find_free_port, swarm_pids, up, wait_for
+from tests.helpers.figures import keep
 from tools.s_integrity import analyse, world_truth
 
 TYPES = [m.Sensors, m.Cmd, m.Pose, m.State, m.Truth, m.WorldInfo, m.FormationMsg, m.Event,
@@ -227,11 +228,13 @@ def test_swarm_survives_30k_bad_samples_and_runs_as_without(spawn, free_port, tm
                                 capture_output=True, text=True, timeout=300)
             assert fz.returncode == 0, fz.stderr[-500:]
             print(fz.stdout.strip())
+            fuzzer_said.append(fz.stdout.strip().splitlines()[-1])
         assert child.wait(timeout=300) == 0, child.err[-10:]
         logs.append(child.err)
         return fz
 
     logs: list[list[str]] = []
+    fuzzer_said: list[str] = []
 
     clean, fuzzed = tmp_path / "clean.mcap", tmp_path / "fuzzed.mcap"
     run(free_port, clean, False)
@@ -264,6 +267,12 @@ def test_swarm_survives_30k_bad_samples_and_runs_as_without(spawn, free_port, tm
     if first is not None:
         print(f"first differing tick {first}; events {why[0]}; stderr {why[1]}")
     assert a == b, (f"first differing tick {first}", why)  # lockstep: bad samples change nothing
+    keep("fuzz-lockstep", "tests/test_fuzz.py::test_swarm_survives_30k_bad_samples_and_runs_as_without",
+         fuzzer=fuzzer_said[-1], samples=FLOOD_SAMPLES, run_s=FLOOD_DURATION_S,
+         world_bad_samples=stats.info.get("bad_samples"),
+         foreign_formation_events=rb["foreign_formation_events"],
+         error_last_10s_m={"clean": round(ra["error_last_s"], 4), "fuzzed": round(rb["error_last_s"], 4)},
+         truth_identical=a == b)
 
 
 @pytest.mark.e2e
@@ -297,6 +306,11 @@ def test_realtime_swarm_shrugs_off_junk_that_decodes(spawn, free_port, tmp_path)
           f"states off the supervisor's S {r['states_off_supervisor_s']}")
     print("\n".join(drops))
     assert not lost, lost  # no process died
+    keep("fuzz-realtime", "tests/test_fuzz.py::test_realtime_swarm_shrugs_off_junk_that_decodes",
+         fuzzer=fz.stdout.strip().splitlines()[-1], run_s=22, truth_ticks=r["truth_ticks"],
+         error_last_10s_m=round(r["error_last_s"], 3), world_bad_samples=r["world_bad_samples"],
+         foreign_formation_events=r["foreign_formation_events"],
+         states_off_supervisor_s=r["states_off_supervisor_s"])
     assert r["truth_ticks"] >= 1025  # of 1100: realtime may drop one under congestion
     assert r["error_last_s"] < 0.15, (r, child.err[-10:])
     assert r["world_bad_samples"] > 0

@@ -22,6 +22,7 @@ from swarm.bus import Bus
 from swarm.recording import load
 from swarm.topics import Topics
 from tests.helpers import swarm, swarm_pids, wait_for
+from tests.helpers.figures import keep
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
 
@@ -140,6 +141,12 @@ def test_router_restart_swarm_resumes_same_processes(spawn, free_port, tmp_path)
                   f" ms); on a session declared before the outage: truth "
                   f"{(old_truth[0] - t_up) * 1e3:.0f} ms, commands "
                   f"{(max(old_cmds.values()) - t_up) * 1e3:.0f} ms")
+            keep("router-restart", "tests/test_router_restart.py", robots=N,
+                 router_down_s=round(t_up - t_kill, 2),
+                 truth_after_restart_ms=round((first_truth[0] - t_up) * 1e3),
+                 every_robots_cmd_after_restart_ms=round((max(cmds.values()) - t_up) * 1e3),
+                 old_session_truth_ms=round((old_truth[0] - t_up) * 1e3),
+                 old_session_cmds_ms=round((max(old_cmds.values()) - t_up) * 1e3))
     finally:
         if launcher.proc.poll() is None:
             launcher.proc.send_signal(signal.SIGTERM)  # a clean stop closes the recording

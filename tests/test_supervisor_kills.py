@@ -37,6 +37,7 @@ from swarm import messages as m
 from swarm.bus import Bus
 from swarm.recording import ReadEnd, is_complete, load, samples
 from tests.helpers import swarm, wait_for
+from tests.helpers.figures import keep
 from tests.helpers.recordings import truth_on_disk
 
 pytestmark = [pytest.mark.e2e, pytest.mark.timing]
@@ -221,6 +222,12 @@ def test_supervisor_sigkilled_8_times(router, spawn, tmp_path):
                   f"(p50 {statistics.median((b - a) / 1e9 for a, b in gaps):.2f} s) the robots kept "
                   f"their leaders and moved "
                   + ", ".join(f"{rid}: {d:.1f} m" for rid, d in sorted(moved_total.items())))
+            keep("supervisor-kills", "tests/test_supervisor_kills.py", kills=KILLS,
+                 recording_ends_before_kill_s={
+                     "p50": round(statistics.median(losses), 2), "max": round(max(losses), 2)},
+                 recovered=len(checks),
+                 gaps_p50_s=round(statistics.median((b - a) / 1e9 for a, b in gaps), 2),
+                 moved_over_gaps_m={str(r): round(d, 1) for r, d in sorted(moved_total.items())})
     finally:
         pool.shutdown(wait=True, cancel_futures=True)  # on a failure: no queue of recovers
     print(f"recording ends before the kill over {KILLS} kills: p50 {statistics.median(losses):.3f} s, "

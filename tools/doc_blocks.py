@@ -111,6 +111,40 @@ def bandwidth_rows(docs: list[dict]) -> list[str]:
     return out
 
 
+def foxglove_rows(docs: list[dict]) -> list[str]:
+    """tests/test_foxglove.py's served runs (SWARM_FIGURES): what its client received."""
+    out = ["| source | scenes | metrics, truth | CPU of `swarm foxglove` | load average |",
+           "|---|---|---|---|---|"]
+    for d in docs:
+        rate = d["per_s"]
+        src = f"`{d['source']}`" if d["source"].startswith("swarm ") else d["source"]
+        out.append(f"| {src} | {rate['/viz/scene']:.1f}/s ({d['scenes_per_sim_s']:.2f} a "
+                   f"simulated second) | {rate['/viz/metrics']:.1f}/s, "
+                   f"{rate['swarm/world/truth']:.1f}/s | {d['cpu_percent']:.1f} % of a core | "
+                   f"{d['load_average'][0]} |")
+    return out
+
+
+def view_fps_rows(docs: list[dict]) -> list[str]:
+    """tests/test_view.py's browser runs (SWARM_FIGURES): frames a second in the page."""
+    out = ["| load | frames per second | notes | load average |", "|---|---|---|---|"]
+    for d in docs:
+        each = " ".join(map(str, d["fps_each"]))
+        if "fps_median" in d:
+            fps = (f"{d['fps_median']:.1f}, the median of {len(d['fps_each'])} one-second "
+                   f"counts {each}")
+            what = (f"{d['robots']} robots (a 24 s recording played at 1x)")
+            notes = (f"JS drawing {d['draw_ms_worst']:.1f} ms a frame at worst; "
+                     f"{d['frames_in_per_s']:.1f} frames/s from the server")
+        else:
+            fps = f"{d['fps_mean']:.1f} on average, {len(d['fps_each'])} one-second counts {each}"
+            what = (f"{d['robots']} robots live (`swarm up` {d['clock']}, 50 ticks/s, during the "
+                    "re-forming after the kill)")
+            notes = f"{d['frames_in_per_s']:.1f} frames/s arrive from the server"
+        out.append(f"| {what} | {fps} | {notes} | {d['load_average'][0]} |")
+    return out
+
+
 # kind -> (folder of its JSON files, renderer)
 KINDS: dict[str, tuple[Path, Callable[[dict], list[str]]]] = {
     "reproduce": (DOCS / "reproduction", _with_command(reproduce.summary)),
@@ -122,6 +156,8 @@ KINDS: dict[str, tuple[Path, Callable[[dict], list[str]]]] = {
     "digest": (DOCS, digest_lines),
     "report": (DOCS, report_formation),
     "bandwidth": (DOCS, bandwidth_rows),
+    "foxglove": (DOCS, foxglove_rows),
+    "view-fps": (DOCS, view_fps_rows),
 }
 BLOCK = re.compile(r"<!-- (?P<kind>[a-z-]+): (?P<file>\S+) -->\n(?P<body>.*?)<!-- /(?P=kind) -->",
                    re.S)

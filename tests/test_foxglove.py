@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import signal
 import socket
 import struct
 import time
+from pathlib import Path
 
 import pytest
 import websockets
@@ -23,6 +25,7 @@ from swarm import messages as m
 from swarm import viz
 from swarm.view import foxglove_feed as ff
 from tests.helpers import find_free_port, swarm, up, wait_for
+from tests.helpers.figures import keep
 
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 MESSAGE_DATA = 0x01  # binary opcode: u8 opcode, u32 subscription id, u64 timestamp, payload
@@ -86,10 +89,23 @@ def wait_listening(port: int, child, timeout: float = 30.0) -> None:
     wait_for(listening, timeout, f"a listener on port {port}", child)
 
 
-def check_served(got: dict, robots: set[int], what: str, min_sim_s: float) -> None:
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user and system) the process has had so far."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def timed_session(port: int, topics: list[str], seconds: float, child) -> tuple[dict, float]:
+    """session(), and the share of a core the server `child` took meanwhile (%)."""
+    c0, t0 = cpu_s(child.pid), time.monotonic()
+    got = session(port, topics, seconds)
+    return got, 100 * (cpu_s(child.pid) - c0) / (time.monotonic() - t0)
+
+
+def check_served(got: dict, robots: set[int], what: str, min_sim_s: float) -> dict:
     """serverInfo, /viz/scene advertised with its schema, 10 scenes a second of simulated
     time (the docs' rate, written here, not read from viz), one naming the robots; the truth
-    (msgpack on the bus) as JSON."""
+    (msgpack on the bus) as JSON. Returns the rates the client saw."""
     assert got["subprotocol"] in SUBPROTOCOLS
     assert got["info"]["op"] == "serverInfo" and got["info"]["name"] == "swarm"
     scene = got["channels"][viz.SCENE]
@@ -123,6 +139,10 @@ def check_served(got: dict, robots: set[int], what: str, min_sim_s: float) -> No
     tr = json.loads(truths[-1][2])
     assert {int(k) for k in tr["robots"]} == robots and isinstance(tr["tick"], int)
     m.Truth.from_dict(tr)  # JSON in the wire form, which the schema describes
+    rates = {t: round(len([f for f in fs if f[0] >= got["window"]]) / span, 1)
+             for t, fs in got["frames"].items()}
+    return {"window_s": round(span, 1), "sim_s": round(sim_span, 1),
+            "scenes_per_sim_s": round(len(between) / sim_span, 2), "per_s": rates}
 
 
 def stop(child) -> None:
@@ -207,10 +227,14 @@ def test_serves_a_realtime_swarm(spawn, free_port):
     line = fox.expect("foxglove at", timeout=30)
     assert f"ws://127.0.0.1:{port}" in line and "live swarm" in line
     wait_listening(port, fox)
-    got = session(port, [viz.SCENE, viz.METRICS, "swarm/world/truth", "swarm/formation"], 8.0)
+    got, cpu = timed_session(port, [viz.SCENE, viz.METRICS, "swarm/world/truth",
+                                    "swarm/formation"], 8.0, fox)
     # at least half the 8 s window in sim time: generous, as a loaded machine runs a realtime
     # world late (the count itself is against sim time)
-    check_served(got, {1, 2, 3, 4}, "realtime swarm", min_sim_s=4.0)
+    rates = check_served(got, {1, 2, 3, 4}, "realtime swarm", min_sim_s=4.0)
+    keep("realtime", "tests/test_foxglove.py::test_serves_a_realtime_swarm", robots=4,
+         source="swarm up --n 4 --formation wedge --clock realtime", cpu_percent=round(cpu, 1),
+         **rates)
     assert got["frames"][viz.METRICS], "no metrics"
     assert got["frames"]["swarm/formation"], "S is sent again to a client that comes later"
     assert {"swarm/robot/1/state", "swarm/event", "swarm/world/info"} <= set(got["channels"])
@@ -230,8 +254,12 @@ def test_plays_a_recording(spawn, free_port, tmp_path):
     fox = spawn(swarm("foxglove", str(rec), "--port", port, "--loop"))
     assert "recording" in fox.expect("foxglove at", timeout=30)
     wait_listening(port, fox)
-    got = session(port, [viz.SCENE, "swarm/world/truth", "swarm/event"], 6.0)
-    check_served(got, {1, 2, 3, 4, 5}, "recording", min_sim_s=3.0)  # of the 6 s, at x1
+    got, cpu = timed_session(port, [viz.SCENE, viz.METRICS, "swarm/world/truth",
+                                    "swarm/event"], 6.0, fox)
+    rates = check_served(got, {1, 2, 3, 4, 5}, "recording", min_sim_s=3.0)  # of the 6 s, at x1
+    keep("recording", "tests/test_foxglove.py::test_plays_a_recording", robots=5,
+         source="a lockstep recording of 5 robots, --loop at --rate 1", cpu_percent=round(cpu, 1),
+         **rates)
     stop(fox)
 
 

@@ -28,6 +28,7 @@ from swarm.supervisor.recorder import Recorder
 from swarm.view import model as vm
 from swarm.view.replay import Replay
 from tests.helpers import ROOT, find_free_port, swarm, up
+from tests.helpers.figures import keep
 from tests.helpers.npm import npm_ready
 
 BROWSER_DIR = ROOT / "tests" / "browser"
@@ -365,6 +366,9 @@ def test_page_shows_live_swarm_and_kill_from_page_replans(browser_tmp, spawn, fr
     fps = steps(page, "fps", 40)
     print(f"live, 6 robots: {fps['mean']:.1f} fps (min {fps['min']:.1f}), "
           f"{fps['framesIn']:.1f} frames/s from the server")
+    keep("live-6", "tests/test_view.py -k live_swarm", robots=6, clock="realtime",
+         fps_mean=round(fps["mean"], 1), fps_min=round(fps["min"], 1), fps_each=fps["each"],
+         frames_in_per_s=round(fps["framesIn"], 1))
     steps(page, "screenshot", 20)
     assert shot.stat().st_size > 20_000
     run.proc.send_signal(signal.SIGTERM)  # the swarm stops; the view stays
@@ -394,6 +398,10 @@ def test_page_keeps_20_fps_with_100_robots(browser_tmp, spawn, tmp_path):
           f"counts {got['each']}; mean {got['mean']:.1f}, worst {got['min']:.1f}; draw "
           f"{got['drawMs']:.1f} ms at worst; {got['framesIn']:.1f} frames/s from the server)")
     assert got["robots"] == 100
+    keep("recording-100", "tests/test_view.py -k 100_robots", robots=100,
+         fps_median=round(got["median"], 1), fps_each=got["each"], fps_mean=round(got["mean"], 1),
+         fps_min=round(got["min"], 1), draw_ms_worst=round(got["drawMs"], 1),
+         frames_in_per_s=round(got["framesIn"], 1))
     # The median second: on a shared 2-core machine another job can stall every process for a
     # second (the server's frames stop too), which says nothing about the page.
     assert got["median"] >= 20, got

@@ -7,6 +7,7 @@ date after a new run."""
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -210,3 +211,37 @@ def test_the_reliability_bad_input_and_foreign_s_figures_are_the_jsons():
         f"the world none; mean error over the last 10 s {secure['error_last_s']:.3f} m",
         f"the {ms['median']:.2f} ms (median; {ms['max']:.2f} ms at most) of (b)")
     assert plain["sent"] == plain["foreign_s"] and secure["sent"] == 10
+
+
+def test_the_failures_page_is_its_jsons():
+    fd = kept("reliability/failure-detection.json")
+    lf = {r["run"].removeprefix("lf-"): r for r in kept("failures/leader-failure.json")["runs"]}
+    late = kept("failures/late-failure-seed1.json")["runs"][0]["last_s"][0]
+    assert_quotes("docs/failures.md",
+                  f"{fd['sigkill_kills']} times: time to the supervisor's `robot_lost` event | p50 "
+                  f"{fd['sigkill_lost_p50_ms']} ms, p99 {fd['sigkill_lost_p99_ms']} ms",
+                  f"(lease {fd['lease_ms']} ms) | declared lost after {fd['sigstop_lost_ms']} ms")
+    for name, r in lf.items():  # each row of the table, its numbers as the JSON has them
+        back = "never above it" if r["max_after"] < 0.15 else f"{r['settled_at']:.1f} s"
+        row = next(ln for ln in (ROOT / "docs" / "failures.md").read_text().splitlines()
+                   if ln.startswith(f"| `{name}` |"))
+        assert row.endswith(f"| {r['mean_before']:.3f} m | {r['max_after_20s']:.3f} m | "
+                            f"{r['max_after']:.3f} m (t = {r['max_after_t']:.1f} s) | {back}"
+                            + (", then again after the detour" if name == "hex3-body" else "")
+                            + f" | {r['end']:.3f} m |"), row
+        assert r["t_end"] == 79.98 and r["mean_before"] > 0  # "at 80 s"
+    hex3, ra, body = lf["hex3"], lf["reassign"], lf["hex3-body"]
+    assert ra["s_changes"] == hex3["s_changes"] == [39.98]
+    assert ra["max_after_20s"] < 0.15 and hex3["max_after_20s"] < 0.15  # "under 10 %"
+    assert (ra["last_s"][0]["6"][:2], hex3["last_s"][0]["6"][:2]) == ([5, 0.7854], [4, -0.7854])
+    assert (ra["last_s"][0]["3"][2], hex3["last_s"][0]["3"][2]) == (2.121, 2.12)
+    assert late["5"][0] == 1 and late["6"][0] == 5
+    assert_quotes("docs/failures.md",
+                  f"({ra['max_after_20s']:.3f} against {hex3['max_after_20s']:.3f} m at worst",
+                  f"both new S come at t = {ra['s_changes'][0]:.2f} s",
+                  f"rises again, to {lf['reshape']['max_after']:.3f} m at t = "
+                  f"{lf['reshape']['max_after_t']:.1f} s, and is back under 0.15 m only at "
+                  f"{lf['reshape']['settled_at']:.1f} s, where S_penta's is at "
+                  f"{lf['penta']['settled_at']:.1f} s",
+                  f"lifts the error to {body['max_after']:.3f} m near t = {body['max_after_t']:.1f} s",
+                  f"leader ({late['5'][2]:.2f} m, {math.degrees(late['5'][1]):.1f} deg)")

@@ -56,13 +56,14 @@ def _toml(v) -> str:
 
 
 def _sweep_command(doc: dict) -> str:
-    sets = " ".join(f"--set {k}={','.join(_toml(v) for v in vs)}" for k, vs in doc["set"].items())
-    return f"swarm sweep --scenario {doc['scenario']} --seeds {_seeds(doc['seeds'])} {sets}"
+    sets = "".join(f" --set {k}={','.join(_toml(v) for v in vs)}" for k, vs in doc["set"].items())
+    return f"swarm sweep --scenario {doc['scenario']} --seeds {_seeds(doc['seeds'])}{sets}"
 
 
 def sweep_errors(doc: dict) -> list[str]:
-    """A `swarm sweep` summary.json: its command, then a row per run (the values set, when it
-    formed, its formation error over the last 10 s and at the end)."""
+    """A `swarm sweep` summary.json: its command, then a row per run (the values set and the
+    seed; whether it formed and held to the end, from when; its formation error over the
+    last 10 s and at the end; collisions)."""
     def shown(k: str, v) -> str:
         name = k.split(".")[-1]
         if k.endswith(".loss"):
@@ -70,12 +71,14 @@ def sweep_errors(doc: dict) -> list[str]:
         return f"{name} {_toml(v)}" + (" s" if k.endswith((".delay", ".jitter")) else "")
 
     out = [f"`{_sweep_command(doc)}`", "",
-           "| run | formed at | mean formation error, last 10 s | at the end |",
-           "|---|---|---|---|"]
+           "| run | formed and held | held from | mean formation error, last 10 s | at the end "
+           "| collisions |", "|---|---|---|---|---|---|"]
     for r in doc["runs"]:
-        formed = f"{r['time_to_formation']:.2f} s" if r["formed"] else "never"
-        out.append(f"| {', '.join(shown(k, r[k]) for k in doc['set'])}, seed {r['seed']} | "
-                   f"{formed} | {r['error_last_10s']:.3f} m | {r['final_error']:.3f} m |")
+        held = f"{r['held_from']:.2f} s" if r["held_from"] is not None else "never"
+        label = ", ".join([*(shown(k, r[k]) for k in doc["set"]), f"seed {r['seed']}"])
+        out.append(f"| {label} | "
+                   f"{'yes' if r['formed'] else 'no'} | {held} | {r['error_last_10s']:.3f} m | "
+                   f"{r['final_error']:.3f} m | {r['collisions']} |")
     return out
 
 

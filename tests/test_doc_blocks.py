@@ -245,3 +245,65 @@ def test_the_failures_page_is_its_jsons():
                   f"{lf['penta']['settled_at']:.1f} s",
                   f"lifts the error to {body['max_after']:.3f} m near t = {body['max_after_t']:.1f} s",
                   f"leader ({late['5'][2]:.2f} m, {math.degrees(late['5'][1]):.1f} deg)")
+
+
+README_RUN = ["--n", "6", "--formation", "hexagon", "--clock", "lockstep", "--duration", "60",
+              "--seed", "1"]
+
+
+def test_the_readme_run_kept_is_the_run_the_command_gives_now(tmp_path):
+    """The README's first command, in one process (the same truth, byte for byte): the kept
+    digest, and the report's formation figures."""
+    from tools import report, truth_digest
+    rec = tmp_path / "run.mcap"
+    r = subprocess.run([sys.executable, "-m", "swarm.cli", "up", "--engine", "inproc", *README_RUN,
+                        "--record", str(rec), "--quiet"], capture_output=True, text=True,
+                       timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-2000:]
+    now, was = truth_digest.digest(str(rec)), kept("recordings/run-truth.json")
+    assert (now["truth_samples"], now["sha256"]) == (was["truth_samples"], was["sha256"])
+    assert report.analyse(rec)["teams"] == kept("recordings/run-report.json")["teams"]
+
+
+def _leaves_agree(shown, full, path="") -> list[str]:
+    """Where an abridged JSON example differs from the full JSON (a float as rounded there)."""
+    if isinstance(shown, dict):
+        return [d for k, v in shown.items()
+                for d in (_leaves_agree(v, full[k], f"{path}.{k}") if k in full else [f"{path}.{k}"])]
+    if isinstance(shown, list):
+        return ([f"{path}: {len(shown)} items, {len(full)} kept"] if len(shown) != len(full) else
+                [d for i, (a, b) in enumerate(zip(shown, full)) for d in _leaves_agree(a, b, f"{path}[{i}]")])
+    if isinstance(shown, float):
+        places = len(repr(shown).split(".")[1])
+        return [] if isinstance(full, (int, float)) and round(full, places) == shown else [
+            f"{path}: {shown} against {full}"]
+    return [] if shown == full else [f"{path}: {shown!r} against {full!r}"]
+
+
+def test_the_report_json_the_recordings_page_shows_is_the_kept_one():
+    text = (ROOT / "docs" / "recordings.md").read_text()
+    part = text[text.index("`--json` prints one object:"):]
+    shown = json.loads(part[part.index("```json\n") + 8:part.index("\n```", part.index("```json\n"))])
+    assert not _leaves_agree(shown, kept("recordings/run-report.json"))
+
+
+def test_the_readme_figures_are_the_jsons():
+    rep, truth = kept("recordings/run-report.json"), kept("recordings/run-truth.json")
+    (seg,) = rep["teams"][0]["segments"]
+    eng = kept(BENCH)["engine"]["distributed_readme"]
+    stop = max(kept("reliability/world-killed.json")["stop_command_after_last_sensors_ms"].values())
+    repro = kept("reproduction/reproduce.json")
+    assert seg["held"] and stop <= 450  # "held to the end"; "stop ... within 0.45 s"
+    assert_quotes(
+        "README.md",
+        f"{eng['wall_s']:.1f} s of wall time, {eng['ticks_per_s']:.0f} ticks/s, recording included",
+        f"the shape whole) at {seg['formed_at']:.2f} s and held to the end; mean formation error "
+        f"{seg['mean_error']:.3f} m once formed",
+        f"sha256 of the {truth['truth_samples']} truth payloads {truth['sha256'][:16]}",
+        f"the same {truth['truth_samples']} truth samples",
+        f"`{repro['command']}` ran them all, ten seeds each, in {repro['wall_s']:.0f} s here")
+    assert repro["command"] == "swarm reproduce --seeds 10"
+    sk = kept("reliability/supervisor-kills.json")
+    assert_quotes("docs/recordings.md",
+                  f"60 s of sim time in {eng['wall_s']:.1f} s on two cores",
+                  f"{sk['recording_ends_before_kill_s']['max']:.2f} s at most over {sk['kills']} kills")

@@ -307,3 +307,32 @@ def test_the_readme_figures_are_the_jsons():
     assert_quotes("docs/recordings.md",
                   f"60 s of sim time in {eng['wall_s']:.1f} s on two cores",
                   f"{sk['recording_ends_before_kill_s']['max']:.2f} s at most over {sk['kills']} kills")
+
+
+def test_the_performance_prose_is_its_bench_json():
+    """The machine paragraph and "What limits it": each figure is the bench JSON's."""
+    b = kept(BENCH)
+    mach, lock, real = b["machine"], b["lockstep"], b["realtime"]
+    v = mach["versions"]
+    late = {n: r["world"]["late_ticks"] for n, r in real.items()}
+    h100 = b["hosts"]["100"]["25"]
+    robots = [r["processes"]["robot"] for r in real.values()]
+    assert_quotes(
+        "docs/performance.md",
+        f"{mach['nproc']} cores ({mach['cpu']}, virtualised), Python {mach['python']}, eclipse-zenoh "
+        f"{v['eclipse-zenoh']}, numpy {v['numpy']}, msgpack {v['msgpack']}, mcap {v['mcap']}; commit "
+        f"{mach['commit']}, {mach['date']} UTC, load average {mach['loadavg_start']:.1f} when the run "
+        f"began (the realtime runs of 96 and 128 robots load it to {mach['loadavg_end']:.0f} by the end)",
+        f"The whole suite took {b['wall_s']:.0f} s",
+        f"N = 6 about {lock['6']['processes']['total']['cpu_ms_per_tick']:.1f} ms over two cores, "
+        f"against {1000 / b['floor']['single_process']['6']['ticks_per_s']:.2f} ms in one process",
+        f"100 robots in {100 // h100['per_process']} processes of {h100['per_process']} keep up at 50 Hz",
+        f"a hosted robot costs about {h100['processes']['robot']['pss_mb_mean'] / h100['per_process']:.1f} MB",
+        f"everything, about {b['wall_s'] / 60:.0f} minutes")
+    assert max(n for n in map(int, late) if late[str(n)] == 0) == 48 and late["96"] > 0  # up to 48
+    assert 100 * h100["world"]["late_ticks"] / h100["world"]["ticks"] < 1  # "keep up"
+    assert all(round(r["rss_mb_mean"] / 5) * 5 == 55 for r in robots)  # "about 55 MB resident"
+    assert all(0.4 < r["pss_mb_mean"] / r["rss_mb_mean"] < 0.6 for r in robots)  # "half is shared"
+    eng = b["engine"]  # "some ten times faster"; "a little slower than Robotarium's" loop
+    assert round(eng["inproc_hexagon"]["ticks_per_s"] / eng["distributed_readme"]["ticks_per_s"]) == 10
+    assert 0.7 < eng["ratio_wall"] < 1

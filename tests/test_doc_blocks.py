@@ -336,3 +336,12 @@ def test_the_performance_prose_is_its_bench_json():
     eng = b["engine"]  # "some ten times faster"; "a little slower than Robotarium's" loop
     assert round(eng["inproc_hexagon"]["ticks_per_s"] / eng["distributed_readme"]["ticks_per_s"]) == 10
     assert 0.7 < eng["ratio_wall"] < 1
+
+
+def test_the_getting_started_rates_are_the_benchs():
+    """'a few hundred ticks a second for six robots on two cores, where one process stepping
+    everything makes thousands'."""
+    b = kept(BENCH)
+    assert "a few hundred ticks a second for six robots on two cores" in prose("docs/getting-started.md")
+    assert 200 <= b["lockstep"]["6"]["window_tick_rate"] < 1000 and b["machine"]["nproc"] == 2
+    assert b["engine"]["inproc_hexagon"]["ticks_per_s"] >= 2000

@@ -345,3 +345,13 @@ def test_the_getting_started_rates_are_the_benchs():
     assert "a few hundred ticks a second for six robots on two cores" in prose("docs/getting-started.md")
     assert 200 <= b["lockstep"]["6"]["window_tick_rate"] < 1000 and b["machine"]["nproc"] == 2
     assert b["engine"]["inproc_hexagon"]["ticks_per_s"] >= 2000
+
+
+def test_the_tuning_prose_is_its_sweeps():
+    tri, hex1 = ({(r["params.v_cruise"], r["params.t_delta"]): r for r in kept(f"tuning/{n}.json")["runs"]}
+                 for n in ("triangle-column", "hex1-line"))
+    assert_quotes("docs/tuning.md",
+                  f"T_Delta = 4 s brings hex1 into formation at {hex1[0.4, 4.0]['held_from']:.2f} s at "
+                  f"0.4 m/s (Fig. 28: about 15 s to 20 s), the triangle at {tri[0.4, 4.0]['held_from']:.2f} s",
+                  f"T_Delta = 1.5 s ({hex1[0.4, 1.5]['held_from']:.2f} s and {tri[0.4, 1.5]['held_from']:.2f} s)")
+    assert 15 <= hex1[0.4, 4.0]["held_from"] <= 20  # "(Fig. 28: about 15 s to 20 s)"

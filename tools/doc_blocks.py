@@ -55,9 +55,13 @@ def _toml(v) -> str:
     return str(v).lower() if isinstance(v, bool) else str(v)
 
 
-def _sweep_command(doc: dict) -> str:
+def _sweep_command(doc: dict, folder: Path | None = None) -> str:
+    """The sweep's command; a scenario not shipped but kept in `folder` named by its file."""
     sets = "".join(f" --set {k}={','.join(_toml(v) for v in vs)}" for k, vs in doc["set"].items())
-    return f"swarm sweep --scenario {doc['scenario']} --seeds {_seeds(doc['seeds'])}{sets}"
+    scen = doc["scenario"]
+    if folder is not None and (folder / f"{scen}.toml").exists():
+        scen = (folder / f"{scen}.toml").relative_to(DOCS.parent).as_posix()
+    return f"swarm sweep --scenario {scen} --seeds {_seeds(doc['seeds'])}{sets}"
 
 
 def sweep_errors(doc: dict) -> list[str]:
@@ -79,6 +83,27 @@ def sweep_errors(doc: dict) -> list[str]:
         out.append(f"| {label} | "
                    f"{'yes' if r['formed'] else 'no'} | {held} | {r['error_last_10s']:.3f} m | "
                    f"{r['final_error']:.3f} m | {r['collisions']} |")
+    return out
+
+
+def tuning_rows(docs: list[dict]) -> list[str]:
+    """Two `swarm sweep` summary.json of one seed over params.v_cruise x params.t_delta
+    (docs/tuning.md): their commands, then a row per pair of values, each sweep's held-from
+    and mean formation error over the last 10 s side by side; the shipped pair in bold."""
+    names = [d["scenario"] for d in docs]
+    out = [line for d in docs for line in (f"`{_sweep_command(d, DOCS / 'tuning')}`", "")] + [
+           "| cruise (m/s) | T_Delta (s) | " + " | ".join(
+               f"{n}: formed and held from (s) | {n}: mean error, last 10 s (m)" for n in names) + " |",
+           "|---|---|" + "---|---|" * len(docs)]
+    by = [{(r["params.v_cruise"], r["params.t_delta"]): r for r in d["runs"]} for d in docs]
+    for key in by[0]:
+        cells = [f"{key[0]}", f"{key[1]}"]
+        for b in by:
+            r = b[key]
+            cells += [f"{r['held_from']:.2f}" if r["formed"] else "never", f"{r['error_last_10s']:.3f}"]
+        if key == (0.4, 1.5):
+            cells = [f"**{c}**" for c in cells]
+        out.append("| " + " | ".join(cells) + " |")
     return out
 
 
@@ -161,6 +186,7 @@ KINDS: dict[str, tuple[Path, Callable[[dict], list[str]]]] = {
     "bandwidth": (DOCS, bandwidth_rows),
     "foxglove": (DOCS, foxglove_rows),
     "view-fps": (DOCS, view_fps_rows),
+    "tuning": (DOCS, tuning_rows),
 }
 BLOCK = re.compile(r"<!-- (?P<kind>[a-z-]+): (?P<file>\S+) -->\n(?P<body>.*?)<!-- /(?P=kind) -->",
                    re.S)

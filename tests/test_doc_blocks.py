@@ -355,3 +355,9 @@ def test_the_tuning_prose_is_its_sweeps():
                   f"0.4 m/s (Fig. 28: about 15 s to 20 s), the triangle at {tri[0.4, 4.0]['held_from']:.2f} s",
                   f"T_Delta = 1.5 s ({hex1[0.4, 1.5]['held_from']:.2f} s and {tri[0.4, 1.5]['held_from']:.2f} s)")
     assert 15 <= hex1[0.4, 4.0]["held_from"] <= 20  # "(Fig. 28: about 15 s to 20 s)"
+
+
+def test_the_reproduction_page_times_are_the_jsons():
+    g = kept("gauntlet/report.json")
+    assert_quotes("docs/reproduction.md", f"took {DOC['wall_s']:.0f} s of wall time on two cores",
+                  f"({g['runs_planned']} runs, {g['wall_s'] / 60:.0f} minutes on two cores)")

@@ -70,7 +70,7 @@ def prose(page: str) -> str:
 def assert_quotes(page: str, *phrases: str) -> None:
     text = prose(page)
     missing = [p for p in phrases if " ".join(p.split()) not in text]
-    assert not missing, f"{page} does not say, as its JSON has it: {missing}"
+    assert not missing, f"{page} does not say, as its source has it: {missing}"
 
 
 BENCH = "bench/2026-12-24.json"
@@ -361,3 +361,11 @@ def test_the_reproduction_page_times_are_the_jsons():
     g = kept("gauntlet/report.json")
     assert_quotes("docs/reproduction.md", f"took {DOC['wall_s']:.0f} s of wall time on two cores",
                   f"({g['runs_planned']} runs, {g['wall_s'] / 60:.0f} minutes on two cores)")
+
+
+def test_the_count_of_bad_scenarios_is_the_tests():
+    import ast
+    tree = ast.parse((ROOT / "tests" / "test_scenario_check.py").read_text())
+    (bad,) = [n.value for n in tree.body if isinstance(n, ast.Assign)
+              and any(getattr(t, "id", None) == "BAD" for t in n.targets)]
+    assert_quotes("docs/reliability.md", f"`tests/test_scenario_check.py` has {len(bad.elts)} bad scenarios")

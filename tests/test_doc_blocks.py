@@ -369,3 +369,9 @@ def test_the_count_of_bad_scenarios_is_the_tests():
     (bad,) = [n.value for n in tree.body if isinstance(n, ast.Assign)
               and any(getattr(t, "id", None) == "BAD" for t in n.targets)]
     assert_quotes("docs/reliability.md", f"`tests/test_scenario_check.py` has {len(bad.elts)} bad scenarios")
+
+
+def test_the_foxglove_windows_are_the_jsons():
+    rt, rec = kept("foxglove/realtime.json"), kept("foxglove/recording.json")
+    assert_quotes("docs/foxglove.md", f"for {rt['window_s']:.0f} s of a realtime swarm and "
+                  f"{rec['window_s']:.0f} s of a recording")

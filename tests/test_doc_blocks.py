@@ -272,7 +272,8 @@ def _leaves_agree(shown, full, path="") -> list[str]:
                 for d in (_leaves_agree(v, full[k], f"{path}.{k}") if k in full else [f"{path}.{k}"])]
     if isinstance(shown, list):
         return ([f"{path}: {len(shown)} items, {len(full)} kept"] if len(shown) != len(full) else
-                [d for i, (a, b) in enumerate(zip(shown, full)) for d in _leaves_agree(a, b, f"{path}[{i}]")])
+                [d for i, (a, b) in enumerate(zip(shown, full, strict=True))
+                 for d in _leaves_agree(a, b, f"{path}[{i}]")])
     if isinstance(shown, float):
         places = len(repr(shown).split(".")[1])
         return [] if isinstance(full, (int, float)) and round(full, places) == shown else [
@@ -327,7 +328,8 @@ def test_the_performance_prose_is_its_bench_json():
         f"N = 6 about {lock['6']['processes']['total']['cpu_ms_per_tick']:.1f} ms over two cores, "
         f"against {1000 / b['floor']['single_process']['6']['ticks_per_s']:.2f} ms in one process",
         f"100 robots in {100 // h100['per_process']} processes of {h100['per_process']} keep up at 50 Hz",
-        f"a hosted robot costs about {h100['processes']['robot']['pss_mb_mean'] / h100['per_process']:.1f} MB",
+        f"a hosted robot costs about "
+        f"{h100['processes']['robot']['pss_mb_mean'] / h100['per_process']:.1f} MB",
         f"everything, about {b['wall_s'] / 60:.0f} minutes")
     assert max(n for n in map(int, late) if late[str(n)] == 0) == 48 and late["96"] > 0  # up to 48
     assert 100 * h100["world"]["late_ticks"] / h100["world"]["ticks"] < 1  # "keep up"
@@ -351,9 +353,11 @@ def test_the_tuning_prose_is_its_sweeps():
     tri, hex1 = ({(r["params.v_cruise"], r["params.t_delta"]): r for r in kept(f"tuning/{n}.json")["runs"]}
                  for n in ("triangle-column", "hex1-line"))
     assert_quotes("docs/tuning.md",
-                  f"T_Delta = 4 s brings hex1 into formation at {hex1[0.4, 4.0]['held_from']:.2f} s at "
-                  f"0.4 m/s (Fig. 28: about 15 s to 20 s), the triangle at {tri[0.4, 4.0]['held_from']:.2f} s",
-                  f"T_Delta = 1.5 s ({hex1[0.4, 1.5]['held_from']:.2f} s and {tri[0.4, 1.5]['held_from']:.2f} s)")
+                  f"T_Delta = 4 s brings hex1 into formation at {hex1[0.4, 4.0]['held_from']:.2f} s "
+                  f"at 0.4 m/s (Fig. 28: about 15 s to 20 s), the triangle at "
+                  f"{tri[0.4, 4.0]['held_from']:.2f} s",
+                  f"T_Delta = 1.5 s ({hex1[0.4, 1.5]['held_from']:.2f} s and "
+                  f"{tri[0.4, 1.5]['held_from']:.2f} s)")
     assert 15 <= hex1[0.4, 4.0]["held_from"] <= 20  # "(Fig. 28: about 15 s to 20 s)"
 
 

@@ -8,6 +8,7 @@ builds its fixtures on these. tests/test_layers.py checks both.
 - runs.py: whole runs to compare (one `swarm up`, or split over router, up and robots)
 - messages.py: sample messages of every wire type; messages_reference.py: the old checkers
 - npm.py: the node packages some tests drive; bus_child.py: child processes for test_bus.py
+- figures.py: what a test measured, kept as JSON for the page that quotes it (SWARM_FIGURES)
 """
 
 from __future__ import annotations

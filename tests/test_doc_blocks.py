@@ -1,8 +1,11 @@
 """Every table a page quotes from a JSON (`<!-- KIND: FILE.json -->` blocks: the reproduction
-summary, the gauntlet's tables, the drift table) is the one that JSON renders, and the
-reproduction page's per-seed detail and its prose figures are the JSON's too, so that a page
-and its figures cannot drift apart. `python -m tools.doc_blocks PAGE` brings a page up to
-date after a new run."""
+summary, the gauntlet's tables, the drift table, sweeps, the bandwidth, Foxglove and view
+figures, a report's formation table, truth digests) is the one that JSON renders, and the
+figures quoted in the prose of README.md and docs/ are the JSON's that measured them (kept
+under docs/: bench runs, sweeps, `swarm report --json`, and the figures tests keep with
+SWARM_FIGURES, tests/helpers/figures.py), so that a page and its figures cannot drift apart.
+Two tests run a lockstep command again in one process and compare it with what is kept.
+`python -m tools.doc_blocks PAGE` brings a page's blocks up to date after a new run."""
 
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """The tables a page quotes, rendered from the JSON that produced them.
 
-A page marks each quoted table `<!-- KIND: FILE.json -->` ... `<!-- /KIND -->`; this module
-renders every such block afresh from its JSON, so that `python -m tools.doc_blocks
+A page marks each quoted table `<!-- KIND: FILE.json -->` ... `<!-- /KIND -->` (FILE relative
+to the kind's folder; several files, comma separated, for a table of several runs); this
+module renders every such block afresh from its JSON, so that `python -m tools.doc_blocks
 docs/reproduction.md` brings a page up to date after a new run, and a test can say that a
 page and its JSON agree (tests/test_doc_blocks.py).
 """

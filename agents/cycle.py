@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from agents import dynamics as dyn
 from agents.controller import Controller, Inputs
 from agents.sighting import LeaderTrack, place
 from swarm import messages as m
@@ -97,6 +98,32 @@ class RobotCycle:
                                                     tau_h=q.vision_tau_h)
             tr.update(tag, s.t, *place(dr.x, dr.y, dr.phi, d, b))
 
+    def _lead_speed(self, team: dict, phi: float) -> float:
+        """Vision: the speed the lead robot has by its own rule (dyn.v_lead) where this
+        follower's place in S puts it, the team heading phi (its leader's). A camera's
+        track learns that the lead stops on its target seconds late (a leader slowing from
+        cruise speed was still tracked at 0.2 m/s as it stood), and its followers drove on
+        past their slots; but S gives every robot the target and its own slot, which say
+        when the lead slows. Ahead of its slot the follower takes the lead for nearer the
+        target than it is and slows the more; behind it, sooner at cruise speed."""
+        rows = team["rows"]
+        ox = oy = 0.0  # this robot's place relative to the lead, in the lead's frame
+        rid, hops = self.id, 0
+        while rid in rows and rows[rid][0] != 0 and hops < len(rows):  # (S has no cycles)
+            lid, dpsi, l_d = rows[rid]
+            ox, oy, rid, hops = ox - l_d * math.cos(dpsi), oy + l_d * math.sin(dpsi), lid, hops + 1
+        c, si = math.cos(phi), math.sin(phi)
+        lx = self.dr.x - (c * ox - si * oy)
+        ly = self.dr.y - (si * ox + c * oy)
+        tx, ty = team["target"]
+        q = self.ctl.params
+        dist = math.hypot(tx - lx, ty - ly)
+        if dist < q.v_cruise * q.t_delta:
+            # where the lead slows its heading is on the target: what is left along it (a
+            # follower past its place puts the lead past the target, which is no way to go)
+            dist = max(0.0, c * (tx - lx) + si * (ty - ly))
+        return dyn.v_lead(dist, q.arrival_radius, q.v_cruise, q.t_delta)
+
     def finish(self, s: m.Sensors, team, row, p: m.Pose | None):
         """The rest of the cycle, with the leader's broadcast `p` if `needs_leader`:
         (pose broadcast or None in vision mode, state or None when none is due, command)."""
@@ -121,6 +148,8 @@ class RobotCycle:
                         x, y = tr.predict(s.t)  # unseen a while: carried on its track
                         leader = (math.hypot(x - dr.x, y - dr.y), math.atan2(y - dr.y, x - dr.x))
                         v_ref, leader_phi = tr.speed(), tr.heading
+                        if v_ref is not None and leader_phi is not None and team["target"]:
+                            v_ref = min(v_ref, self._lead_speed(team, leader_phi))
                     else:
                         last_seen = (math.hypot(tr.x - dr.x, tr.y - dr.y),
                                      math.atan2(tr.y - dr.y, tr.x - dr.x))

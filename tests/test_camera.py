@@ -9,6 +9,7 @@ import json
 import math
 import subprocess
 import sys
+import tomllib
 
 import numpy as np
 import pytest
@@ -139,6 +140,26 @@ def test_a_leader_never_seen_is_no_other_robot_and_is_sought_among_them(tmp_path
     assert mode == "lost" and cmd.speed == 0.0
 
 
+def test_a_follower_takes_its_leaders_speed_no_higher_than_the_lead_has_by_its_place():
+    """S gives every follower the target and its own place behind the lead: a camera's
+    track still says cruise speed as the lead slows onto its target, and the follower takes
+    the speed the lead has where its place puts it (the lead's rule), lower still ahead of
+    its place."""
+    rc = RobotCycle(2, sc.from_dict(tomllib.loads(COLUMN)))
+    team = {"lead": 1, "rows": {1: (0, 0.0, 0.2), 2: (1, 0.0, 1.5)}, "target": (30.0, 0.0)}
+    q = rc.ctl.params
+    rc.dr.x, rc.dr.y = 30.0 - 1.5 - 0.3, 0.0  # in its place, the lead 0.3 m short
+    assert rc._lead_speed(team, 0.0) == pytest.approx(0.3 / q.t_delta)
+    rc.dr.x = 30.0 - 1.5 - 5.0  # the lead 5 m short: at cruise speed
+    assert rc._lead_speed(team, 0.0) == pytest.approx(q.v_cruise)
+    rc.dr.x = 30.0 - 1.5 + 0.2  # ahead of its place, as if the lead stood on the target
+    assert rc._lead_speed(team, 0.0) == 0.0
+    # the place turns with the team: heading +y, the follower 1.5 m below the lead
+    rc.dr.x, rc.dr.y = 30.0, -1.5 - 0.3
+    team["target"] = (30.0, 0.0)
+    assert rc._lead_speed(team, math.pi / 2) == pytest.approx(0.3 / q.t_delta)
+
+
 # --- whole runs ------------------------------------------------------------------------------
 
 HIDE = COLUMN.replace('target = [30.0, 0.0]', 'target = [0.3, 0.0]') + """
@@ -214,3 +235,19 @@ def test_swarm_status_says_lost(tmp_path, spawn):
     assert got["robots"]["2"]["mode"] == "lost" and got["robots"]["1"]["mode"] == "lead"
     text = subprocess.run(swarm("status", *connect), capture_output=True, text=True, timeout=30)
     assert text.returncode == 0 and "lost" in text.stdout.splitlines()[-1]
+
+
+@pytest.mark.timeout(180)
+def test_a_team_that_sees_its_leaders_stops_on_its_target_formed(tmp_path):
+    """A wedge of three from a random start, with the camera's errors (a gauntlet draw):
+    formed before its lead stops on the target, and still formed to the end. Taking the
+    track's speed alone, the followers drove on past their slots as the lead stopped (the
+    track lags a stop by seconds) and the run ended unformed."""
+    from tools import gauntlet_draws
+
+    text = sc.to_toml(gauntlet_draws.draw("vision", 24))
+    rep, rec = run(tmp_path, text)
+    seg = rep["teams"][0]["segments"][-1]
+    stop = max(tr.t for tr in rec.truth if tr.robots[1][3] > 0.02)  # the lead's last motion
+    assert stop < rec.truth[-1].t - 5.0
+    assert seg["held"] and seg["held_from"] < stop

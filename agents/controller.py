@@ -99,8 +99,6 @@ class Controller:
             v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs, r_min), p.alpha_obs
 
         q = p.q_wander if mode == "wander" else p.q_stoch
-        if mode == "lead":
-            q *= self._lead_turn(u.target[0]) ** 2
         # settled on its slot a robot sits at an attractor with nowhere to go: the noise, there
         # to push it off repellers, would only turn its followers' slots round
         q *= 1.0 - self._calm
@@ -170,18 +168,6 @@ class Controller:
 
         return f
 
-    def _lead_turn(self, dist: float) -> float:
-        """How much of its turning the lead robot keeps at `dist` from its target: all of it
-        until it starts slowing (v_cruise T_Delta out), then as much as its speed (dyn.v_lead)
-        keeps of cruise speed. Turning at full rate while it crawls its last centimetres, the
-        target's bearing swinging as it nears and the heading noise running on, it stopped
-        turned by up to 0.1 rad from the heading its team had formed on, and a follower that
-        sees it (a camera cannot see a standing robot's heading) held its slot 1.5 m behind
-        by the old one, 15 cm off."""
-        p = self.params
-        zone = p.v_cruise * p.t_delta
-        return 1.0 if zone <= 0 else min(1.0, dist / zone)
-
     def _reverse_limit(self, ir) -> float:
         """The top reverse speed, v_reverse_max, slowed to 0 as the sensors that look
         backwards (mounted beyond 90 degrees) see something near: a robot backing into its
@@ -243,10 +229,7 @@ class Controller:
             k = p.lead_yield if sees else 0.0
             v = dyn.v_lead(dist, r, p.v_cruise, p.t_delta)
             v *= (1.0 - k) + k * max(0.0, math.cos(u.phi - psi_t))
-            # slowing onto its target it turns no faster than it drives (_lead_turn):
-            # the heading it stops with is the one its team forms on
-            lam = p.lambda_tar * self._lead_turn(dist)
-            return ("lead", lambda ph: dyn.f_target(ph, psi_t, lam), v, p.alpha_col,
+            return ("lead", lambda ph: dyn.f_target(ph, psi_t, p.lambda_tar), v, p.alpha_col,
                     psi_t, dist)
         if u.leader is None and u.last_seen is not None:
             # a camera's leader out of sight: to where it was last seen, stopping l_d short

@@ -248,26 +248,6 @@ def test_lead_robot_stops_within_its_arrival_radius():
           f"t = {np.argmax(d <= P.arrival_radius) * dt:.1f} s")
 
 
-def test_a_lead_robot_slowing_onto_its_target_turns_no_faster_than_it_drives():
-    """Out where it cruises the lead robot turns to its target at the full lambda_tar; in the
-    last v_cruise T_Delta, where it slows, its turn rate falls with its speed, so that the
-    heading it stops with is the one its team formed on (a camera cannot see it turn)."""
-    from dataclasses import replace
-
-    quiet = replace(P, q_stoch=0.0)
-    zone = P.v_cruise * P.t_delta
-
-    def omega(dist):
-        c = Controller(quiet, B, np.random.default_rng(0), with_fixed_points=False)
-        return c.step(Inputs(0.0, (B.range_max,) * 9, 0.02, (0, 0.0, 0.2),
-                             target=(dist, 0.3))).omega
-
-    far = omega(5.0)
-    assert far == pytest.approx(-P.lambda_tar * math.sin(-0.3))
-    assert omega(zone) == pytest.approx(far)
-    assert omega(zone / 4) == pytest.approx(far / 4)
-
-
 def test_paper_option_rejected_value():
     from dataclasses import replace
     with pytest.raises(ValueError, match="params.standing"):

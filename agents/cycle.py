@@ -35,6 +35,10 @@ class DeadReckoning:
     def __init__(self, x: float, y: float, phi: float):
         self.x, self.y, self.phi = x, y, phi
 
+    def towards(self, x: float, y: float) -> tuple[float, float]:
+        """(distance, direction) of the point (x, y) from here, in this frame."""
+        return math.hypot(x - self.x, y - self.y), math.atan2(y - self.y, x - self.x)
+
     def update(self, ds: float, dphi: float) -> None:
         mid = self.phi + dphi / 2
         self.x += ds * math.cos(mid)
@@ -135,8 +139,7 @@ class RobotCycle:
             if row[0] == 0:
                 if team["target"] is not None:
                     tx, ty = team["target"]
-                    target = (math.hypot(tx - self.dr.x, ty - self.dr.y),
-                              math.atan2(ty - self.dr.y, tx - self.dr.x))
+                    target = self.dr.towards(tx, ty)
             elif self.vision:
                 # in the dead-reckoning frame, as the radio's poses are: the leader's place,
                 # speed and heading from its track there (agents/sighting.py); the camera
@@ -146,28 +149,26 @@ class RobotCycle:
                 if tr is not None:
                     if s.t - tr.t <= self.ctl.params.vision_hold + 1e-9:
                         x, y = tr.predict(s.t)  # unseen a while: carried on its track
-                        leader = (math.hypot(x - dr.x, y - dr.y), math.atan2(y - dr.y, x - dr.x))
+                        leader = dr.towards(x, y)
                         v_ref, leader_phi = tr.speed(), tr.heading
                         if v_ref is not None and leader_phi is not None and team["target"]:
                             v_ref = min(v_ref, self._lead_speed(team, leader_phi))
                     else:
-                        last_seen = (math.hypot(tr.x - dr.x, tr.y - dr.y),
-                                     math.atan2(tr.y - dr.y, tr.x - dr.x))
+                        last_seen = dr.towards(tr.x, tr.y)
                 elif s.blobs:
                     # never seen (hidden from the start, or out of range): toward the robots
                     # it does see, where its team is, so that the view changes
                     pts = [place(dr.x, dr.y, dr.phi, d, b) for _, d, b in s.blobs]
                     cx = sum(q[0] for q in pts) / len(pts)
                     cy = sum(q[1] for q in pts) / len(pts)
-                    last_seen = (math.hypot(cx - dr.x, cy - dr.y), math.atan2(cy - dr.y, cx - dr.x))
+                    last_seen = dr.towards(cx, cy)
             else:
                 age = s.t - p.t if p is not None else math.inf
                 if age <= self.ctl.params.leader_timeout + 1e-9:
                     # extrapolate the leader's broadcast to now along its heading
                     px = p.x + p.speed * age * math.cos(p.phi)
                     py = p.y + p.speed * age * math.sin(p.phi)
-                    leader = (math.hypot(px - self.dr.x, py - self.dr.y),
-                              math.atan2(py - self.dr.y, px - self.dr.x))
+                    leader = self.dr.towards(px, py)
                     v_ref, leader_phi = p.speed, p.phi
         self.fp_count += 1
         search = self.fp_count % FIXED_POINTS_EVERY == 1

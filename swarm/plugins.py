@@ -26,7 +26,6 @@ import os
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
 
 from swarm.errors import InputError
@@ -243,6 +242,10 @@ def _one(kind: str, name: str, found: list[Found]) -> Found | None:
 
 
 def _entry_points(kind: str) -> list:
+    # imported here: importlib.metadata brings email, zipfile, csv, tempfile and more (some
+    # 1.7 MB of a process), which a run of builtins, every robot process, never needs
+    from importlib import metadata
+
     return sorted(metadata.entry_points(group=GROUP[kind]),
                   key=lambda ep: (ep.name, ep.value, _dist(ep)))
 

@@ -68,13 +68,37 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
     _plugin(p)
 
 
-def build_parser() -> argparse.ArgumentParser:
+class _Skip:
+    """Stands for the parser of a command other than the one being run: takes every
+    argument and subparser and keeps none (see build_parser's `command`)."""
+
+    def __getattr__(self, name):
+        return lambda *a, **k: self
+
+
+class _Only:
+    """The subparsers of build_parser(command): only that command's parser is real."""
+
+    def __init__(self, sub, command: str):
+        self.sub, self.command = sub, command
+
+    def add_parser(self, name, **kw):
+        return self.sub.add_parser(name, **kw) if name == self.command else _Skip()
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The whole command line; with `command`, the parser of that one command alone (what
+    `main` runs it with): every process of a run (a robot each) starts through here, and
+    the other commands' arguments, help and imports are memory it would carry for nothing.
+    Parsing a command line of that command gives the same result either way."""
     ap = argparse.ArgumentParser(
         prog="swarm",
         description="Attractor-dynamics formation control (Monteiro & Bicho 2010) as a "
                     "distributed swarm of robot processes on Eclipse Zenoh.")
     ap.add_argument("--version", action="version", version=f"swarm {__version__}")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    if command is not None:
+        sub = _Only(sub, command)
 
     up = sub.add_parser("up", help="run a whole swarm: router, world, robots, supervisor",
                         description="Start an embedded Zenoh router, the world, N robot "
@@ -376,12 +400,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="keep every run's recording (default: the failed runs' only)")
     ga.add_argument("--out", required=True, metavar="DIR", help="output folder")
 
-    from tools.bench import add_arguments as bench_arguments
+    bench = sub.add_parser("bench", help="benchmarks: lockstep throughput, realtime "
+                           "latency, floors, micro, recorder (docs/performance.md)",
+                           description="Measure the swarm on this machine; print a table "
+                                       "and write JSON.")
+    if not isinstance(bench, _Skip):
+        from tools.bench import add_arguments as bench_arguments
 
-    bench_arguments(sub.add_parser("bench", help="benchmarks: lockstep throughput, realtime "
-                                   "latency, floors, micro, recorder (docs/performance.md)",
-                                   description="Measure the swarm on this machine; print a "
-                                               "table and write JSON."))
+        bench_arguments(bench)
 
     ch = sub.add_parser(
         "chaos", help="a realtime swarm under a schedule of faults; a report of each",
@@ -446,7 +472,9 @@ COMMANDS = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    # a command named first: only its parser (a robot process need not build 23 others)
+    args = build_parser(argv[0] if argv and argv[0] in COMMANDS else None).parse_args(argv)
     modname, func = COMMANDS[args.command].split(":")
     try:
         if hasattr(args, "cluster"):  # before any run: a bad address, or no extra, is exit 2

@@ -74,6 +74,7 @@ class Host:
     def run(self) -> int:
         for r in self.robots:
             r.declare()
+        give_back_memory()
         worker = threading.Thread(target=self._cycles, name="cycle", daemon=True)
         worker.start()
         while not self.stopping.is_set():
@@ -154,6 +155,20 @@ class Host:
             self.failure = e
         finally:
             self.stop()
+
+
+def give_back_memory() -> None:
+    """Hand the C heap's free pages back to the kernel (glibc's malloc_trim), once the
+    robots are declared: memory that start-up allocated and freed (imports, the scenario,
+    the session) stays resident otherwise, in holes the heap cannot shrink past. Measured
+    on a robot process of a 24-robot run: PSS 23.9 -> 22.6 MB (docs/performance.md).
+    Nothing in use moves; where the C library has no malloc_trim, nothing happens."""
+    try:
+        import ctypes  # numpy has imported it already
+
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def start_poses(specs: list[str], ids: list[int]) -> dict[int, tuple[float, float, float]]:

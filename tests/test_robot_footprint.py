@@ -1,7 +1,7 @@
 """What a robot process carries: one runs for every robot of a run, so what it imports and
 keeps resident is paid N times (docs/performance.md, memory). It parses its command line
 with its own command's parser alone, imports none of the modules that only the other
-commands or plugin discovery use."""
+commands or plugin discovery use, and hands the C heap's free pages back once declared."""
 
 from __future__ import annotations
 
@@ -86,3 +86,29 @@ print("metadata", "importlib.metadata" in sys.modules)
                          text=True, timeout=60)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["metadata", "True"]
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc_trim")
+def test_give_back_memory_returns_the_free_heap_pages():
+    """Blocks freed in the middle of the heap stay resident until malloc_trim gives their
+    pages back: 40 MB freed between kept blocks, and the process shrinks by most of it."""
+    code = """
+import re
+from agents.host import give_back_memory
+
+def rss():
+    return int(re.search(r"VmRSS:\\s+(\\d+)", open("/proc/self/status").read()).group(1))
+
+blocks = [bytearray(64 * 1024) for _ in range(1280)]  # under the mmap threshold: the heap
+kept = blocks[1::2]
+for i in range(0, len(blocks), 2):
+    blocks[i] = None
+before = rss()
+give_back_memory()
+print(before - rss(), len(kept))
+"""
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    freed_kb = int(out.stdout.split()[0])
+    assert freed_kb > 20 * 1024, out.stdout

@@ -287,7 +287,20 @@ class Channel(Handle):
     for the reader, which stalls the whole session (keep-alives too, so its lease can run
     out): only for keys no one else can flood. `keep="newest"` is a ring of `size` that
     drops the oldest sample instead and never stalls zenoh.
-    recv() cannot time out: to stop a reader, close the bus (recv() then returns None)."""
+    recv() cannot time out: to stop a reader, close the bus (recv() then returns None; with
+    `drain_after_close`, once it has returned every sample still queued: a recorder that
+    must lose none)."""
+
+    def __init__(self, bus: Bus, entity: Any, key: str, drain_after_close: bool = False):
+        super().__init__(bus, entity, key)
+        self._drain_after_close = drain_after_close
+        self._rest = None  # drain_after_close: zenoh's queue, read on after the undeclare
+
+    def undeclare(self) -> None:
+        entity = self._entity
+        if self._drain_after_close and entity is not None:
+            self._rest = entity.handler  # zenoh keeps what it queued readable until empty
+        super().undeclare()
 
     def recv(self) -> Msg | None:
         """The next sample, waiting for it; None once the bus (or this channel) is closed."""
@@ -298,11 +311,14 @@ class Channel(Handle):
         return self._next(wait=False)
 
     def _next(self, wait: bool) -> Msg | None:
-        sub = self._entity
-        while sub is not None:
+        while True:
+            sub = self._entity
             try:
-                sample = sub.handler.recv() if wait else sub.handler.try_recv()
-            except (zenoh.ZError, AttributeError):
+                handler = sub.handler if sub is not None else self._rest
+                if handler is None:
+                    return None
+                sample = handler.recv() if wait else handler.try_recv()
+            except (zenoh.ZError, AttributeError):  # closed, and (drain_after_close) empty
                 return None
             if sample is None:
                 return None
@@ -310,7 +326,6 @@ class Channel(Handle):
                 att = sample.attachment
                 return Msg(str(sample.key_expr), sample.payload.to_bytes(),
                            None if att is None else att.to_bytes())
-        return None
 
 
 _open_buses: weakref.WeakSet[Bus] = weakref.WeakSet()
@@ -485,11 +500,13 @@ class Bus:
         return self._keep(Handle(self, sub, key_expr))
 
     def channel(self, key_expr: str, keep: str = "all", size: int = 4096,
-                history: int = 0) -> Channel:
+                history: int = 0, drain_after_close: bool = False) -> Channel:
         """Samples on `key_expr` for one reading thread: `recv()` (blocking) and
         `try_recv()`; see Channel. `keep` is "all" (FIFO) or "newest" (ring). Unlike a
         callback subscriber this wakes no thread per sample: a reader that drains it when it
-        needs to pays nothing until then. `history` as for `subscribe`."""
+        needs to pays nothing until then. `history` as for `subscribe`. With
+        `drain_after_close` the samples queued when it is undeclared (or the bus closed) are
+        still read, then None."""
         if keep not in ("all", "newest"):
             raise BusError(f"keep must be all or newest, not {keep!r}")
         handler = zenoh.handlers.FifoChannel(size) if keep == "all" else \
@@ -501,7 +518,7 @@ class Bus:
         else:
             sub = self._declare("a subscriber", key_expr,
                                 lambda: self._session.declare_subscriber(key_expr, handler))
-        return self._keep(Channel(self, sub, key_expr))
+        return self._keep(Channel(self, sub, key_expr, drain_after_close))
 
     def subscribe_queue(self, key_expr: str, maxsize: int = 4096) -> Receiver:
         """Samples for a pulling reader: `recv(timeout) -> Msg | None`, `drain()`.

@@ -1,8 +1,16 @@
-"""Every sample the supervisor hears: zenoh's callback queues it, with the time it came, and
-takes at once what decisions need (the truth, the end of the run under the world's seal,
-an S to guard); the writer
-thread records it (swarm/supervisor/recorder.py) and, in realtime, runs what goes by
-simulated time.
+"""Every sample the supervisor hears. What decisions need (the truth, the end of the run
+under the world's seal, an S to guard) is taken at once by zenoh's callbacks on those four
+keys; the writer thread records every sample (swarm/supervisor/recorder.py) and, in
+realtime, runs what goes by simulated time on each truth.
+
+Recording, the writer takes the samples of `swarm/**` straight from a zenoh FIFO channel,
+in batches: recv() sleeps in zenoh until one is there, then it drains all that came, with no
+Python callback, thread hand-off or wake-up per sample (docs/performance.md: the
+supervisor's CPU per tick). A FIFO never drops a sample: when full, zenoh waits for the
+writer, so it is deep (BACKLOG); a batch as large as BACKLOG is the only way it can have
+been full, and is counted (`full`, warned of at the end). Closing the bus ends the
+subscription, and the writer still takes what was queued. Without a recording the
+supervisor hears only the four keys, and their callbacks queue them for the writer.
 """
 
 from __future__ import annotations
@@ -24,6 +32,10 @@ if TYPE_CHECKING:
     from swarm.supervisor.recorder import Recorder
 
 log = logging.getLogger("swarm.supervisor")
+# samples the recording FIFO holds: zenoh allocates as they come, so only a backlog costs
+# memory; about a minute of the fastest stream measured (lockstep N = 24, ~19 000 a second)
+BACKLOG = 1 << 20
+YIELD_EVERY = 64  # samples taken in a row before the writer lets other threads run
 
 
 class Intake:
@@ -38,19 +50,42 @@ class Intake:
         self.inbox: collections.deque = collections.deque()
         self.ready = threading.Event()
         self.writer: threading.Thread | None = None
+        self.rx = None  # recording: the FIFO of every sample (swarm.bus.Channel)
+        self.taken = 0  # samples taken off it
+        self.batches = 0  # wake-ups of the writer that took them
+        self.largest = 0  # the most taken in one batch
+        self.full = 0  # batches of BACKLOG or more: the FIFO may have been full (none lost)
 
     def start(self) -> None:
         self.writer = threading.Thread(target=self._write_loop, name="writer", daemon=True)
         self.writer.start()
 
+    def listen(self, bus) -> None:
+        """Subscribe: recording, every sample into the writer's FIFO and the four keys of
+        decisions to `decide`; else those four keys alone, to `on_sample`."""
+        t = self.t
+        keys = [t.truth, t.event, t.formation, t.world_info]
+        if self.rec is None:
+            for key in keys:
+                bus.subscribe(key, self.on_sample)
+            return
+        self.rx = bus.channel(t.everything, keep="all", size=BACKLOG, drain_after_close=True)
+        self.ready.set()  # the writer reads the channel from now on
+        for key in keys:
+            bus.subscribe(key, self.decide)
+
     def on_sample(self, key: str, payload: bytes, attachment) -> None:
-        """zenoh's callback only queues the sample, with the time it came: the writer thread
-        records it. Recording on this thread made zenoh wait whenever the recorder fell
-        behind, and with BLOCK traffic that back-pressure reached the router, whose link
-        tasks then waited on us, sometimes past a lease (a link dropped: a robot went
-        silent, or we heard nothing more). Nothing is dropped: the queue is drained whole."""
+        """Without a recording: zenoh's callback queues the sample, with the time it came,
+        for the writer thread (it runs what goes by simulated time), and decides. Handling
+        on this thread made zenoh wait whenever the writer fell behind, and with BLOCK
+        traffic that back-pressure reached the router, whose link tasks then waited on us,
+        sometimes past a lease. Nothing is dropped: the queue is drained whole."""
         self.inbox.append((time.time_ns(), key, payload))
         self.ready.set()
+        self.decide(key, payload, attachment)
+
+    def decide(self, key: str, payload: bytes, attachment) -> None:
+        """What a sample of the four keys decides, at once, on zenoh's callback thread."""
         if key == self.t.formation:
             self.on_formation(payload)
         elif key == self.t.truth:
@@ -89,12 +124,38 @@ class Intake:
 
     def _write_loop(self) -> None:
         while not self.stopping.is_set():
+            if self.rx is not None:
+                self._take_channel()  # until the bus closes and the FIFO is empty
+                return
             self.ready.wait(0.2)
             self.ready.clear()
             try:
                 self.drain()
             except Exception as e:  # noqa: BLE001 - keep recording whatever one sample does
                 log.error("supervisor: handling a sample failed: %s: %s", type(e).__name__, e)
+
+    def _take_channel(self) -> None:
+        """Recording: sleep in zenoh until a sample is there, then take every one queued, in
+        the order they came, each with the time it was taken."""
+        rx = self.rx
+        while (msg := rx.recv()) is not None:
+            n = 0
+            while msg is not None:
+                try:
+                    self._handle(time.time_ns(), msg.key, msg.payload)
+                except Exception as e:  # noqa: BLE001 - keep recording whatever one sample does
+                    log.error("supervisor: handling a sample failed: %s: %s",
+                              type(e).__name__, e)
+                n += 1
+                if not n % YIELD_EVERY:
+                    time.sleep(0)  # the GIL to zenoh's callbacks of decisions (the truth)
+                msg = rx.try_recv()
+            self.taken += n
+            self.batches += 1
+            if n > self.largest:
+                self.largest = n
+            if n >= BACKLOG:
+                self.full += 1
 
     def finish(self) -> None:
         """After the bus is closed (no more samples) and `stopping` is set: the writer's
@@ -103,3 +164,10 @@ class Intake:
         if self.writer is not None:
             self.writer.join(10.0)
         self.drain()
+        if self.rx is not None and (self.writer is None or not self.writer.is_alive()):
+            self._take_channel()  # what the writer did not get to (it returns at once if none)
+        if self.full:
+            log.warning("supervisor: the recording FIFO may have been full %d times (zenoh "
+                        "waited for the writer; nothing was lost)", self.full)
+        log.info("supervisor: recorded %d samples in %d batches (at most %d in one)",
+                 self.taken, self.batches, self.largest)

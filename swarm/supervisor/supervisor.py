@@ -125,10 +125,9 @@ class Supervisor:
         # world's info (the seal its closing report opens: without it the run's end was
         # refused as another session's, swarm/run_seal.py): hearing every sample of every
         # robot only to drop it cost a realtime run at N = 24 a sixth of a core here, and the
-        # router as much again to send them
-        for key in ([t.everything] if self.rec is not None
-                    else [t.truth, t.event, t.formation, t.world_info]):
-            bus.subscribe(key, self.intake.on_sample)
+        # router as much again to send them. Recording, every sample goes to the writer
+        # through a zenoh FIFO, no callback per sample (swarm/supervisor/intake.py)
+        self.intake.listen(bus)
         self.known.attach(bus, t)  # the robots' broadcasts, for a `reported` source
         threading.Thread(target=self.guard.loop, args=(self.stopping,), name="guard",
                          daemon=True).start()

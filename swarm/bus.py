@@ -310,6 +310,31 @@ class Channel(Handle):
         """The next sample if one is there now, else None."""
         return self._next(wait=False)
 
+    def recv_batch(self, limit: int = 4096) -> list[tuple[str, bytes]]:
+        """(key, payload) of the next sample, waiting for it, and of every one queued after
+        it, up to `limit`, without waiting; [] once the bus (or this channel) is closed
+        (with `drain_after_close`, once all that was queued is taken). Attachments are left
+        out: the batch is for a reader that keeps payloads (the supervisor's recorder)."""
+        first = self._next(wait=True)
+        if first is None:
+            return []
+        out = [(first.key, first.payload)]
+        sub = self._entity
+        handler = sub.handler if sub is not None else self._rest
+        if handler is None:
+            return out
+        take, put = handler.try_recv, _PUT
+        while len(out) < limit:
+            try:
+                sample = take()
+            except zenoh.ZError:  # closed and empty
+                break
+            if sample is None:
+                break
+            if sample.kind == put:  # deletes are skipped
+                out.append((str(sample.key_expr), sample.payload.to_bytes()))
+        return out
+
     def _next(self, wait: bool) -> Msg | None:
         while True:
             sub = self._entity

@@ -7,6 +7,7 @@ the FIFO (the only way it can have been full) is counted."""
 from __future__ import annotations
 
 import logging
+import threading
 
 import pytest
 
@@ -18,6 +19,7 @@ from swarm.supervisor import intake as intake_mod
 from swarm.supervisor.recorder import Recorder
 from swarm.supervisor.supervisor import Supervisor
 from swarm.topics import Topics
+from tests.helpers import wait_for
 
 pytestmark = [pytest.mark.e2e]
 
@@ -110,3 +112,61 @@ def test_the_writer_records_while_the_bus_is_open_and_after_it_closes(router, tm
     assert not sup.intake.writer.is_alive()
     assert sup.intake.taken == len(sent) and sup.intake.full == 0
     assert [(s.key, s.data) for s in samples(path)] == sent
+
+
+def test_recording_the_pose_source_hears_the_broadcasts_from_the_writer(router, tmp_path):
+    """A running recording supervisor (radio: the `reported` pose source) declares no
+    subscriber of its own on the robots' broadcasts: the writer hands each pose it takes to
+    the source."""
+    with Bus(router) as bus:
+        sup = recording_supervisor(bus, tmp_path / "r.mcap")
+        t = sup.t
+        assert sup.known.name == "reported"
+        runner = threading.Thread(target=sup.run, daemon=True)
+        runner.start()
+        try:
+            wait_for(lambda: sup.intake.on_pose is not None, 10, "the supervisor to listen")
+            callbacks = {h.key for h in bus._handles if type(h) is Handle}
+            assert t.all_pose not in callbacks
+            for rid in (1, 2, 3):
+                bus.put(t.pose(rid), m.Pose(0, 0.0, float(rid), 0.0, 0.0, 0.3).to_wire())
+            wait_for(lambda: set(sup.known.newest) == {1, 2, 3}, 10, "the broadcasts")
+            assert {rid: p.x for rid, p in sup.known.newest.items()} == {1: 1.0, 2: 2.0, 3: 3.0}
+        finally:
+            sup.stopping.set()
+            runner.join(10)
+    sup.finish()
+    sup.rec.close()
+    assert not runner.is_alive()
+    poses = [s.key for s in samples(tmp_path / "r.mcap") if s.key.endswith("/pose")]
+    assert poses == [t.pose(1), t.pose(2), t.pose(3)]
+
+
+def test_write_batch_writes_what_write_writes(tmp_path):
+    """The same samples one by one and as batches: the same channels, schemas, messages
+    (times, payloads, sequence numbers) and derived /viz channels."""
+    from mcap.reader import make_reader
+
+    t = Topics("swarm")
+    truth = [(t.truth, m.Truth(k, 0.02 * k, {1: (0.0, 0.1 * k, 0.0, 0.3)}, ()).to_wire())
+             for k in range(40)]
+    mix = [x for k in range(40) for x in [truth[k], *tick_samples(1, 1)]]
+    stamped = [(1_000_000 + i, key, payload) for i, (key, payload) in enumerate(mix)]
+    one, many = tmp_path / "one.mcap", tmp_path / "many.mcap"
+    rec = Recorder(one, {"test": "batch"})
+    for now, key, payload in stamped:
+        rec.write(key, payload, log_time_ns=now)
+    rec.close()
+    rec = Recorder(many, {"test": "batch"})
+    for i in range(0, len(stamped), 7):
+        rec.write_batch(stamped[i:i + 7])
+    rec.close()
+
+    def content(path):
+        with open(path, "rb") as f:
+            return [(s.name, s.data, c.topic, c.message_encoding, msg.log_time, msg.sequence,
+                     msg.data) for s, c, msg in make_reader(f).iter_messages(log_time_order=False)]
+
+    a, b = content(one), content(many)
+    assert a == b
+    assert {x[2] for x in a} >= {t.truth, "/viz/scene"}  # the scene is derived in both

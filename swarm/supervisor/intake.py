@@ -55,6 +55,10 @@ class Intake:
         self.batches = 0  # wake-ups of the writer that took them
         self.largest = 0  # the most taken in one batch
         self.full = 0  # batches of BACKLOG or more: the FIFO may have been full (none lost)
+        # recording: what the writer hands each robot's pose broadcast to (the `reported`
+        # pose source, swarm/supervisor/knowledge.py), after writing it
+        self.on_pose: Callable[[str, bytes], None] | None = None
+        self._robot, self._pose = f"{topics.prefix}/robot/", "/pose"
 
     def start(self) -> None:
         self.writer = threading.Thread(target=self._write_loop, name="writer", daemon=True)
@@ -114,8 +118,13 @@ class Intake:
     def _handle(self, now_ns: int, key: str, payload: bytes) -> None:
         if self.rec is not None:
             self.rec.write(key, payload, log_time_ns=now_ns)
-        if key == self.t.truth and self.on_truth is not None:
-            self.on_truth()
+        if key == self.t.truth:
+            if self.on_truth is not None:
+                self.on_truth()
+        elif (self.on_pose is not None and key.endswith(self._pose)
+              and key.startswith(self._robot)
+              and "/" not in key[len(self._robot):-len(self._pose)]):  # as robot/*/pose
+            self.on_pose(key, payload)
 
     def drain(self) -> None:
         """Handle every queued sample, in the order they came."""
@@ -136,24 +145,42 @@ class Intake:
 
     def _take_channel(self) -> None:
         """Recording: sleep in zenoh until a sample is there, then take every one queued, in
-        the order they came, each with the time it was taken."""
-        rx = self.rx
-        while (msg := rx.recv()) is not None:
-            n = 0
-            while msg is not None:
+        the order they came, each with the time it was taken; write them as one batch."""
+        rx, rec, t = self.rx, self.rec, self.t
+        truth, on_truth = t.truth, self.on_truth
+        robot, pose = self._robot, self._pose
+        n = 0  # samples taken since the FIFO was last found empty
+        while batch := rx.recv_batch(YIELD_EVERY):
+            on_pose = self.on_pose
+            stamped = [(time.time_ns(), key, payload) for key, payload in batch]
+            try:
+                rec.write_batch(stamped)
+            except Exception as e:  # noqa: BLE001 - keep recording whatever one batch does
+                log.error("supervisor: recording a batch failed: %s: %s", type(e).__name__, e)
+            for _now, key, payload in stamped:
                 try:
-                    self._handle(time.time_ns(), msg.key, msg.payload)
-                except Exception as e:  # noqa: BLE001 - keep recording whatever one sample does
+                    if key == truth:
+                        if on_truth is not None:
+                            on_truth()
+                    elif (on_pose is not None and key.endswith(pose) and key.startswith(robot)
+                          and "/" not in key[len(robot):-len(pose)]):  # as robot/*/pose
+                        on_pose(key, payload)
+                except Exception as e:  # noqa: BLE001 - keep recording whatever one does
                     log.error("supervisor: handling a sample failed: %s: %s",
                               type(e).__name__, e)
-                n += 1
-                if not n % YIELD_EVERY:
-                    time.sleep(0)  # the GIL to zenoh's callbacks of decisions (the truth)
-                msg = rx.try_recv()
-            self.taken += n
+            self.taken += len(batch)
+            n += len(batch)
+            if len(batch) < YIELD_EVERY:  # the FIFO was found empty: a batch ends here
+                self.batches += 1
+                self.largest = max(self.largest, n)
+                if n >= BACKLOG:
+                    self.full += 1
+                n = 0
+            else:
+                time.sleep(0)  # the GIL to zenoh's callbacks of decisions (the truth)
+        if n:
             self.batches += 1
-            if n > self.largest:
-                self.largest = n
+            self.largest = max(self.largest, n)
             if n >= BACKLOG:
                 self.full += 1
 

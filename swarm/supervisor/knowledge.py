@@ -74,7 +74,7 @@ class Tracker:
         shortest = scenario.dt_jitter[0] if scenario.dt_jitter else scenario.dt
         truth.keep = max(truth.keep, math.ceil(self.latency / shortest) + 2)
 
-    def attach(self, bus: Bus, topics: Topics) -> None:
+    def attach(self, bus: Bus, topics: Topics, subscribe: bool = True) -> None:
         """Nothing to hear beyond the truth the supervisor takes anyway."""
 
     def hear(self, rid: int, pose: m.Pose) -> None:
@@ -117,10 +117,12 @@ class Reported:
         self.by_tick: dict[int, dict[int, m.Pose]] = {}
         self.topics: Topics | None = None
 
-    def attach(self, bus: Bus, topics: Topics) -> None:
-        """Hear every robot's broadcasts (a subscriber of our own, beside the recording's)."""
+    def attach(self, bus: Bus, topics: Topics, subscribe: bool = True) -> None:
+        """Hear every robot's broadcasts: a subscriber of our own, or (`subscribe` False,
+        when recording) `on_sample` called by the writer on each it takes (intake.py)."""
         self.topics = topics
-        bus.subscribe(topics.all_pose, self.on_sample)
+        if subscribe:
+            bus.subscribe(topics.all_pose, self.on_sample)
 
     def on_sample(self, key: str, payload: bytes, attachment=None) -> None:
         rid = self.topics.robot_id_of(key) if self.topics is not None else None

@@ -80,6 +80,20 @@ class Recorder:
             if time.monotonic() - self._last_flush >= FLUSH_EVERY:
                 self._flush_locked()
 
+    def write_batch(self, samples: list[tuple[int, str, bytes]]) -> None:
+        """(log time ns, key, payload) of msgpack samples, in order: as write() each, under
+        one hold of the lock (the supervisor's writer takes them off zenoh in batches)."""
+        with self._lock:
+            if self.closed:
+                return
+            viz_on = self._viz is not None
+            for now, key, payload in samples:
+                self._add(key, payload, now, "msgpack", None)
+                if viz_on and not key.startswith("/viz/"):
+                    self._derive(key, payload, now)
+            if time.monotonic() - self._last_flush >= FLUSH_EVERY:
+                self._flush_locked()
+
     def _add(self, key: str, payload: bytes, now: int, encoding: str, schema) -> None:
         cid = self._channel(key, encoding, schema)
         self._seq[cid] += 1

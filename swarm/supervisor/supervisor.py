@@ -126,9 +126,14 @@ class Supervisor:
         # refused as another session's, swarm/run_seal.py): hearing every sample of every
         # robot only to drop it cost a realtime run at N = 24 a sixth of a core here, and the
         # router as much again to send them. Recording, every sample goes to the writer
-        # through a zenoh FIFO, no callback per sample (swarm/supervisor/intake.py)
+        # through a zenoh FIFO, no callback per sample (swarm/supervisor/intake.py), and the
+        # robots' broadcasts a `reported` pose source needs are handed to it by the writer
+        # (no subscriber of its own, N callbacks a tick); else it subscribes to them
+        from_writer = self.rec is not None and self.known.name == "reported"
+        self.known.attach(bus, t, subscribe=not from_writer)
+        if from_writer:
+            self.intake.on_pose = self.known.on_sample
         self.intake.listen(bus)
-        self.known.attach(bus, t)  # the robots' broadcasts, for a `reported` source
         threading.Thread(target=self.guard.loop, args=(self.stopping,), name="guard",
                          daemon=True).start()
         bus.queryable(t.query_formation, self.authority.on_query_formation)

@@ -170,3 +170,13 @@ def test_write_batch_writes_what_write_writes(tmp_path):
     a, b = content(one), content(many)
     assert a == b
     assert {x[2] for x in a} >= {t.truth, "/viz/scene"}  # the scene is derived in both
+
+
+def test_a_paced_recording_supervisor_records_every_sample():
+    """tools/bench_recorder.py's paced run (a real `swarm supervisor --record` fed a swarm's
+    tick mix at a steady rate), tiny: nothing sent is missing from the file."""
+    from tools.bench_recorder import paced
+
+    res = paced(n=3, rate=50.0, seconds=1.0)
+    assert res["sent"] == 50 * (4 * 3 + 1)
+    assert res["recorded"] == res["sent"] and res["dropped"] == 0, res

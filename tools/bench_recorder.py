@@ -5,6 +5,9 @@
 - `over_zenoh`: a real `swarm supervisor --record` behind a router, and a blaster process
   publishing that mix as fast as BLOCK congestion control lets it; the file is then read
   back: every sample sent must be in it, and its log times give the rate written.
+- `paced`: the same supervisor fed that mix at a steady tick rate, as a swarm would feed it:
+  the supervisor's CPU per tick (from /proc), the only process of the measurement whose
+  code is the swarm's (`python -m tools.bench_recorder --paced N RATE SECONDS`).
 """
 
 from __future__ import annotations
@@ -127,8 +130,70 @@ def over_zenoh(n: int = 6, ticks: int = 2000, timeout_s: float = 60.0) -> dict:
             "send_s": round(send_s, 3), "messages_per_s": round(counts / span) if span else None}
 
 
+def _count(path: Path) -> int:
+    from mcap.reader import make_reader
+
+    n = 0
+    with open(path, "rb") as f:
+        for _s, ch, _msg in make_reader(f).iter_messages(log_time_order=False):
+            n += ch.topic.startswith("swarm/robot/") or ch.topic == "swarm/world/truth"
+    return n
+
+
+def paced(n: int = 24, rate: float = 100.0, seconds: float = 8.0) -> dict:
+    """A recording supervisor fed `rate` ticks a second of the n-robot mix for `seconds`:
+    its CPU time per tick over that window (and one second more, to drain), and whether
+    every sample sent is in the file."""
+    from swarm.bus import Bus
+    from tools.bench_swarm import cpu_seconds, free_port, stop
+
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    ticks = int(rate * seconds)
+    mixes = [tick_mix(n, k) for k in range(ticks)]
+    with tempfile.TemporaryDirectory(prefix="swarm-bench-") as tmp:
+        path = Path(tmp) / "r.mcap"
+        router = subprocess.Popen([sys.executable, "-m", "swarm.bus", "--listen", ep],
+                                  stdout=subprocess.PIPE, text=True)
+        sup = None
+        try:
+            router.stdout.readline()
+            sup = subprocess.Popen([sys.executable, "-m", "swarm.cli", "supervisor", "--n", str(n),
+                                    "--formation", "wedge", "--connect", ep, "--record", str(path)],
+                                   stdout=subprocess.DEVNULL)
+            with Bus(ep) as bus:
+                pubs = {key: bus.publisher(key, block=True) for key, _ in mixes[0]}
+                deadline = time.monotonic() + 60.0
+                while not bus.alive_now("swarm/alive/supervisor/*", timeout=0.5):
+                    if time.monotonic() > deadline or sup.poll() is not None:
+                        raise RuntimeError("the supervisor never declared its token")
+                    time.sleep(0.1)
+                time.sleep(1.0)  # its start-up over
+                c0, t0 = cpu_seconds(sup.pid), time.monotonic()
+                for k, mix in enumerate(mixes):
+                    for key, payload in mix:
+                        pubs[key].put(payload)
+                    pause = t0 + (k + 1) / rate - time.monotonic()
+                    if pause > 0:
+                        time.sleep(pause)
+                late_s = max(0.0, time.monotonic() - t0 - seconds)
+                time.sleep(1.0)
+                c1 = cpu_seconds(sup.pid)
+        finally:
+            if sup is not None:
+                stop(sup, 10.0)
+            stop(router, 10.0)
+        recorded = _count(path)
+    sent = ticks * (4 * n + 1)
+    return {"n": n, "rate": rate, "ticks": ticks, "sup_cpu_s": round(c1 - c0, 3),
+            "sup_ms_per_tick": round(1000 * (c1 - c0) / ticks, 3), "behind_s": round(late_s, 2),
+            "sent": sent, "recorded": recorded, "dropped": sent - recorded}
+
+
 if __name__ == "__main__":
     if sys.argv[1:2] == ["--blast"]:
         sys.exit(blast(sys.argv[2], int(sys.argv[3]), int(sys.argv[4])))
+    if sys.argv[1:2] == ["--paced"]:
+        print(paced(int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])))
+        sys.exit(0)
     print(in_process())
     print(over_zenoh())

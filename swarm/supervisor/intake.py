@@ -6,9 +6,11 @@ realtime, runs what goes by simulated time on each truth.
 Recording, the writer takes the samples of `swarm/**` straight from a zenoh FIFO channel,
 in batches: recv() sleeps in zenoh until one is there, then it drains all that came, with no
 Python callback, thread hand-off or wake-up per sample (docs/performance.md: the
-supervisor's CPU per tick). A FIFO never drops a sample: when full, zenoh waits for the
-writer, so it is deep (BACKLOG); a batch as large as BACKLOG is the only way it can have
-been full, and is counted (`full`, warned of at the end). Closing the bus ends the
+supervisor's CPU per tick), writes them as one batch and hands each robot's pose broadcast
+to the `reported` pose source. A FIFO never drops a sample: when full, zenoh waits for the
+writer, so it is deep (BACKLOG). A batch (what is taken between two moments the FIFO was
+found empty) as large as BACKLOG is the only way it can have been full, and is counted
+(`full`, warned of at the end; counted generously, never missed). Closing the bus ends the
 subscription, and the writer still takes what was queued. Without a recording the
 supervisor hears only the four keys, and their callbacks queue them for the writer.
 """

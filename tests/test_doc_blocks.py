@@ -394,3 +394,10 @@ def test_the_vision_prose_is_its_sweeps():
     assert [x["seed"] for x in runs if x["vision.noise"] and x["held_from"] is None] == [r["seed"]]
     assert_quotes("docs/paper.md", f"with them, seed {r['seed']} does not hold to the end",
                   f"the mean error over the last 10 s {r['error_last_10s']:.3f} m")
+
+
+def test_the_robot_memory_prose_is_its_bench_json():
+    """docs/performance.md's robot process memory after the table is the kept hosts run's."""
+    one = kept("bench/robot-memory.json")["hosts"]["24"]["1"]["processes"]["robot"]
+    assert_quotes("docs/performance.md", f"holds PSS {one['pss_mb_max']:.1f} MB at most",
+                  f"(RSS {one['rss_mb_max']:.1f} MB; docs/bench/robot-memory.json")

@@ -189,11 +189,27 @@ def paced(n: int = 24, rate: float = 100.0, seconds: float = 8.0) -> dict:
             "sent": sent, "recorded": recorded, "dropped": sent - recorded}
 
 
-if __name__ == "__main__":
-    if sys.argv[1:2] == ["--blast"]:
-        sys.exit(blast(sys.argv[2], int(sys.argv[3]), int(sys.argv[4])))
-    if sys.argv[1:2] == ["--paced"]:
-        print(paced(int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])))
-        sys.exit(0)
+def main(argv=None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(
+        prog="python -m tools.bench_recorder",
+        description="The recorder's cost: by default its writer in one process, then behind "
+                    "Zenoh at full rate; --paced N RATE SECONDS: a recording supervisor fed "
+                    "an N-robot tick mix at RATE ticks/s for SECONDS, its CPU a tick and "
+                    "whether every sample was recorded.")
+    ap.add_argument("--paced", nargs=3, metavar=("N", "RATE", "SECONDS"))
+    ap.add_argument("--blast", nargs=3, metavar=("ENDPOINT", "N", "COUNT"), help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.blast:
+        return blast(a.blast[0], int(a.blast[1]), int(a.blast[2]))
+    if a.paced:
+        print(paced(int(a.paced[0]), float(a.paced[1]), float(a.paced[2])))
+        return 0
     print(in_process())
     print(over_zenoh())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

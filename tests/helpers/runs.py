@@ -5,12 +5,11 @@ lockstep scenario whose leaders change, which must repeat exactly.
 
 from __future__ import annotations
 
-import hashlib
 import subprocess
 import sys
 from pathlib import Path
 
-from swarm.recording import samples
+from tools.truth_digest import digest
 from tests.helpers import ROOT, find_free_port
 
 SCENARIO = str(ROOT / "scenarios" / "hexagon-random.toml")  # lockstep, seed 1, six robots
@@ -19,11 +18,8 @@ SWARM = [sys.executable, "-m", "swarm.cli"]
 
 
 def truth_digest(path: Path) -> tuple[int, str]:
-    h, n = hashlib.sha256(), 0
-    for s in samples(path, ["swarm/world/truth"]):
-        h.update(hashlib.sha256(s.data).digest())
-        n += 1
-    return n, h.hexdigest()
+    d = digest(path)  # the digest docs/multi-host.md and docs/recordings.md quote
+    return d["truth_samples"], d["sha256"]
 
 
 def single_run(tmp_path: Path, run: list[str] = RUN) -> tuple[int, str]:

@@ -9,8 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from tools.truth_digest import digest
 from tests.helpers import ROOT, find_free_port
+from tools.truth_digest import digest
 
 SCENARIO = str(ROOT / "scenarios" / "hexagon-random.toml")  # lockstep, seed 1, six robots
 RUN = ["--scenario", SCENARIO, "--duration", "4"]

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from world.obstacles import disc_clearance, pairwise_clearance
+from world.neighbours import close_pairs
+from world.obstacles import disc_clearance
 
 _TOL = 1e-12  # m; a gap that shrinks by less than this is not a new collision
 
@@ -95,17 +96,28 @@ def resolve_contacts(old, new, radius: float, segments, circles, active_mask=Non
     ai = np.flatnonzero(active)
     if len(ai) < 2:
         return out, collided
-    gap = pairwise_clearance(out[ai, :2], radius)
+    # Robot pairs: each robot ends this tick at its old or its new place, so only pairs whose
+    # new places are within 2 radii plus the two longest moves can touch; their gaps are the
+    # dense matrix's (pairwise_clearance), the same numbers, without the other pairs.
+    step = np.hypot(new[ai, 0] - old[ai, 0], new[ai, 1] - old[ai, 1]).max()
+    ci, cj = close_pairs(new[ai, 0], new[ai, 1], 2 * radius + 2 * step + 1e-6, self_pairs=False)
+
+    def gaps(p):
+        dx, dy = p[ci, 0] - p[cj, 0], p[ci, 1] - p[cj, 1]
+        return np.sqrt(dx * dx + dy * dy) - 2 * radius
+
+    gap = gaps(out[ai, :2])
     if not (gap < 0).any():  # the usual tick: nobody touches anybody
         return out, collided
-    limit = np.minimum(pairwise_clearance(old[ai, :2], radius), 0.0) - _TOL
+    limit = np.minimum(gaps(old[ai, :2]), 0.0) - _TOL
     moved = np.any(out[ai, :2] != old[ai, :2], axis=1)
     while True:
-        involved = ((gap < 0) & (gap < limit)).any(axis=1)
+        involved = np.zeros(len(ai), bool)
+        involved[ci[(gap < 0) & (gap < limit)]] = True
         collided[ai[involved]] = True
         back = involved & moved
         if not back.any():
             return out, collided
         out[ai[back], :2] = old[ai[back], :2]
         moved &= ~back
-        gap = pairwise_clearance(out[ai, :2], radius)
+        gap = gaps(out[ai, :2])

@@ -16,6 +16,7 @@ import numpy as np
 
 from swarm.bodies import Body
 from world.kinematics import wrap_angle
+from world.neighbours import close_pairs
 from world.obstacles import inside_solids, loop_bounds
 
 _EPS_S = 1e-9  # slack along an edge, so a ray through a shared corner cannot slip between
@@ -168,10 +169,13 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
         t_seg = _pair_min(i, _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :]),
                           m)
     discs = np.vstack([circles, np.column_stack([cx, cy, np.full(m, r)])])
-    near = _within(cx, cy, discs[:, 0], discs[:, 1], r + reach + discs[:, 2])
-    if exclude_self:
-        near[np.arange(m), len(circles) + np.arange(m)] = False
-    i, j = np.nonzero(near)
+    # the obstacles' discs all against all (they are few), the robots' through the grid
+    i, j = np.nonzero(_within(cx, cy, circles[:, 0], circles[:, 1], r + reach + circles[:, 2]))
+    ri, rj = close_pairs(cx, cy, r + reach + r, self_pairs=not exclude_self)
+    if len(ri):
+        i, j = np.concatenate([i, ri]), np.concatenate([j, rj + len(circles)])
+        by = np.lexsort((j, i))  # by robot, then disc: as the matrix's nonzero() gives them
+        i, j = i[by], j[by]
     if len(i):
         t_disc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :],
                                            reach), m)
@@ -236,9 +240,9 @@ def camera(poses, radius: float, view_range: float, rng=None, dist_err: float = 
     discs of `radius`, and j is hidden when a nearer disc covers all of its angular width as
     i sees it), and, when segments/circles are given, when the line of sight between their
     centres meets no obstacle (obstacles hide nothing unless a scenario says so: the paper's
-    arena has shallow ones the camera looks over). Each blob carries Sect. 5.3's errors as `vision_reading` does; with rng,
-    two uniforms are drawn for every pair whether it is seen or not, so that the stream of a
-    run does not depend on who hides whom.
+    arena has shallow ones the camera looks over). Each blob carries Sect. 5.3's errors as
+    `vision_reading` does; with rng, two uniforms are drawn for every pair whether it is
+    seen or not, so that the stream of a run does not depend on who hides whom.
     """
     p = np.asarray(poses, float).reshape(-1, 3)
     n = len(p)

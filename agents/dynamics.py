@@ -84,10 +84,11 @@ def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_w
     With `range_min` (the caller's, under params.blind_contact) sigma_s, the angle the
     obstacle (grown by the robot's radius) takes up, is measured from the sensor's shortest
     reading, not from the rim: a sensor reads range_min for anything at or inside it, so at
-    that reading the obstacle may be touching, and is taken to be. A Khepera's IR reads 2 cm for a box against its rim; with sigma_s of 2 cm
-    (40 deg, not 52) the box beside its heading fell outside the repulsion range and the
-    robot drove its shoulder into it. lambda_s stays the reading's, the strongest being
-    beta1 exp(-range_min / beta2), which keeps the hierarchy (26) (hierarchy_holds)."""
+    that reading the obstacle may be touching, and is taken to be. A Khepera's IR reads 2 cm
+    for a box against its rim; with sigma_s of 2 cm (40 deg, not 52) the box beside its
+    heading fell outside the repulsion range and the robot drove its shoulder into it.
+    lambda_s stays the reading's, the strongest being beta1 exp(-range_min / beta2), which
+    keeps the hierarchy (26) (hierarchy_holds)."""
     half = math.tan(sensor_width / 2)
     out = []
     for d, theta in zip(ranges, sensor_angles, strict=True):

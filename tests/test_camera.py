@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import subprocess
-import sys
 import tomllib
 
 import numpy as np
@@ -114,9 +113,11 @@ def test_a_hidden_leader_is_carried_on_its_track_then_sought(tmp_path):
         assert mode == "column" and cmd.speed > 0.2  # still follows the leader it cannot see
         assert tr.predict(k * 0.02)[0] == pytest.approx(0.008 * k, abs=0.02)
     assert rc.tracks[1] is tr and tr.t == pytest.approx(149 * 0.02)  # no sighting meanwhile
-    for k in range(k + 1, 151 + int(hold / 0.02)):
+    hidden_from = k + 1
+    for k in range(hidden_from, 151 + int(hold / 0.02)):
         step(rc, form, k, ())
-    for k in range(k + 1, k + 100):  # beyond the hold: lost, to where it last saw it
+    beyond = k + 1
+    for k in range(beyond, beyond + 99):  # beyond the hold: lost, to where it last saw it
         mode, cmd = step(rc, form, k, ())
         assert mode == "lost" and cmd.speed > 0  # more than l_d away: it drives there
     mode, _ = step(rc, form, k + 1, ((1, 2.0, 0.0),))  # seen again
@@ -178,8 +179,8 @@ resume = 3
 
 
 def run(tmp_path, text: str, *extra: str) -> tuple[dict, object]:
-    from tools.report import analyse
     from swarm.recording import load
+    from tools.report import analyse
 
     (tmp_path / "s.toml").write_text(text)
     rec = tmp_path / "s.mcap"

@@ -12,8 +12,8 @@ import sys
 import pytest
 from mcap.reader import make_reader
 
-from tests.helpers import ROOT
 from swarm.view import foxglove_layout
+from tests.helpers import ROOT
 
 pytestmark = pytest.mark.timeout(120)
 

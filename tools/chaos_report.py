@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm.recording import load
-from tools.report import HOLD, formed_at
+from tools.report import formed_at
 
 SIGNS = {"kill": "robot_lost", "host-kill": "robot_lost", "freeze": "robot_lost",
          "link-cut": "robot_lost", "resume": "robot_up", "supervisor": "supervisor_exit",

@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 import json
 import re
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from tools import drift, gauntlet, reproduce
 

@@ -15,7 +15,6 @@ from swarm.bus import Bus, BusError
 from swarm.errors import InputError
 from swarm.topics import Topics
 
-
 MODE_LISTEN = 0.5  # s of robot states heard for `swarm status`: each robot sends 10 a second
 
 

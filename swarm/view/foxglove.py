@@ -20,8 +20,8 @@ import signal
 import sys
 import threading
 import time
-from pathlib import Path
 from collections import deque
+from pathlib import Path
 
 from swarm import messages as m
 from swarm.errors import InputError

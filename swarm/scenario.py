@@ -988,6 +988,10 @@ def override(s: Scenario, **changes) -> Scenario:
     return out
 
 
+MAX_ROBOTS = 500  # --n, a process per robot
+MAX_ROBOTS_INPROC = 2000  # --n with --engine inproc
+
+
 def from_args(args) -> Scenario:
     """The scenario every process of a run builds the same way from the same arguments."""
     if getattr(args, "scenario", None):
@@ -999,8 +1003,12 @@ def from_args(args) -> Scenario:
         formation = getattr(args, "formation", None) or "hexagon"
         if n is None and formation_file(formation) is None:
             n = 6
-        if n is not None and (n < 1 or n > 500):
-            raise InputError(f"--n: between 1 and 500 robots, got {n}")
+        # a process each for at most 500; the one-process engine holds more
+        top = MAX_ROBOTS_INPROC if getattr(args, "engine", None) == "inproc" else MAX_ROBOTS
+        if n is not None and (n < 1 or n > top):
+            more = (f" (up to {MAX_ROBOTS_INPROC} with --engine inproc)"
+                    if top == MAX_ROBOTS and hasattr(args, "engine") else "")
+            raise InputError(f"--n: between 1 and {top} robots, got {n}{more}")
         s = default(n, getattr(args, "formation", None) or "hexagon",
                        getattr(args, "duration", None))
     changes = {k: getattr(args, k) for k in ("clock", "seed", "sensing", "dt", "robot", "assign",

@@ -66,8 +66,9 @@ def test_bench_tiny_run_writes_json(tmp_path):
     # robots, nor the engines' whole commands (section not run); the world step and the
     # memory are
     got = {t["target"].split(":")[0]: t["met"] for t in res["targets"]}
-    assert len(got) == 14 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
-    assert got["inproc N = 6 hexagon"] is None and got["the README's lockstep command, whole"] is None
+    assert len(got) == 16 and got["lockstep N = 6"] is None and got["lockstep N = 24"] is None
+    assert got["inproc N = 6"] is None and got["inproc, 1000 robots"] is None
+    assert got["the README's lockstep command, whole"] is None
     assert got["world step, 100 robots and 20 obstacles"] is not None
     assert got["memory"] is not None
     # 2 robots measure no hosted run of 100, but a one-robot process's memory

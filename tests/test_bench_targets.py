@@ -57,18 +57,24 @@ def test_sections_not_run_are_not_measured_not_missed():
 
 
 def test_the_engine_targets_follow_the_whole_commands():
-    fast = {"engine": {"ratio_wall": 3.2, "ratio_cpu": 3.0,
-                       "inproc_100_obstacles": {"ticks_per_s": 310.0},
+    fast = {"engine": {"ratio_wall": 3.2, "ratio_cpu": 3.0, "ratio_wall_20": 3.1,
+                       "ratio_cpu_20": 3.0,
+                       "inproc_100_obstacles": {"ticks_per_s": 1510.0},
+                       "inproc_1000": {"ticks_per_s": 30.0, "running_ticks_per_s": 51.0},
                        "distributed_readme": {"ticks_per_s": 520.0}},
             "realtime": {"48": run(ticks=3000, late=10, p99=15.0)}}
     v = verdicts(fast)
-    assert v["inproc N = 6 hexagon"] and v["inproc, 100 robots and 20 obstacles"]
+    assert v["inproc N = 6"] and v["inproc N = 20"] and v["inproc, 100 robots and 20 obstacles"]
+    assert v["inproc, 1000 robots"]  # by its rate while running, not the whole command's
     assert v["the README's lockstep command, whole"] and v["realtime 50 Hz, 48 robots"]
-    slow = {"engine": {"ratio_wall": 1.1, "ratio_cpu": 1.0,
-                       "inproc_100_obstacles": {"ticks_per_s": 86.0},
+    slow = {"engine": {"ratio_wall": 1.1, "ratio_cpu": 1.0, "ratio_wall_20": 3.5,
+                       "ratio_cpu_20": 2.9,
+                       "inproc_100_obstacles": {"ticks_per_s": 499.0},
+                       "inproc_1000": {"ticks_per_s": 40.0, "running_ticks_per_s": 43.6},
                        "distributed_readme": {"ticks_per_s": 300.0}},
             "realtime": {"48": run(ticks=3000, late=345, p99=27.0)}}
     v = verdicts(slow)
-    assert v["inproc N = 6 hexagon"] is False and v["inproc, 100 robots and 20 obstacles"] is False
+    assert v["inproc N = 6"] is False and v["inproc, 100 robots and 20 obstacles"] is False
+    assert v["inproc N = 20"] and v["inproc, 1000 robots"] is False
     assert v["the README's lockstep command, whole"] is False and v["realtime 50 Hz, 48 robots"] is False
-    assert verdicts({})["inproc N = 6 hexagon"] is None
+    assert verdicts({})["inproc N = 6"] is None and verdicts({})["inproc, 1000 robots"] is None

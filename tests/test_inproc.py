@@ -106,3 +106,13 @@ def test_inproc_refuses_a_bus_option(spawn):
                    "--duration", "1"])
     assert child.wait(timeout=30) == 2
     assert len(child.err) == 1 and "--view" in child.err[0]
+
+
+def test_a_thousand_robots_are_for_the_one_process_engine(spawn):
+    child = spawn([sys.executable, "-m", "swarm.cli", "up", "--n", "1000", "--formation", "wedge",
+                   "--duration", "1"])
+    assert child.wait(timeout=30) == 2
+    assert len(child.err) == 1 and "--n" in child.err[0] and "--engine inproc" in child.err[0]
+    err = _up(spawn, "--engine", "inproc", "--clock", "lockstep", "--n", "1000", "--formation",
+              "wedge", "--duration", "0.1")
+    assert any(line.startswith("swarm up: 5 ticks") for line in err), err[-3:]

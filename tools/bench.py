@@ -149,7 +149,7 @@ def floor_section(ns: list[int], quick: bool) -> dict:
 
 
 def engine_section(quick: bool) -> dict:
-    """Whole commands, start-up included, as a user runs them."""
+    """Whole commands, start-up included, as a user runs them; each peer the same way."""
     import tempfile
     from pathlib import Path
 
@@ -158,36 +158,58 @@ def engine_section(quick: bool) -> dict:
     from tools.bench_floor import single_process
 
     dur = "10" if quick else "60"
-    hexagon = ["--n", "6", "--formation", "hexagon", "--clock", "lockstep", "--duration", dur,
-               "--seed", "1", "--quiet"]
+    common = ["--clock", "lockstep", "--seed", "1", "--quiet"]
+    hexagon = ["--n", "6", "--formation", "hexagon", "--duration", dur, *common]
     runs = {"inproc_hexagon": [*hexagon, "--engine", "inproc"],
+            "inproc_wedge20": ["--n", "20", "--formation", "wedge", "--duration",
+                               "4" if quick else "20", *common, "--engine", "inproc"],
             "inproc_100_obstacles": ["--scenario", str(sc.SHIPPED / "bench-100-obstacles.toml"),
                                      "--engine", "inproc", "--quiet"]
-            + (["--duration", "2"] if quick else [])}
+            + (["--duration", "2"] if quick else []),
+            "inproc_1000": ["--n", "1000", "--formation", "wedge", "--duration",
+                            "1" if quick else "4", *common, "--engine", "inproc"]}
     out: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         runs["distributed_readme"] = [*hexagon, "--record", str(Path(tmp) / "run.mcap")]
         for name, argv in runs.items():
             print(f"  engine {name} ...", file=sys.stderr, flush=True)
             done, wall, cpu = bench_peer.timed([sys.executable, "-m", "swarm.cli", "up", *argv])
-            ticks = _closing_ticks(done.stderr)
+            ticks, running = _closing(done.stderr)
             out[name] = ({"error": (done.stderr.strip().splitlines() or ["failed"])[-1]}
                          if done.returncode != 0 or not ticks else
                          {"ticks": ticks, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
                           "ticks_per_s": round(ticks / wall, 1),
-                          "ticks_per_cpu_s": round(ticks / cpu, 1)})
-    print("  engine peer (Robotarium) ...", file=sys.stderr, flush=True)
-    try:
-        out["peer"] = {"name": "Robotarium formation loop", **bench_peer.run(600 if quick else 3000)}
-    except (RuntimeError, OSError) as e:
-        out["peer"] = {"name": "one-process floor (Robotarium not available: " + str(e) + ")",
-                       **single_process(6, ticks=150 if quick else 500, budget_s=3 if quick else 10)}
-    peer = out["peer"]
-    inproc = out.get("inproc_hexagon", {})
-    if "ticks_per_s" in inproc and peer.get("steps_per_s"):
-        out["ratio_wall"] = round(inproc["ticks_per_s"] / peer["steps_per_s"], 2)
-        out["ratio_cpu"] = round(inproc["ticks_per_cpu_s"] / peer["steps_per_cpu_s"], 2)
+                          "ticks_per_cpu_s": round(ticks / cpu, 1),
+                          "running_ticks_per_s": running})
+    for key, n, steps in (("peer", 6, 600 if quick else 3000),
+                          ("peer_20", 20, 200 if quick else 1000)):
+        print(f"  engine {key} (Robotarium, N = {n}) ...", file=sys.stderr, flush=True)
+        try:
+            out[key] = {"name": f"Robotarium formation loop, N = {n}",
+                        **bench_peer.run(steps, n)}
+        except (RuntimeError, OSError) as e:
+            out[key] = {"name": "one-process floor (Robotarium not available: " + str(e) + ")",
+                        **single_process(n, ticks=150 if quick else 500,
+                                         budget_s=3 if quick else 10)}
+    for ours, peer, suffix in (("inproc_hexagon", "peer", ""), ("inproc_wedge20", "peer_20", "_20")):
+        mine, theirs = out.get(ours, {}), out[peer]
+        if "ticks_per_s" in mine and theirs.get("steps_per_s"):
+            out["ratio_wall" + suffix] = round(mine["ticks_per_s"] / theirs["steps_per_s"], 2)
+            out["ratio_cpu" + suffix] = round(mine["ticks_per_cpu_s"] / theirs["steps_per_cpu_s"], 2)
     return out
+
+
+def _closing(stderr: str) -> tuple[int | None, float | None]:
+    """(ticks, ticks/s while running) of `swarm up`'s closing line ("swarm up: 3000 ticks,
+    60.0 s simulated in 0.616 s: 4868.4 ticks/s (...")."""
+    ticks = _closing_ticks(stderr)
+    for line in stderr.splitlines():
+        if line.startswith("swarm up: ") and " ticks/s" in line:
+            try:
+                return ticks, float(line.split(" ticks/s")[0].rsplit(" ", 1)[1])
+            except (ValueError, IndexError):
+                break
+    return ticks, None
 
 
 def _closing_ticks(stderr: str) -> int | None:
@@ -299,18 +321,28 @@ def table(res: dict) -> str:
     if eng:
         lines.append("")
         lines.append("engine (whole commands)        ticks   wall s   ticks/s   CPU s  ticks/CPU s")
-        for name in ("inproc_hexagon", "inproc_100_obstacles", "distributed_readme"):
-            r = eng.get(name, {})
+        for name in ("inproc_hexagon", "inproc_wedge20", "inproc_100_obstacles", "inproc_1000",
+                     "distributed_readme"):
+            if name not in eng:  # a JSON from before it was measured
+                continue
+            r = eng[name]
             lines.append(f"  {name:<27}" + (f" ERROR {r['error']}" if "error" in r else
                          f" {r.get('ticks', '-'):>6} {_f(r.get('wall_s')):>8} {_f(r.get('ticks_per_s')):>9} "
                          f"{_f(r.get('cpu_s')):>7} {_f(r.get('ticks_per_cpu_s')):>12}"))
-        peer = eng.get("peer", {})
-        rate = peer.get("steps_per_s") or peer.get("ticks_per_s")
-        lines.append(f"  peer: {peer.get('name')}: {_f(rate)} steps/s"
-                     + (f", {_f(peer['steps_per_cpu_s'])} per CPU s" if peer.get("steps_per_cpu_s") else ""))
-        if "ratio_wall" in eng:
-            lines.append(f"  inproc N = 6 against the peer: x{eng['ratio_wall']} by wall time, "
-                         f"x{eng['ratio_cpu']} by CPU time")
+        for key, suffix, n in (("peer", "", 6), ("peer_20", "_20", 20)):
+            if key not in eng:
+                continue
+            peer = eng[key]
+            rate = peer.get("steps_per_s") or peer.get("ticks_per_s")
+            lines.append(f"  peer: {peer.get('name')}: {_f(rate)} steps/s"
+                         + (f", {_f(peer['steps_per_cpu_s'])} per CPU s"
+                            if peer.get("steps_per_cpu_s") else ""))
+            if "ratio_wall" + suffix in eng:
+                lines.append(f"  inproc N = {n} against the peer: x{eng['ratio_wall' + suffix]} by "
+                             f"wall time, x{eng['ratio_cpu' + suffix]} by CPU time")
+        big = eng.get("inproc_1000", {})
+        if big.get("running_ticks_per_s"):
+            lines.append(f"  inproc 1000 robots while running: {big['running_ticks_per_s']} ticks/s")
     if "lockstep" in res:
         lines.append("")
         lines.append("lockstep   N  ticks/s   RTF  1-proc ticks/s  ratio  vs RTT  start s  "

@@ -1,15 +1,16 @@
 """A peer to measure the in-process engine against: Robotarium's Python simulator
-(robotarium-python-simulator on PyPI, not a dependency of ours) stepping a six-robot
-formation, no figure, no real-time pacing, no barrier QP, timed as a whole command.
+(robotarium-python-simulator on PyPI, not a dependency of ours) stepping a formation of N
+robots (six by default), no figure, no real-time pacing, no barrier QP, timed as a whole command.
 
 The wheel on PyPI ships no examples, so the loop is written here after Robotarium's formation
-example: a distance-based formation controller on single integrators (a hexagon of 0.6 m
-edges, with the diagonals), mapped to unicycles by the simulator's own si -> uni dynamics.
+example: a distance-based formation controller on single integrators (a regular polygon of
+0.6 m edges, all pairs' distances: at N = 6 a hexagon with its diagonals), mapped to unicycles
+by the simulator's own si -> uni dynamics.
 The wheel is pure Python; it is installed on first use into a cache folder with pip
 (`--no-deps`: it needs only numpy and matplotlib, which we have), and nothing is measured if
 that fails.
 
-    python -m tools.bench_peer [--steps 3000]
+    python -m tools.bench_peer [--steps 3000] [--n 6]
 """
 
 from __future__ import annotations
@@ -30,13 +31,13 @@ import numpy as np
 from rps.robotarium import Robotarium
 from rps.utilities.transformations import create_si_to_uni_dynamics
 
-steps = int(sys.argv[1])
-n = 6
+steps, n = int(sys.argv[1]), int(sys.argv[2])
 ang = np.arange(n) * 2 * np.pi / n
-slots = 0.6 * np.stack([np.cos(ang), np.sin(ang)])
+slots = 0.3 / np.sin(np.pi / n) * np.stack([np.cos(ang), np.sin(ang)])  # 0.6 m edges
 d = np.linalg.norm(slots[:, :, None] - slots[:, None, :], axis=0)  # desired distances
 rng = np.random.default_rng(1)
-start = np.vstack([rng.uniform(-1.2, 1.2, (2, n)), rng.uniform(-np.pi, np.pi, (1, n))])
+box = 1.2 * np.sqrt(n / 6)  # as crowded at every n
+start = np.vstack([rng.uniform(-box, box, (2, n)), rng.uniform(-np.pi, np.pi, (1, n))])
 r = Robotarium(number_of_robots=n, show_figure=False, sim_in_real_time=False,
                initial_conditions=start)
 si_to_uni = create_si_to_uni_dynamics()
@@ -76,17 +77,17 @@ def rps_path() -> Path | None:
     return CACHE
 
 
-def run(steps: int = 3000) -> dict:
-    """Steps per second of the whole command (interpreter start-up included)."""
+def run(steps: int = 3000, n: int = 6) -> dict:
+    """Steps per second of the whole command with n robots (interpreter start-up included)."""
     where = rps_path()
     env = dict(os.environ)
     if where is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(where), env.get("PYTHONPATH", "")])
     env["MPLBACKEND"] = "Agg"
-    out, wall, cpu = timed([sys.executable, "-c", LOOP, str(steps)], env)
+    out, wall, cpu = timed([sys.executable, "-c", LOOP, str(steps), str(n)], env)
     if out.returncode != 0:
         raise RuntimeError(f"the Robotarium loop failed: {out.stderr.strip().splitlines()[-1:]}")
-    return {"steps": steps, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+    return {"steps": steps, "n": n, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
             "steps_per_s": round(steps / wall, 1), "steps_per_cpu_s": round(steps / cpu, 1),
             "final_distance_error_m": float(out.stdout.strip().splitlines()[-1])}
 
@@ -108,13 +109,14 @@ def timed(cmd: list[str], env: dict | None = None) -> tuple[subprocess.Completed
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--n", type=int, default=6, help="robots (the simulator holds at most 50)")
     args = ap.parse_args()
     try:
-        r = run(args.steps)
+        r = run(args.steps, args.n)
     except (RuntimeError, subprocess.TimeoutExpired) as e:
         print(f"bench_peer: {e}", file=sys.stderr)
         return 1
-    print(f"Robotarium formation loop: {r['steps']} steps in {r['wall_s']} s: "
+    print(f"Robotarium formation loop, {r['n']} robots: {r['steps']} steps in {r['wall_s']} s: "
           f"{r['steps_per_s']} steps/s, {r['steps_per_cpu_s']} per CPU second (largest "
           f"distance error at the end "
           f"{r['final_distance_error_m']} m)")

@@ -93,15 +93,19 @@ def evaluate(res: dict) -> list[dict]:
         None if start is None else f"{start:.1f} s", start is not None and start < 2.0)
 
     eng = res.get("engine") or {}
-    ratio, ratio_cpu = eng.get("ratio_wall"), eng.get("ratio_cpu")
-    add("inproc N = 6 hexagon: at least 3 x the peer's steps/s, whole commands",
-        None if ratio is None else f"x{ratio} by wall time, x{ratio_cpu} by CPU time",
-        ratio is not None and ratio >= 3.0)
-    for key, goal, what in (("inproc_100_obstacles", 300, "inproc, 100 robots and 20 obstacles"),
+    for suffix, n in (("", 6), ("_20", 20)):
+        ratio, ratio_cpu = eng.get("ratio_wall" + suffix), eng.get("ratio_cpu" + suffix)
+        add(f"inproc N = {n}: at least 3 x the peer's steps/s, whole commands",
+            None if ratio is None else f"x{ratio} by wall time, x{ratio_cpu} by CPU time",
+            ratio is not None and ratio >= 3.0)
+    for key, goal, what in (("inproc_100_obstacles", 1500, "inproc, 100 robots and 20 obstacles"),
                             ("distributed_readme", 500, "the README's lockstep command, whole")):
         r = dig(eng, key, "ticks_per_s")
         add(f"{what}: at least {goal} ticks/s", None if r is None else f"{r:.1f} ticks/s",
             r is not None and r >= goal)
+    r = dig(eng, "inproc_1000", "running_ticks_per_s")
+    add("inproc, 1000 robots: at least 50 ticks/s while running (real time at 20 ms)",
+        None if r is None else f"{r:.1f} ticks/s", r is not None and r >= 50)
     w48 = dig(res, "realtime", "48", "world") or {}
     ticks, late, p99 = w48.get("ticks"), w48.get("late_ticks"), w48.get("latency_p99_ms")
     add("realtime 50 Hz, 48 robots: under 1 % late and p99 under 20 ms",

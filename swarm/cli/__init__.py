@@ -60,7 +60,8 @@ def _scenario_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", metavar="FILE",
                    help="scenario TOML file, or the name of a shipped one (hexagon-random; "
                         "`swarm scenario list` lists them)")
-    p.add_argument("--n", type=int, help="number of robots (default 6; a scenario sets its own)")
+    p.add_argument("--n", type=int, help="number of robots (default 6; a scenario sets its own): "
+                   "up to 500, a process each, or 2000 with --engine inproc")
     p.add_argument("--formation", metavar="NAME|FILE.toml",
                    help="preset or generator name (default hexagon; `swarm formation list`), "
                         "or a formation file (rows = [[leader, dpsi, l], ...], as `swarm "

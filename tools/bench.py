@@ -67,8 +67,12 @@ def machine() -> dict:
                                 text=True, timeout=5, cwd=Path(__file__).parent).stdout.strip()
     except (OSError, subprocess.TimeoutExpired):
         commit = ""
+    import swarm.engine.inproc  # noqa: F401 - the kernel's modules, to say how they run
+    from swarm import kernel
+
     return {"nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
             "versions": versions, "kernel": platform.release(), "commit": commit,
+            "swarm_kernel": kernel.summary(),
             "date": time.strftime("%Y-%m-%d %H:%M:%S"), "loadavg_start": os.getloadavg()[0]}
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from swarm import formation as fm
+from swarm import kernel
 from swarm import messages as m
 from swarm import scenario as sc
 from swarm.decoding import Decoder
@@ -608,7 +609,8 @@ def run_inproc(args, s: sc.Scenario, t_start: float) -> int:
             rec.close()
     wall = time.monotonic() - t_start
     print(f"swarm up: {st['ticks']} ticks, {st['sim_s']} s simulated in {st['wall_s']} s: "
-          f"{st['tick_rate']} ticks/s (one process, --engine inproc; {wall:.2f} s in all)",
+          f"{st['tick_rate']} ticks/s (one process, --engine inproc, kernel {kernel.summary()}; "
+          f"{wall:.2f} s in all)",
           file=sys.stderr)
     if args.record:
         print(f"swarm up: recording in {args.record} (wall time {wall:.1f} s)", file=sys.stderr)

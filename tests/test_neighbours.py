@@ -1,5 +1,6 @@
-"""The grid that finds close robots gives exactly what the all-pairs matrix gives: the same
-pairs in the same order, and so the same IR readings and contacts, to the last bit."""
+"""The search that finds close robots (world/neighbours.py) gives exactly what the all-pairs
+matrix gives: the same pairs in the same order, and so the same IR readings and contacts, to
+the last bit."""
 
 import numpy as np
 import pytest
@@ -28,7 +29,7 @@ def dense(x, y, d, self_pairs=True):
 def test_close_pairs_are_the_dense_matrix_pairs(n, spread, d, seed, self_pairs, on_grid):
     rng = np.random.default_rng(seed)
     x, y = rng.uniform(-spread, spread, (2, n))
-    if on_grid:  # points exactly d apart, on the cells' own lines: the boundary case
+    if on_grid:  # points exactly d apart: the boundary case
         x, y = np.round(x / d) * d, np.round(y / d) * d
     i, j = close_pairs(x, y, d, self_pairs)
     ri, rj = dense(x, y, d, self_pairs)
@@ -55,7 +56,7 @@ def crowd(n=240, seed=3):
 
 def all_pairs_contacts(old, out, hit, radius, active, tol=1e-12):
     """The robot-robot half of resolve_contacts on the whole gap matrix, as it was before the
-    grid, where no obstacle is: `out` the new poses, `hit` none."""
+    tree, where no obstacle is: `out` the new poses, `hit` none."""
     out, hit, ai = out.copy(), hit.copy(), np.flatnonzero(active)
     if len(ai) < 2:
         return out, hit
@@ -79,7 +80,7 @@ def both_ways(monkeypatch, f):
     return out, f()
 
 
-def test_ir_readings_through_the_grid_are_the_dense_ones(monkeypatch):
+def test_ir_readings_through_the_tree_are_the_dense_ones(monkeypatch):
     b = body("paper-sim")
     poses, (segs, circs) = crowd()
     active = np.ones(len(poses), bool)
@@ -88,13 +89,13 @@ def test_ir_readings_through_the_grid_are_the_dense_ones(monkeypatch):
     def read():
         return ir_readings(poses, b, segs, circs, rng=np.random.default_rng(5), active=active)
 
-    grid, full = both_ways(monkeypatch, read)
-    assert (grid < b.range_max).mean() > 0.2  # robots see each other
-    assert np.array_equal(grid, full)
+    fast, full = both_ways(monkeypatch, read)
+    assert (fast < b.range_max).mean() > 0.2  # robots see each other
+    assert np.array_equal(fast, full)
 
 
 @pytest.mark.parametrize("packed", [False, True])
-def test_contacts_through_the_grid_are_the_dense_ones(packed):
+def test_contacts_through_the_tree_are_the_dense_ones(packed):
     b = body("paper-sim")
     old, (segs, circs) = crowd()
     rng = np.random.default_rng(9)
@@ -109,21 +110,21 @@ def test_contacts_through_the_grid_are_the_dense_ones(packed):
     active = np.ones(len(old), bool)
     active[5] = False
 
-    none = np.zeros((0, 4)), np.zeros((0, 3))  # the obstacles' half is not the grid's
-    grid, hit = resolve_contacts(old, new, b.radius, *none, active_mask=active)
+    none = np.zeros((0, 4)), np.zeros((0, 3))  # the obstacles' half is not the search's
+    fast, hit = resolve_contacts(old, new, b.radius, *none, active_mask=active)
     full, hit_full = all_pairs_contacts(old, new, np.zeros(len(old), bool), b.radius, active)
     assert 0 < hit.sum() < len(old)  # robots ran into each other, not all of them
-    assert np.array_equal(grid, full) and np.array_equal(hit, hit_full)
+    assert np.array_equal(fast, full) and np.array_equal(hit, hit_full)
 
 
-@pytest.mark.parametrize("n", [1, 2, 65])
+@pytest.mark.parametrize("n", [1, 2, 129])
 def test_contacts_of_small_and_threshold_teams(n):
     b = body("paper-sim")
     old = np.column_stack([np.arange(n) * 0.35, np.zeros(n), np.zeros(n)])
     new = old.copy()
     new[1::2, 0] -= 0.1  # every other robot backs into the one behind it
 
-    grid, hit = resolve_contacts(old, new, b.radius, np.zeros((0, 4)), np.zeros((0, 3)))
+    fast, hit = resolve_contacts(old, new, b.radius, np.zeros((0, 4)), np.zeros((0, 3)))
     full, hit_full = all_pairs_contacts(old, new, np.zeros(n, bool), b.radius, np.ones(n, bool))
-    assert np.array_equal(grid, full) and np.array_equal(hit, hit_full)
+    assert np.array_equal(fast, full) and np.array_equal(hit, hit_full)
     assert hit.any() == (n > 1)

@@ -1,6 +1,6 @@
 """Which robots are near which: the pairs of points closer than a distance, found through a
-uniform grid so that the cost grows with the number of points and of close pairs, not with
-its square (a thousand robots are a million pairs, and a tick looks at them three times).
+k-d tree so that the cost grows with the number of points and of close pairs, not with its
+square (a thousand robots are a million pairs, and a tick looks at them three times).
 
 The answer is exactly what the dense test gives, `np.nonzero(dx * dx + dy * dy <= d * d)` on
 the full matrix, in the same order (by row, then column), with the same arithmetic on each
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-# below this many points the dense matrix is cheaper than sorting into cells
-DENSE_MAX = 64
+# up to this many points the dense matrix is cheaper than building the tree
+DENSE_MAX = 128
 
 
 def close_pairs(x: np.ndarray, y: np.ndarray, d: float, self_pairs: bool = True
@@ -28,41 +28,20 @@ def close_pairs(x: np.ndarray, y: np.ndarray, d: float, self_pairs: bool = True
         if not self_pairs:
             np.fill_diagonal(near, False)
         return np.nonzero(near)
-    # cells a hair wider than d: a point's partners lie in its own cell or the eight around
-    # it, also where rounding x / cell puts a partner exactly d away a cell further on
-    cell = d * (1 + 1e-6)
-    gx, gy = np.floor(x / cell), np.floor(y / cell)
-    if not (np.isfinite(gx).all() and np.isfinite(gy).all()):
+    # candidates from a k-d tree (scipy's, in C) a hair beyond d, then the dense test's own
+    # arithmetic on each of them: rounding in the tree cannot add or drop a pair
+    from scipy.spatial import cKDTree  # only for crowds: the import costs a tenth of a second
+
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
         raise ValueError("close_pairs: positions must be finite")
-    gx = (gx - gx.min() + 1).astype(np.int64)
-    gy = (gy - gy.min() + 1).astype(np.int64)
-    width = int(gy.max()) + 2
-    key = gx * width + gy
-    order = np.argsort(key, kind="stable")
-    sorted_key = key[order]
-    rows = np.arange(n)
-    ii, jj = [], []
-    for ox in (-1, 0, 1):
-        for oy in (-1, 0, 1):
-            k = (gx + ox) * width + (gy + oy)
-            lo = np.searchsorted(sorted_key, k, "left")
-            count = np.searchsorted(sorted_key, k, "right") - lo
-            total = int(count.sum())
-            if not total:
-                continue
-            i = np.repeat(rows, count)
-            # the j-th candidate of row i: lo[i] + its place among row i's candidates
-            first = np.repeat(np.cumsum(count) - count, count)
-            j = order[np.repeat(lo, count) + np.arange(total) - first]
-            ii.append(i)
-            jj.append(j)
-    if not ii:
-        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    both = cKDTree(np.column_stack([x, y])).query_pairs(d * (1 + 1e-9), output_type="ndarray")
+    ii, jj = [both[:, 0], both[:, 1]], [both[:, 1], both[:, 0]]
+    if self_pairs:
+        ii.append(np.arange(n))
+        jj.append(np.arange(n))
     i, j = np.concatenate(ii), np.concatenate(jj)
     ddx, ddy = x[i] - x[j], y[i] - y[j]
     keep = ddx * ddx + ddy * ddy <= d * d
-    if not self_pairs:
-        keep &= i != j
     i, j = i[keep], j[keep]
     by = np.lexsort((j, i))
     return i[by].astype(np.intp), j[by].astype(np.intp)

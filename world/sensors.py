@@ -169,7 +169,7 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
         t_seg = _pair_min(i, _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :]),
                           m)
     discs = np.vstack([circles, np.column_stack([cx, cy, np.full(m, r)])])
-    # the obstacles' discs all against all (they are few), the robots' through the grid
+    # the obstacles' discs all against all (they are few), the robots' pairs near enough
     i, j = np.nonzero(_within(cx, cy, circles[:, 0], circles[:, 1], r + reach + circles[:, 2]))
     ri, rj = close_pairs(cx, cy, r + reach + r, self_pairs=not exclude_self)
     if len(ri):

@@ -176,10 +176,10 @@ class Controller:
         top = p.v_reverse_max
         if top <= 0:
             return 0.0
-        rear = [d for d, a in zip(ir, b.sensor_angles, strict=True) if math.cos(a) < -1e-9]
+        rear = b.rear_sensors
         if not rear:
             return top
-        return top * min(1.0, max(0.0, min(rear) / b.range_max))
+        return top * min(1.0, max(0.0, min([ir[k] for k in rear]) / b.range_max))
 
     def _with_terms(self, u: Inputs, mode: str, f_form, v_d: float):
         """The formation's heading term and desired speed with the plugins' terms added.

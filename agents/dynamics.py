@@ -89,6 +89,10 @@ def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_w
     heading fell outside the repulsion range and the robot drove its shoulder into it.
     lambda_s stays the reading's, the strongest being beta1 exp(-range_min / beta2), which
     keeps the hierarchy (26) (hierarchy_holds)."""
+    if len(ranges) != len(sensor_angles):
+        raise ValueError(f"{len(ranges)} readings for {len(sensor_angles)} sensors")
+    if not len(ranges) or min(ranges) >= range_max - 1e-9:  # the open: nothing seen
+        return []
     half = math.tan(sensor_width / 2)
     out = []
     for d, theta in zip(ranges, sensor_angles, strict=True):

@@ -6,6 +6,7 @@ erects one force-let per sensor), so it lives in `swarm/`, not in `agents/` or `
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -34,6 +35,11 @@ class Body:
     @property
     def radius(self) -> float:
         return self.diameter / 2
+
+    @functools.cached_property
+    def rear_sensors(self) -> tuple[int, ...]:
+        """The sensors that look backwards (mounted beyond 90 degrees), by index."""
+        return tuple(k for k, a in enumerate(self.sensor_angles) if math.cos(a) < -1e-9)
 
 
 def _deg(*a: float) -> tuple[float, ...]:

@@ -205,12 +205,11 @@ class InProc:
             if not stopped:
                 speed[j], omega[j] = cmd.speed, cmd.omega
         window = self.window
-        hear = self.sup.known.hear  # the supervisor's `reported` poses (a tracker: no-op)
         for rid, pose in out:
             q = self.poses[rid]  # broadcasts of tick k are heard from tick k+1 on
             q[pose.tick] = pose
             q.pop(pose.tick - window, None)
-            hear(rid, pose)
+        self.sup.known.hear_all(out)  # the supervisor's `reported` poses (a tracker: no-op)
         for rid in sim.step(speed, omega):
             self.world_event("collision", rid)
         if sim.tick % INFO_EVERY == 0:

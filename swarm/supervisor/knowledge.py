@@ -80,6 +80,9 @@ class Tracker:
     def hear(self, rid: int, pose: m.Pose) -> None:
         """A robot's broadcast: no tracker listens to them."""
 
+    def hear_all(self, poses) -> None:
+        """A tick's broadcasts: neither."""
+
     def seen(self, tick: int | None) -> dict[int, tuple]:
         """What the tracker reports when the world's newest truth is of `tick`: the truth of
         the newest tick at least `latency` older, with its noise; nothing before it has one."""
@@ -139,17 +142,23 @@ class Reported:
         self.hear(rid, p)
 
     def hear(self, rid: int, pose: m.Pose) -> None:
-        """Robot rid's broadcast (zenoh's callback, or the one-process engine's loop)."""
+        """Robot rid's broadcast (zenoh's callback)."""
+        self.hear_all(((rid, pose),))
+
+    def hear_all(self, poses) -> None:
+        """Broadcasts, (robot, pose) each, under one lock (the one-process engine's tick)."""
+        newest, by_tick = self.newest, self.by_tick
         with self.cond:
-            old = self.newest.get(rid)
-            if old is None or pose.tick >= old.tick:
-                self.newest[rid] = pose
-            if self.lockstep:
-                at = self.by_tick.get(pose.tick)
-                if at is None:
-                    at = self.by_tick[pose.tick] = {}
-                    self.by_tick.pop(pose.tick - KEEP, None)
-                at[rid] = pose
+            for rid, pose in poses:
+                old = newest.get(rid)
+                if old is None or pose.tick >= old.tick:
+                    newest[rid] = pose
+                if self.lockstep:
+                    at = by_tick.get(pose.tick)
+                    if at is None:
+                        at = by_tick[pose.tick] = {}
+                        by_tick.pop(pose.tick - KEEP, None)
+                    at[rid] = pose
             self.cond.notify_all()
 
     def at(self, tick: int | None, wait: float = WAIT) -> dict[int, tuple]:

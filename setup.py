@@ -40,8 +40,11 @@ def extensions():
     exts = [Extension(src[:-3].replace("/", "."), [src], optional=True) for src in SOURCES]
     # annotation_typing off: a `float` annotation stays a Python float (None allowed), as
     # the plain module has it; binding off: functions as fast as C-level calls allow
-    return cythonize(exts, language_level=3, quiet=True,
-                     compiler_directives={"annotation_typing": False, "binding": False})
+    built = cythonize(exts, language_level=3, quiet=True,
+                      compiler_directives={"annotation_typing": False, "binding": False})
+    for ext in built:  # (cythonize's copies drop the flag)
+        ext.optional = True
+    return built
 
 
 setup(ext_modules=extensions(), cmdclass={"build_ext": BuildKernel})

@@ -9,7 +9,7 @@ benchmarks call it directly. Randomness comes from the Generator it is given.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -79,6 +79,9 @@ class Controller:
     # the obstacle encounter in force: (heading at its start, its force-lets then, age in s);
     # None outside a repulsion range (_turned)
     _met: tuple | None = None
+    # rng's standard normals drawn ahead, a batch at a time (the same numbers in the same
+    # order as one draw a step: numpy's Generator fills a batch draw by draw), to be popped
+    _normals: list = field(default_factory=list)
 
     def step(self, u: Inputs, fixed_points: bool | None = None) -> Output:
         """One cycle. `fixed_points` (default: the controller's setting) also finds the
@@ -104,7 +107,7 @@ class Controller:
         q *= 1.0 - self._calm
         # f_stoch: white noise, so the heading change over dt has std sqrt(q dt) and the
         # rate std sqrt(q / dt) (docs/paper.md, erratum 8)
-        noise = math.sqrt(q / u.dt) * float(self.rng.standard_normal()) if q > 0 else 0.0
+        noise = math.sqrt(q / u.dt) * self._normal() if q > 0 else 0.0
         turned = self._turned(u.phi, u.dt, lets, in_obs)
         omega = (f_form(u.phi) + (dyn.f_obstacles(u.phi, u.phi, lets) if lets else 0.0)
                  + turned(u.phi) + noise)
@@ -131,6 +134,12 @@ class Controller:
         half = b.wheel_base / 2
         return Output(speed, omega, speed - half * omega, speed + half * omega, mode, in_obs,
                       float(u_obs), v_d, psi, l, att, rep)
+
+    def _normal(self) -> float:
+        """The next standard normal of rng (a scalar draw costs as much as a batch of 64)."""
+        if not self._normals:
+            self._normals = self.rng.standard_normal(64).tolist()[::-1]
+        return self._normals.pop()
 
     def _turned(self, phi: float, dt: float, lets, in_obs: bool):
         """The heading term that puts back what the sensors' turning with the robot takes out

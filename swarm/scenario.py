@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import json
 import math
 import re
@@ -190,6 +191,12 @@ class Scenario:
         raise ScenarioError(f"robot {rid} is in no team (robots: {self.robots})")
 
     def initial_poses(self) -> dict[int, tuple[float, float, float]]:
+        """Every robot's start pose (a copy: the caller's to change)."""
+        return dict(self._start)
+
+    @functools.cached_property
+    def _start(self) -> dict[int, tuple[float, float, float]]:
+        # once per scenario: every robot of a run asks for it, and a layout costs O(N)
         out: dict[int, tuple[float, float, float]] = {}
         for k, t in enumerate(self.teams):
             out.update(_layout(t, np.random.default_rng([self.seed, 7919, k]),

@@ -37,13 +37,20 @@ def extensions():
         from Cython.Build import cythonize
     except ImportError:  # a build without Cython: the plain package
         return []
-    exts = [Extension(src[:-3].replace("/", "."), [src], optional=True) for src in SOURCES]
-    # annotation_typing off: a `float` annotation stays a Python float (None allowed), as
-    # the plain module has it; binding off: functions as fast as C-level calls allow
-    built = cythonize(exts, language_level=3, quiet=True,
-                      compiler_directives={"annotation_typing": False, "binding": False})
-    for ext in built:  # (cythonize's copies drop the flag)
-        ext.optional = True
+    built = []
+    for src in SOURCES:
+        ext = Extension(src[:-3].replace("/", "."), [src], optional=True)
+        try:
+            # annotation_typing off: a `float` annotation stays a Python float (None
+            # allowed), as the plain module has it; the types are the @cython.locals ones
+            done = cythonize([ext], language_level=3, quiet=True,
+                             compiler_directives={"annotation_typing": False, "binding": False})
+        except Exception as e:  # noqa: BLE001 - that module stays plain Python
+            print(f"setup.py: {src} not compiled ({type(e).__name__}: {e})")
+            continue
+        for one in done:  # (cythonize's copies drop the flag)
+            one.optional = True
+        built.extend(done)
     return built
 
 

@@ -15,6 +15,19 @@ import numpy as np
 
 from swarm.params import Params
 
+try:
+    import cython
+except ImportError:  # plain Python, no Cython installed: its decorators, doing nothing
+    from swarm import cython_shim as cython
+
+if cython.compiled:  # C's own: the functions Python's math module calls, the same numbers
+    from cython.cimports.libc.math import atan, atan2, copysign, cos, exp, sin, tan
+else:
+    from math import atan, atan2, copysign, cos, exp, sin, tan
+
+# The functions of scalars alone are typed for the compiled kernel (swarm/kernel.py): C
+# doubles throughout, Python's own algorithm kept where it has one (math.hypot).
+
 TWO_PI = 2 * math.pi
 
 
@@ -40,17 +53,22 @@ def f_column(phi, psi: float, lam: float):
     return -lam * _sin(phi - psi)
 
 
+@cython.ccall
+@cython.locals(l=cython.double, l_d=cython.double, mu=cython.double, z=cython.double)
+@cython.returns(cython.double)
 def approach_strength(l: float, l_d: float, mu: float) -> float:
     """Eq. (9): grows with the distance to the leader; 1/2 at the desired distance."""
     z = -(l - l_d) / mu
     if z > 700:  # exp overflows; the sigmoid is 0 to double precision there
         return 0.0
-    return 1.0 / (1.0 + math.exp(z))
+    return 1.0 / (1.0 + exp(z))
 
 
+@cython.ccall
+@cython.locals(psi=cython.double, dpsi=cython.double, gamma=cython.double, s=cython.double)
 def oblique_directions(psi: float, dpsi: float, gamma: float) -> tuple[float, float]:
     """Eqs. (8), (10): the approach and divert directions, 2 gamma apart around psi + dpsi."""
-    s = math.copysign(1.0, dpsi) if dpsi != 0 else 0.0
+    s = copysign(1.0, dpsi) if dpsi != 0 else 0.0
     return psi + dpsi - s * gamma, psi + dpsi + s * gamma
 
 
@@ -70,6 +88,9 @@ def f_target(phi, psi_tar: float, lam: float):
 # --- heading: obstacles ---------------------------------------------------------------------
 
 
+@cython.locals(radius=cython.double, sensor_width=cython.double, range_max=cython.double,
+               range_min=cython.double, half=cython.double, d=cython.double, theta=cython.double,
+               beta1=cython.double, beta2=cython.double)
 def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_width: float,
                        range_max: float, range_min: float = 0.0
                        ) -> list[tuple[float, float, float]]:
@@ -93,12 +114,13 @@ def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_w
         raise ValueError(f"{len(ranges)} readings for {len(sensor_angles)} sensors")
     if not len(ranges) or min(ranges) >= range_max - 1e-9:  # the open: nothing seen
         return []
-    half = math.tan(sensor_width / 2)
+    half = tan(sensor_width / 2)
+    beta1, beta2 = p.beta1, p.beta2
     out = []
     for d, theta in zip(ranges, sensor_angles, strict=True):
         if d < range_max - 1e-9:
-            out.append((theta, p.beta1 * math.exp(-d / p.beta2),
-                        math.atan(half + radius / (radius + max(0.0, d - range_min)))))
+            out.append((theta, beta1 * exp(-d / beta2),
+                        atan(half + radius / (radius + max(0.0, d - range_min)))))
     return out
 
 
@@ -134,6 +156,9 @@ def u_obstacles(phi, phi_now: float, forcelets):
 # --- path velocity --------------------------------------------------------------------------
 
 
+@cython.ccall
+@cython.locals(l=cython.double, l_d=cython.double, v_ref=cython.double, t_delta=cython.double)
+@cython.returns(cython.double)
 def v_column(l: float, l_d: float, v_ref: float, t_delta: float) -> float:
     """Eq. (4): faster than the leader when too far; the reference flips sign when too close,
     so that the follower can back away."""
@@ -163,14 +188,21 @@ def v_line_paper(psi: float, phi: float, v_ref: float, k_v: float) -> float:
     return v_ref * (de1 * (1 - s) + de2 * (1 - c) + ac1 * (1 + k_v * s) + ac2 * (1 + k_v * c))
 
 
+@cython.ccall
+@cython.locals(psi=cython.double, phi=cython.double, v_ref=cython.double, k_v=cython.double,
+               e=cython.double)
+@cython.returns(cython.double)
 def v_line_invariant(psi: float, phi: float, v_ref: float, k_v: float) -> float:
     """What Sect. 4.1.3 says the rule does, from the leader's bearing psi - phi only: speed
     up to v_ref (1 + K_v e) when the leader is ahead (e = cos(psi - phi) > 0, the follower is
     behind), slow down to v_ref (1 - |e|) when it is behind; v_ref when beside."""
-    e = math.cos(psi - phi)
+    e = cos(psi - phi)
     return v_ref * (1 + k_v * e) if e >= 0 else v_ref * (1 - abs(e))
 
 
+@cython.ccall
+@cython.locals(d_min=cython.double, t2c=cython.double, range_min=cython.double)
+@cython.returns(cython.double)
 def v_obstacle(d_min: float, t2c: float, range_min: float = 0.0) -> float:
     """Eq. (24): a constant time to contact with the nearest sensed obstruction, its distance
     counted from `range_min` (params.blind_contact: at the sensor's shortest reading the
@@ -179,6 +211,10 @@ def v_obstacle(d_min: float, t2c: float, range_min: float = 0.0) -> float:
     return max(0.0, d_min - range_min) / t2c
 
 
+@cython.ccall
+@cython.locals(dist=cython.double, radius=cython.double, v_cruise=cython.double,
+               t_delta=cython.double)
+@cython.returns(cython.double)
 def v_lead(dist: float, radius: float, v_cruise: float, t_delta: float) -> float:
     """The lead robot cruises, slows down on the target itself (dist / T_Delta) and stops once
     within `radius` of it. Aiming at the target, not at the radius, brings it inside in
@@ -189,16 +225,24 @@ def v_lead(dist: float, radius: float, v_cruise: float, t_delta: float) -> float
 # --- standing leader: the slot dynamics (beyond the paper) ----------------------------------
 
 
+@cython.ccall
+@cython.locals(l=cython.double, psi=cython.double, phi_leader=cython.double, dpsi=cython.double,
+               l_d=cython.double, c=cython.double, s=cython.double, ox=cython.double,
+               oy=cython.double)
 def slot_offset(l: float, psi: float, phi_leader: float, dpsi: float, l_d: float
                 ) -> tuple[float, float]:
     """The follower's slot relative to itself: its leader at distance l, direction psi, with
     heading phi_leader, and the slot l_d (-cos dpsi, sin dpsi) in the leader's frame (the
     formation matrix's slot, which puts the leader at psi = phi - dpsi, distance l_d)."""
-    c, s = math.cos(phi_leader), math.sin(phi_leader)
-    ox, oy = -l_d * math.cos(dpsi), l_d * math.sin(dpsi)
-    return l * math.cos(psi) + c * ox - s * oy, l * math.sin(psi) + s * ox + c * oy
+    c, s = cos(phi_leader), sin(phi_leader)
+    ox, oy = -l_d * cos(dpsi), l_d * sin(dpsi)
+    return l * cos(psi) + c * ox - s * oy, l * sin(psi) + s * ox + c * oy
 
 
+@cython.ccall
+@cython.locals(ex=cython.double, ey=cython.double, l=cython.double, psi=cython.double,
+               phi_leader=cython.double, radius=cython.double, back=cython.double, lx=cython.double,
+               ly=cython.double, n2=cython.double, t=cython.double, behind=cython.double)
 def around_leader(ex: float, ey: float, l: float, psi: float, phi_leader: float,
                   radius: float, back: float = 0.0) -> tuple[float, float]:
     """Where to head for a slot (ex, ey, relative to the follower) on the far side of its own
@@ -207,17 +251,20 @@ def around_leader(ex: float, ey: float, l: float, psi: float, phi_leader: float,
     stuck beside its lead, the slot just across it). Then the way goes round behind the
     leader, to a point 4 radii behind it; a way that clears the leader by 3 radii or more is
     taken as it is. Beyond the paper, as the slot dynamics are."""
-    lx, ly = l * math.cos(psi), l * math.sin(psi)
+    lx, ly = l * cos(psi), l * sin(psi)
     n2 = ex * ex + ey * ey
-    if n2 <= (3 * radius) ** 2:
+    if n2 <= (3 * radius) * (3 * radius):
         return ex, ey
     t = (lx * ex + ly * ey) / n2
     if not 0.0 < t < 1.0 or math.hypot(lx - t * ex, ly - t * ey) >= 3 * radius:
         return ex, ey
     behind = 4 * radius + back
-    return lx - behind * math.cos(phi_leader), ly - behind * math.sin(phi_leader)
+    return lx - behind * cos(phi_leader), ly - behind * sin(phi_leader)
 
 
+@cython.ccall
+@cython.locals(d=cython.double, d_align=cython.double)
+@cython.returns(cython.double)
 def slot_weight(d: float, d_align: float) -> float:
     """How much the heading is drawn to the slot rather than aligned with the leader: 0 at the
     slot, 1/2 at d_align, towards 1 beyond; 1 everywhere when d_align = 0 (no alignment)."""
@@ -233,12 +280,20 @@ def f_slot(phi, psi_slot: float, phi_leader: float, a: float, lam: float):
     return -lam * (a * _sin(phi - psi_slot) + (1.0 - a) * _sin(phi - phi_leader))
 
 
+@cython.ccall
+@cython.locals(d=cython.double, psi_slot=cython.double, phi=cython.double, v_max=cython.double,
+               t_delta=cython.double)
+@cython.returns(cython.double)
 def v_slot(d: float, psi_slot: float, phi: float, v_max: float, t_delta: float) -> float:
     """Standing speed: the slot's distance along the heading closed in T_Delta (backwards when
     the slot is behind), limited to v_max: zero at the slot, so nothing to jitter about."""
-    return max(-v_max, min(v_max, d * math.cos(phi - psi_slot) / t_delta))
+    return max(-v_max, min(v_max, d * cos(phi - psi_slot) / t_delta))
 
 
+@cython.ccall
+@cython.locals(ex=cython.double, ey=cython.double, v_leader=cython.double, phi_leader=cython.double,
+               t_delta=cython.double, v_max=cython.double, c=cython.double, s=cython.double,
+               vx=cython.double, vy=cython.double, n=cython.double, along=cython.double)
 def v_track(ex: float, ey: float, v_leader: float, phi_leader: float, t_delta: float,
             v_max: float) -> tuple[float, float]:
     """Slot tracking in motion (beyond the paper): (heading, speed) from the velocity that
@@ -246,7 +301,7 @@ def v_track(ex: float, ey: float, v_leader: float, phi_leader: float, t_delta: f
     (ex, ey) in T_Delta, limited to v_max. Where that velocity points backwards (a follower
     ahead of its slot, as its leader slows) the heading stays the leader's and the speed is
     its component along it: turning round would swing every slot behind it round too."""
-    c, s = math.cos(phi_leader), math.sin(phi_leader)
+    c, s = cos(phi_leader), sin(phi_leader)
     vx, vy = v_leader * c + ex / t_delta, v_leader * s + ey / t_delta
     n = math.hypot(vx, vy)
     if n > v_max:
@@ -254,9 +309,12 @@ def v_track(ex: float, ey: float, v_leader: float, phi_leader: float, t_delta: f
     along = vx * c + vy * s
     if along <= 0.0:
         return phi_leader, along
-    return math.atan2(vy, vx), n
+    return atan2(vy, vx), n
 
 
+@cython.ccall
+@cython.locals(v_ref=cython.double, v_stand=cython.double)
+@cython.returns(cython.double)
 def standing_weight(v_ref: float, v_stand: float) -> float:
     """1 when the leader stands still, falling linearly to 0 at a reference speed v_stand:
     the paper's dynamics in motion, the slot dynamics at rest, blended in between."""
@@ -265,6 +323,9 @@ def standing_weight(v_ref: float, v_stand: float) -> float:
     return max(0.0, 1.0 - abs(v_ref) / v_stand)
 
 
+@cython.ccall
+@cython.locals(v=cython.double, v_d=cython.double, alpha=cython.double, dt=cython.double)
+@cython.returns(cython.double)
 def relax(v: float, v_d: float, alpha: float, dt: float) -> float:
     """Eq. (23) by one forward Euler step (Appendix A): v <- v + dt (-alpha (v - v_d))."""
     return v - dt * alpha * (v - v_d)

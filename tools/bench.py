@@ -175,9 +175,14 @@ def engine_section(quick: bool) -> dict:
     out: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         runs["distributed_readme"] = [*hexagon, "--record", str(Path(tmp) / "run.mcap")]
+        # the same 100 robots with the kernel as plain Python (what it gives where no C
+        # compiler was at install; the kernel's two forms run the same numbers)
+        runs["inproc_100_obstacles_plain"] = runs["inproc_100_obstacles"]
         for name, argv in runs.items():
             print(f"  engine {name} ...", file=sys.stderr, flush=True)
-            done, wall, cpu = bench_peer.timed([sys.executable, "-m", "swarm.cli", "up", *argv])
+            env = {**os.environ, "SWARM_PURE_PYTHON": "1" if name.endswith("_plain") else ""}
+            done, wall, cpu = bench_peer.timed([sys.executable, "-m", "swarm.cli", "up", *argv],
+                                               env)
             ticks, running = _closing(done.stderr)
             out[name] = ({"error": (done.stderr.strip().splitlines() or ["failed"])[-1]}
                          if done.returncode != 0 or not ticks else
@@ -315,7 +320,8 @@ def table(res: dict) -> str:
     lines = []
     mc = res["machine"]
     lines.append(f"machine: {mc['nproc']} x {mc['cpu']}, Python {mc['python']}, zenoh "
-                 f"{mc['versions'].get('eclipse-zenoh')}, load {mc['loadavg_start']:.1f} at start")
+                 f"{mc['versions'].get('eclipse-zenoh')}, load {mc['loadavg_start']:.1f} at start"
+                 + (f", kernel {mc['swarm_kernel']}" if mc.get("swarm_kernel") else ""))
     fl = res.get("floor", {})
     rtt = fl.get("round_trip")
     if rtt:
@@ -325,8 +331,8 @@ def table(res: dict) -> str:
     if eng:
         lines.append("")
         lines.append("engine (whole commands)        ticks   wall s   ticks/s   CPU s  ticks/CPU s")
-        for name in ("inproc_hexagon", "inproc_wedge20", "inproc_100_obstacles", "inproc_1000",
-                     "distributed_readme"):
+        for name in ("inproc_hexagon", "inproc_wedge20", "inproc_100_obstacles",
+                     "inproc_100_obstacles_plain", "inproc_1000", "distributed_readme"):
             if name not in eng:  # a JSON from before it was measured
                 continue
             r = eng[name]

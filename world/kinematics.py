@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from world.neighbours import close_pairs
-from world.obstacles import disc_clearance
+from world import neighbours
+from world.obstacles import disc_clearance, pairwise_clearance
 
 _TOL = 1e-12  # m; a gap that shrinks by less than this is not a new collision
 
@@ -96,15 +96,28 @@ def resolve_contacts(old, new, radius: float, segments, circles, active_mask=Non
     ai = np.flatnonzero(active)
     if len(ai) < 2:
         return out, collided
-    # Robot pairs: each robot ends this tick at its old or its new place, so only pairs whose
-    # new places are within 2 radii plus the two longest moves can touch; their gaps are the
-    # dense matrix's (pairwise_clearance), the same numbers, without the other pairs.
-    step = np.hypot(new[ai, 0] - old[ai, 0], new[ai, 1] - old[ai, 1]).max()
-    ci, cj = close_pairs(new[ai, 0], new[ai, 1], 2 * radius + 2 * step + 1e-6, self_pairs=False)
+    if len(ai) <= neighbours.DENSE_MAX:  # a few robots: the whole gap matrix, at once
+        def gaps(p):
+            return pairwise_clearance(p, radius)
 
-    def gaps(p):
-        dx, dy = p[ci, 0] - p[cj, 0], p[ci, 1] - p[cj, 1]
-        return np.sqrt(dx * dx + dy * dy) - 2 * radius
+        def involved(bad):
+            return bad.any(axis=1)
+    else:
+        # Robot pairs: each robot ends this tick at its old or its new place, so only pairs
+        # whose new places are within 2 radii plus the two longest moves can touch; their
+        # gaps are the matrix's, the same numbers, without the other pairs.
+        step = np.hypot(new[ai, 0] - old[ai, 0], new[ai, 1] - old[ai, 1]).max()
+        ci, cj = neighbours.close_pairs(new[ai, 0], new[ai, 1], 2 * radius + 2 * step + 1e-6,
+                                        self_pairs=False)
+
+        def gaps(p):
+            dx, dy = p[ci, 0] - p[cj, 0], p[ci, 1] - p[cj, 1]
+            return np.sqrt(dx * dx + dy * dy) - 2 * radius
+
+        def involved(bad):
+            out = np.zeros(len(ai), bool)
+            out[ci[bad]] = True
+            return out
 
     gap = gaps(out[ai, :2])
     if not (gap < 0).any():  # the usual tick: nobody touches anybody
@@ -112,10 +125,9 @@ def resolve_contacts(old, new, radius: float, segments, circles, active_mask=Non
     limit = np.minimum(gaps(old[ai, :2]), 0.0) - _TOL
     moved = np.any(out[ai, :2] != old[ai, :2], axis=1)
     while True:
-        involved = np.zeros(len(ai), bool)
-        involved[ci[(gap < 0) & (gap < limit)]] = True
-        collided[ai[involved]] = True
-        back = involved & moved
+        touching = involved((gap < 0) & (gap < limit))
+        collided[ai[touching]] = True
+        back = touching & moved
         if not back.any():
             return out, collided
         out[ai[back], :2] = old[ai[back], :2]

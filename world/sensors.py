@@ -15,8 +15,8 @@ import functools
 import numpy as np
 
 from swarm.bodies import Body
+from world import neighbours
 from world.kinematics import wrap_angle
-from world.neighbours import close_pairs
 from world.obstacles import inside_solids, loop_bounds
 
 _EPS_S = 1e-9  # slack along an edge, so a ray through a shared corner cannot slip between
@@ -169,13 +169,19 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
         t_seg = _pair_min(i, _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :]),
                           m)
     discs = np.vstack([circles, np.column_stack([cx, cy, np.full(m, r)])])
-    # the obstacles' discs all against all (they are few), the robots' pairs near enough
-    i, j = np.nonzero(_within(cx, cy, circles[:, 0], circles[:, 1], r + reach + circles[:, 2]))
-    ri, rj = close_pairs(cx, cy, r + reach + r, self_pairs=not exclude_self)
-    if len(ri):
-        i, j = np.concatenate([i, ri]), np.concatenate([j, rj + len(circles)])
-        by = np.lexsort((j, i))  # by robot, then disc: as the matrix's nonzero() gives them
-        i, j = i[by], j[by]
+    if m <= neighbours.DENSE_MAX:  # a few robots: every disc against every robot at once
+        near = _within(cx, cy, discs[:, 0], discs[:, 1], r + reach + discs[:, 2])
+        if exclude_self:
+            near[np.arange(m), len(circles) + np.arange(m)] = False
+        i, j = np.nonzero(near)
+    else:  # the obstacles' discs all against all (they are few), the robots' near pairs
+        i, j = np.nonzero(_within(cx, cy, circles[:, 0], circles[:, 1],
+                                  r + reach + circles[:, 2]))
+        ri, rj = neighbours.close_pairs(cx, cy, r + reach + r, self_pairs=not exclude_self)
+        if len(ri):
+            i, j = np.concatenate([i, ri]), np.concatenate([j, rj + len(circles)])
+            by = np.lexsort((j, i))  # by robot, then disc: as the matrix's nonzero() has them
+            i, j = i[by], j[by]
     if len(i):
         t_disc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :],
                                            reach), m)

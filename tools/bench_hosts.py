@@ -19,7 +19,7 @@ def section(ns: list[int], k: int, args) -> dict:
 
     out: dict = {}
     for n in ns:
-        for per in (1, min(k, n)):
+        for per in sorted({1, min(k, n)}):  # K = 1 (or N = 1) once, not twice
             print(f"  hosts N={n} K={per} ...", file=sys.stderr, flush=True)
             out.setdefault(str(n), {})[str(per)] = run(
                 n, "realtime", args.window, warmup=args.warmup,

@@ -11,7 +11,7 @@ from swarm.bodies import body
 from world import neighbours
 from world.kinematics import resolve_contacts, unicycle_step
 from world.neighbours import close_pairs
-from world.obstacles import Obstacle, geometry, pairwise_clearance
+from world.obstacles import Obstacle, geometry
 from world.sensors import ir_readings
 
 
@@ -54,29 +54,11 @@ def crowd(n=240, seed=3):
     return poses, geometry(obstacles, 0.0)
 
 
-def all_pairs_contacts(old, out, hit, radius, active, tol=1e-12):
-    """The robot-robot half of resolve_contacts on the whole gap matrix, as it was before the
-    tree, where no obstacle is: `out` the new poses, `hit` none."""
-    out, hit, ai = out.copy(), hit.copy(), np.flatnonzero(active)
-    if len(ai) < 2:
-        return out, hit
-    gap = pairwise_clearance(out[ai, :2], radius)
-    limit = np.minimum(pairwise_clearance(old[ai, :2], radius), 0.0) - tol
-    moved = np.any(out[ai, :2] != old[ai, :2], axis=1)
-    while True:
-        involved = ((gap < 0) & (gap < limit)).any(axis=1)
-        hit[ai[involved]] = True
-        back = involved & moved
-        if not back.any():
-            return out, hit
-        out[ai[back], :2] = old[ai[back], :2]
-        moved &= ~back
-        gap = pairwise_clearance(out[ai, :2], radius)
-
-
 def both_ways(monkeypatch, f):
+    """f() as it runs, then with every robot in the whole-matrix path (what the world did
+    before the pair search, and still does up to DENSE_MAX robots)."""
     out = f()
-    monkeypatch.setattr(neighbours, "DENSE_MAX", 10**9)  # every pair, as the matrix had it
+    monkeypatch.setattr(neighbours, "DENSE_MAX", 10**9)
     return out, f()
 
 
@@ -95,7 +77,7 @@ def test_ir_readings_through_the_tree_are_the_dense_ones(monkeypatch):
 
 
 @pytest.mark.parametrize("packed", [False, True])
-def test_contacts_through_the_tree_are_the_dense_ones(packed):
+def test_contacts_through_the_tree_are_the_dense_ones(monkeypatch, packed):
     b = body("paper-sim")
     old, (segs, circs) = crowd()
     rng = np.random.default_rng(9)
@@ -110,21 +92,24 @@ def test_contacts_through_the_tree_are_the_dense_ones(packed):
     active = np.ones(len(old), bool)
     active[5] = False
 
-    none = np.zeros((0, 4)), np.zeros((0, 3))  # the obstacles' half is not the search's
-    fast, hit = resolve_contacts(old, new, b.radius, *none, active_mask=active)
-    full, hit_full = all_pairs_contacts(old, new, np.zeros(len(old), bool), b.radius, active)
+    def resolve():
+        return resolve_contacts(old, new, b.radius, segs, circs, active_mask=active)
+
+    (fast, hit), (full, hit_full) = both_ways(monkeypatch, resolve)
     assert 0 < hit.sum() < len(old)  # robots ran into each other, not all of them
     assert np.array_equal(fast, full) and np.array_equal(hit, hit_full)
 
 
 @pytest.mark.parametrize("n", [1, 2, 129])
-def test_contacts_of_small_and_threshold_teams(n):
+def test_contacts_of_small_and_threshold_teams(monkeypatch, n):
     b = body("paper-sim")
     old = np.column_stack([np.arange(n) * 0.35, np.zeros(n), np.zeros(n)])
     new = old.copy()
     new[1::2, 0] -= 0.1  # every other robot backs into the one behind it
 
-    fast, hit = resolve_contacts(old, new, b.radius, np.zeros((0, 4)), np.zeros((0, 3)))
-    full, hit_full = all_pairs_contacts(old, new, np.zeros(n, bool), b.radius, np.ones(n, bool))
+    def resolve():
+        return resolve_contacts(old, new, b.radius, np.zeros((0, 4)), np.zeros((0, 3)))
+
+    (fast, hit), (full, hit_full) = both_ways(monkeypatch, resolve)
     assert np.array_equal(fast, full) and np.array_equal(hit, hit_full)
     assert hit.any() == (n > 1)

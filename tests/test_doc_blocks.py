@@ -142,7 +142,8 @@ def test_the_multi_host_prose_figures_are_the_jsons():
         f"1000 x {trunk:.0f} B x 50 = {trunk * 1000 * 50 / 1e6:.1f} MB/s")
     # what the page says of the bench's realtime runs
     late = {n: v["world"]["late_ticks"] for n, v in bench["realtime"].items()}
-    assert late["48"] == 0 and late["96"] > 0.01 * bench["realtime"]["96"]["world"]["ticks"]
+    assert late["48"] < 0.01 * bench["realtime"]["48"]["world"]["ticks"]  # "under 1 %"
+    assert late["96"] > 0.01 * bench["realtime"]["96"]["world"]["ticks"]  # "fell behind"
 
 
 def _span(xs, fmt: str) -> str:
@@ -334,13 +335,17 @@ def test_the_performance_prose_is_its_bench_json():
         f"a hosted robot costs about "
         f"{h100['processes']['robot']['pss_mb_mean'] / h100['per_process']:.1f} MB",
         f"everything, about {b['wall_s'] / 60:.0f} minutes")
-    assert max(n for n in map(int, late) if late[str(n)] == 0) == 48 and late["96"] > 0  # up to 48
+    assert max(n for n in map(int, late) if late[str(n)] == 0) == 24 and late["96"] > 0  # up to 24
+    assert late["48"] < 0.01 * real["48"]["world"]["ticks"]  # "under 1 % of the ticks at 48"
     assert 100 * h100["world"]["late_ticks"] / h100["world"]["ticks"] < 1  # "keep up"
     assert all(round(r["rss_mb_mean"] / 5) * 5 == 55 for r in robots)  # "about 55 MB resident"
     assert all(0.4 < r["pss_mb_mean"] / r["rss_mb_mean"] < 0.6 for r in robots)  # "half is shared"
-    eng = b["engine"]  # "some ten times faster"; "a little slower than Robotarium's" loop
-    assert round(eng["inproc_hexagon"]["ticks_per_s"] / eng["distributed_readme"]["ticks_per_s"]) == 10
-    assert 0.7 < eng["ratio_wall"] < 1
+    eng = b["engine"]  # "more than ten times faster"; "about even with Robotarium's" loop at
+    # six, "half as fast again at twenty"; "12 % slower" as plain Python
+    assert eng["inproc_hexagon"]["ticks_per_s"] / eng["distributed_readme"]["ticks_per_s"] > 10
+    assert 0.9 < eng["ratio_wall"] < 1.15 and 1.4 < eng["ratio_wall_20"] < 1.7
+    plain = eng["inproc_100_obstacles_plain"]["ticks_per_s"] / eng["inproc_100_obstacles"]["ticks_per_s"]
+    assert round(100 * (1 - plain)) == 12
 
 
 def test_the_getting_started_rates_are_the_benchs():

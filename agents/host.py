@@ -27,6 +27,7 @@ import time
 from agents.cycle import DeadReckoning
 from agents.robot import Robot, bus_options
 from swarm import scenario as sc
+from swarm import stop_signals
 from swarm.bus import Bus, BusError
 from swarm.topics import Topics
 
@@ -208,8 +209,7 @@ def main(args) -> int:
             for r in host.robots:  # a robot started into a running swarm is told where it is
                 if r.id in at:
                     r.rc.dr = DeadReckoning(*at[r.id])
-            signal.signal(signal.SIGTERM, host.stop)
-            signal.signal(signal.SIGINT, host.stop)
+            stop_signals.on_stop(host.stop)
             return host.run()
     except BusError as e:
         print(f"swarm {name}: {e}", file=sys.stderr)

@@ -41,6 +41,7 @@ from typing import Any, NamedTuple
 import zenoh
 import zenoh.ext as zext
 
+from swarm import stop_signals
 from swarm.secure import CRED_ENV, acl_items, read_credentials
 from swarm.topics import DEFAULT_ENDPOINT
 
@@ -679,8 +680,7 @@ def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
     stop = stop or threading.Event()
     previous = {}
     if threading.current_thread() is threading.main_thread():
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            previous[sig] = signal.signal(sig, lambda *_: stop.set())
+        previous = stop_signals.on_stop(stop.set)
     try:
         if watch is not None:
             expr, on_change = watch

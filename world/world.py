@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import logging
 import math
-import signal
 import sys
 import threading
 import time
@@ -21,7 +20,7 @@ import msgspec
 import numpy as np
 
 from swarm import messages as m
-from swarm import run_seal
+from swarm import run_seal, stop_signals
 from swarm import scenario as sc
 from swarm.bus import Bus, BusError, session_extra
 from swarm.decoding import Decoder
@@ -400,8 +399,7 @@ def main(args) -> int:
                 with world.cond:
                     world.cond.notify_all()
 
-            signal.signal(signal.SIGTERM, stop)
-            signal.signal(signal.SIGINT, stop)
+            stop_signals.on_stop(stop)
             return world.run()
     except BusError as e:
         print(f"swarm world: {e}", file=sys.stderr)

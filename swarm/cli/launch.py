@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from swarm import formation as fm
-from swarm import kernel
+from swarm import kernel, stop_signals
 from swarm import messages as m
 from swarm import scenario as sc
 from swarm.decoding import Decoder
@@ -214,12 +214,11 @@ class Children:
         BusError: one line, exit 1."""
         from swarm.bus import BusError
 
-        def on_signal(signum, frame):
+        def on_signal():
             self.stop_reason = "signal"
             self.stopping.set()
 
-        signal.signal(signal.SIGTERM, on_signal)
-        signal.signal(signal.SIGINT, on_signal)
+        stop_signals.on_stop(on_signal)
         try:
             start()
             return watch()

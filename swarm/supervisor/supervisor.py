@@ -22,7 +22,6 @@ Each role is its own class, and this one composes them and runs the process:
 from __future__ import annotations
 
 import logging
-import signal
 import sys
 import threading
 import time
@@ -31,6 +30,7 @@ from typing import TYPE_CHECKING
 
 from swarm import messages as m
 from swarm import scenario as sc
+from swarm import stop_signals
 from swarm.decoding import Decoder
 from swarm.scenario import Scenario
 from swarm.supervisor import takeover
@@ -203,8 +203,7 @@ def main(args) -> int:
         with Bus(args.connect, extra=session_extra(scenario.clock)) as bus:
             state = Path(args.state) if getattr(args, "state", None) else None
             sup = Supervisor(scenario, bus, Topics(args.prefix), on_failure, rec, state)
-            signal.signal(signal.SIGTERM, lambda *_: sup.stopping.set())
-            signal.signal(signal.SIGINT, lambda *_: sup.stopping.set())
+            stop_signals.on_stop(sup.stopping.set)
             code = sup.run()
         sup.finish()  # the bus is closed: record what is still queued
         if sup.decoder.bad or sup.guard.seen:

@@ -16,7 +16,6 @@ import json
 import logging
 import math
 import queue
-import signal
 import sys
 import threading
 import time
@@ -24,6 +23,7 @@ from collections import deque
 from pathlib import Path
 
 from swarm import messages as m
+from swarm import stop_signals
 from swarm.errors import InputError
 from swarm.topics import DEFAULT_ENDPOINT, Topics
 from swarm.view import foxglove_feed as ff
@@ -341,11 +341,7 @@ def main(args) -> int:
           "Foxglove: Open connection > Foxglove WebSocket", flush=True)
     stopping = threading.Event()
 
-    def on_signal(signum, frame):
-        stopping.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop_signals.on_stop(stopping.set)
     # eager, so that a client sees the scene advertised before the first sample comes
     for topic in (ff.viz.SCENE, ff.viz.METRICS):
         server.channel(topic)

@@ -16,7 +16,6 @@ import errno
 import json
 import logging
 import os
-import signal
 import socket
 import sys
 import threading
@@ -25,6 +24,7 @@ from collections import deque
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from importlib import resources
 
+from swarm import stop_signals
 from swarm.errors import InputError
 from swarm.view.model import constants
 
@@ -223,11 +223,7 @@ def main(args) -> int:
     url = f"http://{host if ':' not in host else f'[{host}]'}:{port}/"
     print(f"view at {url} showing the {what}", flush=True)
 
-    def on_signal(signum, frame):
-        stopping.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop_signals.on_stop(stopping.set)
     source.start(hub)
     threading.Thread(target=server.serve_forever, args=(0.2,), daemon=True, name="view-http").start()
     if not args.no_browser and _can_open_browser():

@@ -210,26 +210,19 @@ def engine_section(quick: bool) -> dict:
 
 def _closing(stderr: str) -> tuple[int | None, float | None]:
     """(ticks, ticks/s while running) of `swarm up`'s closing line ("swarm up: 3000 ticks,
-    60.0 s simulated in 0.616 s: 4868.4 ticks/s (...")."""
-    ticks = _closing_ticks(stderr)
-    for line in stderr.splitlines():
-        if line.startswith("swarm up: ") and " ticks/s" in line:
-            try:
-                return ticks, float(line.split(" ticks/s")[0].rsplit(" ", 1)[1])
-            except (ValueError, IndexError):
-                break
-    return ticks, None
-
-
-def _closing_ticks(stderr: str) -> int | None:
-    """The tick count of `swarm up`'s closing line ("swarm up: 3000 ticks, ...")."""
+    60.0 s simulated in 0.616 s: 4868.4 ticks/s (..."); None for what it does not say."""
     for line in stderr.splitlines():
         if line.startswith("swarm up: ") and " ticks, " in line:
+            head, found, _ = line.partition(" ticks/s")
             try:
-                return int(line.split()[2])
+                ticks = int(line.split()[2])
             except ValueError:
-                return None
-    return None
+                return None, None
+            try:
+                return ticks, float(head.rsplit(" ", 1)[1]) if found else None
+            except ValueError:
+                return ticks, None
+    return None, None
 
 
 def swarm_section(clock: str, ns: list[int], args) -> dict:

@@ -123,10 +123,14 @@ class Intake:
         if key == self.t.truth:
             if self.on_truth is not None:
                 self.on_truth()
-        elif (self.on_pose is not None and key.endswith(self._pose)
-              and key.startswith(self._robot)
-              and "/" not in key[len(self._robot):-len(self._pose)]):  # as robot/*/pose
+        elif self.on_pose is not None and self._is_pose(key):
             self.on_pose(key, payload)
+
+    def _is_pose(self, key: str) -> bool:
+        """Whether key is a robot's pose broadcast, as `robot/*/pose`."""
+        robot, pose = self._robot, self._pose
+        return (key.endswith(pose) and key.startswith(robot)
+                and "/" not in key[len(robot):-len(pose)])
 
     def drain(self) -> None:
         """Handle every queued sample, in the order they came."""
@@ -149,8 +153,7 @@ class Intake:
         """Recording: sleep in zenoh until a sample is there, then take every one queued, in
         the order they came, each with the time it was taken; write them as one batch."""
         rx, rec, t = self.rx, self.rec, self.t
-        truth, on_truth = t.truth, self.on_truth
-        robot, pose = self._robot, self._pose
+        truth, on_truth, is_pose = t.truth, self.on_truth, self._is_pose
         n = 0  # samples taken since the FIFO was last found empty
         while batch := rx.recv_batch(YIELD_EVERY):
             on_pose = self.on_pose
@@ -164,8 +167,7 @@ class Intake:
                     if key == truth:
                         if on_truth is not None:
                             on_truth()
-                    elif (on_pose is not None and key.endswith(pose) and key.startswith(robot)
-                          and "/" not in key[len(robot):-len(pose)]):  # as robot/*/pose
+                    elif on_pose is not None and is_pose(key):
                         on_pose(key, payload)
                 except Exception as e:  # noqa: BLE001 - keep recording whatever one does
                     log.error("supervisor: handling a sample failed: %s: %s",
@@ -173,18 +175,19 @@ class Intake:
             self.taken += len(batch)
             n += len(batch)
             if len(batch) < YIELD_EVERY:  # the FIFO was found empty: a batch ends here
-                self.batches += 1
-                self.largest = max(self.largest, n)
-                if n >= BACKLOG:
-                    self.full += 1
+                self._batch_of(n)
                 n = 0
             else:
                 time.sleep(0)  # the GIL to zenoh's callbacks of decisions (the truth)
         if n:
-            self.batches += 1
-            self.largest = max(self.largest, n)
-            if n >= BACKLOG:
-                self.full += 1
+            self._batch_of(n)
+
+    def _batch_of(self, n: int) -> None:
+        """Count a batch of n samples (one of BACKLOG or more: the FIFO may have been full)."""
+        self.batches += 1
+        self.largest = max(self.largest, n)
+        if n >= BACKLOG:
+            self.full += 1
 
     def finish(self) -> None:
         """After the bus is closed (no more samples) and `stopping` is set: the writer's

@@ -72,27 +72,28 @@ class Recorder:
               encoding: str = "msgpack", schema: tuple[str, dict] | None = None) -> None:
         now = time.time_ns() if log_time_ns is None else log_time_ns
         with self._lock:
-            if self.closed:
-                return
-            self._add(key, payload, now, encoding, schema)
-            if self._viz is not None and encoding == "msgpack" and not key.startswith("/viz/"):
-                self._derive(key, payload, now)
-            if time.monotonic() - self._last_flush >= FLUSH_EVERY:
-                self._flush_locked()
+            if not self.closed:
+                self._put(key, payload, now, encoding, schema)
+                self._flush_due()
 
     def write_batch(self, samples: list[tuple[int, str, bytes]]) -> None:
         """(log time ns, key, payload) of msgpack samples, in order: as write() each, under
         one hold of the lock (the supervisor's writer takes them off zenoh in batches)."""
         with self._lock:
-            if self.closed:
-                return
-            viz_on = self._viz is not None
-            for now, key, payload in samples:
-                self._add(key, payload, now, "msgpack", None)
-                if viz_on and not key.startswith("/viz/"):
-                    self._derive(key, payload, now)
-            if time.monotonic() - self._last_flush >= FLUSH_EVERY:
-                self._flush_locked()
+            if not self.closed:
+                for now, key, payload in samples:
+                    self._put(key, payload, now, "msgpack", None)
+                self._flush_due()
+
+    def _put(self, key: str, payload: bytes, now: int, encoding: str, schema) -> None:
+        """One sample, and the viz channels derived from it (msgpack only)."""
+        self._add(key, payload, now, encoding, schema)
+        if self._viz is not None and encoding == "msgpack" and not key.startswith("/viz/"):
+            self._derive(key, payload, now)
+
+    def _flush_due(self) -> None:
+        if time.monotonic() - self._last_flush >= FLUSH_EVERY:
+            self._flush_locked()
 
     def _add(self, key: str, payload: bytes, now: int, encoding: str, schema) -> None:
         cid = self._channel(key, encoding, schema)

@@ -64,6 +64,9 @@ class RobotCycle:
         # vision mode: a track of every robot the camera has seen, by its tag, so that a new
         # leader (a re-plan, a swap) is taken over with its speed and heading already known
         self.tracks: dict[int, LeaderTrack] = {}
+        # (leader, time it was last seen) of a lost leader's last-seen place reached: from
+        # there the follower heads for the team's target
+        self.searching: tuple[int, float] | None = None
         self.fp_count = 0
         self.ctl_dt = scenario.dt
         self.state_key: tuple | None = None  # (mode, leader, obstacle) of the last state sent
@@ -155,6 +158,14 @@ class RobotCycle:
                             v_ref = min(v_ref, self._lead_speed(team, leader_phi))
                     else:
                         last_seen = dr.towards(tr.x, tr.y)
+                        if team["target"] is not None and (
+                                self.searching == (row[0], tr.t) or last_seen[0] <= row[2]):
+                            # where it last saw its leader and still not seeing it: the leader
+                            # went on to the team's target, and so does the follower, until
+                            # its camera finds the leader again (standing there, it waited
+                            # for good once the team was out of the camera's range)
+                            self.searching = (row[0], tr.t)
+                            last_seen = dr.towards(*team["target"])
                 elif s.blobs:
                     # never seen (hidden from the start, or out of range): toward the robots
                     # it does see, where its team is, so that the view changes

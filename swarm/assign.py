@@ -194,6 +194,14 @@ def stalled(history: list[tuple[float, dict[int, float]]], now: float, window: f
                   if e > limits[i] and i in past and past[i] - e < progress)
 
 
+def blind(f: fm.Formation, poses: dict, sight: float) -> int:
+    """How many followers of `f` stand farther than `sight` from their leader."""
+    if math.isinf(sight):
+        return 0
+    return sum(1 for i, r in f.rows.items() if r.leader and i in poses and r.leader in poses
+               and math.dist(poses[i][:2], poses[r.leader][:2]) > sight)
+
+
 @dataclass
 class StallWatch:
     """Called at fixed times with the truth of that moment: returns the teams whose
@@ -216,6 +224,11 @@ class StallWatch:
     # (on the gauntlet's tuning seeds 1-12: 75 of 96 formed and held with 1, 76 with 2)
     backoff: float = 2.0
     scale: float = 1.0  # length_scale's: progress and gain are for a 30 cm body
+    # m: in vision mode the camera's range. A matching that leaves more followers than now
+    # with a leader beyond it is not taken: a follower given a leader it cannot see drives
+    # to where it last saw that robot, seconds or minutes ago (gauntlet tuning seeds 1-100,
+    # vision: in 9 of 22 failed runs a re-match lost followers their leader so)
+    sight: float = math.inf
     history: dict[int, list] = field(default_factory=dict)
     swaps: dict[int, int] = field(default_factory=dict)  # team -> swaps since its S came
     mine: dict[int, tuple] = field(default_factory=dict)  # team -> rows its last swap made
@@ -252,6 +265,8 @@ class StallWatch:
             a = assign_followers(f, poses, targets[k] if k < len(targets) else None,
                                  self.scale)
             if a is None or not a.better_by(self.gain * self.scale):
+                continue
+            if blind(a.formation, poses, self.sight) > blind(f, poses, self.sight):
                 continue
             left = self.left.setdefault(k, {})
             back = tuple(sorted(a.formation.to_wire_rows().items()))

@@ -175,6 +175,12 @@ class Scenario:
         return "tracker" if self.sensing == "vision" else "reported"
 
     @property
+    def camera_range(self) -> float:
+        """How far the cameras see, m: `[vision] range`, else the platform's."""
+        r = self.vision.range
+        return body(self.robot).camera_range if r is None else r
+
+    @property
     def tracker_noise(self) -> float:
         """The tracker's position noise, m: as written, else a thirtieth of the body."""
         t = self.tracker.noise

@@ -204,6 +204,21 @@ def test_stall_watch_waits_longer_after_each_swap_of_one_s():
     assert w.swaps[0] == 0  # a new S from outside: back to the plain window
 
 
+def test_stall_watch_in_vision_gives_no_more_followers_a_leader_beyond_the_camera():
+    """With cameras of range `sight`, a matching that leaves more followers than now with a
+    leader farther than that is not taken, however much travel it saves."""
+    f = fm.generate("column", 3)  # 1 <- 2 <- 3
+    poses = {1: (0.0, 0.0, 0.0), 2: (-0.2, 1.1, 0.0), 3: (-0.4, -2.4, 0.0)}
+    a = assign.assign_followers(f, poses)
+    assert a.better_by(assign.GAIN) and a.mapping == {2: 3, 3: 2}
+    # 3 behind 2 at 3.5 m now; swapped, 3 behind the lead at 2.4 m and 2 behind 3 at 3.5 m
+    assert assign.blind(f, poses, 2.0) == 1 and assign.blind(a.formation, poses, 2.0) == 2
+    for sight, swapped in ((math.inf, True), (2.0, False), (4.0, True)):
+        w = assign.StallWatch(window=2.0, sight=sight)
+        got = [w.check(0.5 * k, [f], poses, [None]) for k in range(6)]
+        assert any(got) == swapped, sight
+
+
 def test_stall_watch_leaves_a_follower_that_makes_progress():
     f = fm.preset("line")
     w = assign.StallWatch(window=2.0)

@@ -126,6 +126,24 @@ def test_a_hidden_leader_is_carried_on_its_track_then_sought(tmp_path):
     assert tr.x == pytest.approx(-1.5 + 2.0)
 
 
+def test_a_follower_where_it_last_saw_its_leader_goes_on_to_the_target(tmp_path):
+    """Lost beyond the hold and already where it last saw its leader (within l_d of that
+    place), a follower heads for its team's target, where its leader went, instead of
+    standing there for good once the team is out of its camera's range."""
+    rc, form = follower_cycle(tmp_path)
+    for k in range(50):  # the leader 1.4 m to its left, then out of sight
+        step(rc, form, k, ((1, 1.4, math.pi / 2),))
+    assert rc.searching is None
+    hold = int(rc.ctl.params.vision_hold / 0.02)
+    for k in range(50, 52 + hold):
+        mode, cmd = step(rc, form, k, ())
+    # the target is 31.5 m ahead; the place it last saw its leader, 1.4 m: within l_d
+    assert mode == "lost" and cmd.speed > 0
+    assert rc.searching == (1, rc.tracks[1].t)
+    mode, _ = step(rc, form, 53 + hold, ((1, 1.4, math.pi / 2),))  # seen again: following
+    assert mode == "column"
+
+
 def test_a_leader_never_seen_is_no_other_robot_and_is_sought_among_them(tmp_path):
     """The world no longer picks the leader: blobs of other robots are not the leader, and a
     follower that has never seen its own drives toward the robots it sees (its team is

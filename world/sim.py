@@ -77,7 +77,7 @@ class WorldSim:
             v = self.sc.vision
             seen, d, b = sen.camera(
                 self.poses, self.body.radius,
-                self.body.camera_range if v.range is None else v.range,
+                self.sc.camera_range,
                 self.rng_vision if v.noise else None, present=self.present,
                 segments=segs if v.occluding_obstacles else None,
                 circles=circs if v.occluding_obstacles else None)

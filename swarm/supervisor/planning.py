@@ -146,7 +146,8 @@ class Planning:
         a = self.authority
         with self.lock:
             if self.stall_watch is None:
-                self.stall_watch = assign.StallWatch(scale=assign.length_scale(self.sc.robot))
+                self.stall_watch = assign.StallWatch(scale=assign.length_scale(self.sc.robot),
+                                                     sight=self._sight())
             swaps = self.stall_watch.check(now, a.teams, poses, a.targets)
             for k, got in swaps:
                 a.teams[k] = got.formation
@@ -157,6 +158,10 @@ class Planning:
                 return {"ok": True, "formation": None}
             msg = a.publish("stalled follower: slots matched again")
         return {"ok": True, "version": msg.version, "formation": msg.to_dict()}
+
+    def _sight(self) -> float:
+        """The cameras' range in vision mode (a leader farther away is not seen), else inf."""
+        return self.sc.camera_range if self.sc.sensing == "vision" else math.inf
 
     def realtime_stall_check(self) -> None:
         """Realtime: the same check on the newest poses, every STALL_EVERY of sim time."""

@@ -11,8 +11,8 @@ import pytest
 
 from swarm import kernel
 
-# a run that goes through every part of the kernel: obstacles and contacts, a kill, a
-# formation change, sensor noise (gauntlet draw posts 1067: 2551 ticks with a collision)
+# runs that go through every part of the kernel: obstacles and contacts, a kill, a
+# formation change, sensor noise (every one of these four gauntlet draws has contacts)
 DIGEST = textwrap.dedent("""
     import hashlib, json, sys
     from swarm import kernel

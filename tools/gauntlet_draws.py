@@ -30,6 +30,7 @@ import zlib
 import numpy as np
 
 from swarm import formation as fm
+from swarm.bodies import body
 
 FAMILIES = ("random-start", "posts", "switch", "failure", "crossing", "khepera", "vision",
             "radio-loss")
@@ -105,14 +106,12 @@ def final_slots(team: dict) -> np.ndarray:
     """Where the team's slots lie once it stands at its target: the lead there, facing
     along the way from the start box (the heading the slot matching takes)."""
     at, tgt = np.array(team["start"]["at"]), np.array(team["target"])
-    spec = team["formation"]
-    f = (fm.resolve(spec, team["robots"]) if isinstance(spec, str)
-         else fm.from_rows(spec, team["robots"]))
+    f = fm.resolve(team["formation"], team["robots"])
     heading = math.atan2(tgt[1] - at[1], tgt[0] - at[0])
     return np.array(list(fm.world_slots(f, (tgt[0], tgt[1], heading)).values()))
 
 
-def posts(rng: np.random.Generator, team: dict, body_radius: float = 0.15) -> list[dict]:
+def posts(rng: np.random.Generator, team: dict) -> list[dict]:
     """0-8 circles and boxes along the way from the start box to the target, clear of the
     start box and of the ground the team stands on at its target: every final slot
     FOOTPRINT_CLEAR clear of every post (a post drawn there is drawn again, up to
@@ -124,7 +123,7 @@ def posts(rng: np.random.Generator, team: dict, body_radius: float = 0.15) -> li
     length = float(np.linalg.norm(way))
     u, v = way / length, np.array([-way[1], way[0]]) / length
     box = team["start"]["size"][0]
-    slots = final_slots(team)
+    slots, radius = final_slots(team), body("paper-sim").radius
     out = []
     for _ in range(int(rng.integers(0, 9))):
         for _try in range(POST_TRIES):
@@ -138,7 +137,7 @@ def posts(rng: np.random.Generator, team: dict, body_radius: float = 0.15) -> li
                 post = {"kind": "rect", "center": [_r(p[0]), _r(p[1])],
                         "size": [_r(s[0]), _r(s[1])], "angle": _r(rng.uniform(0, math.pi), 4)}
                 reach = math.hypot(*s) / 2
-            gap = np.hypot(*(slots - p).T).min() - reach - body_radius
+            gap = np.hypot(*(slots - p).T).min() - reach - radius
             if gap >= FOOTPRINT_CLEAR:
                 out.append(post)
                 break

@@ -40,6 +40,9 @@ class Inputs:
     # vision, its leader lost from sight for longer than vision_hold: (distance, direction)
     # of where it was last seen, which the follower drives to
     last_seen: tuple[float, float] | None = None
+    # vision: (distance, direction) of every robot its camera sees this cycle, which it does
+    # not back into
+    seen: tuple = ()
 
 
 @dataclass(slots=True)
@@ -76,6 +79,7 @@ class Controller:
     _phi_l: float | None = None
     _phi_l_of: int = -1
     _backing: bool = False  # standing: backing into a slot behind it
+    _near: bool = False  # within reverse_near l_d of its slot (known: its leader's heading is)
     # the obstacle encounter in force: (heading at its start, its force-lets then, age in s);
     # None outside a repulsion range (_turned)
     _met: tuple | None = None
@@ -115,7 +119,7 @@ class Controller:
             omega, v_d = 0.0, 0.0
         elif mode == "arrived":  # at the target: no noise turning the formation round
             omega = 0.0
-        back = self._reverse_limit(u.ir)
+        back = self._reverse_limit(u.ir, u.phi, u.leader, u.seen) if self._near else 0.0
         v_d = max(v_d, -back)
         self.v = max(-min(p.v_max, back), min(p.v_max, dyn.relax(self.v, v_d, alpha, u.dt)))
         if mode == "stopped":
@@ -177,18 +181,24 @@ class Controller:
 
         return f
 
-    def _reverse_limit(self, ir) -> float:
+    def _reverse_limit(self, ir, phi: float, leader, seen) -> float:
         """The top reverse speed, v_reverse_max, slowed to 0 as the sensors that look
         backwards (mounted beyond 90 degrees) see something near: a robot backing into its
-        slot has no obstacle dynamics behind it, and two such robots back into each other."""
+        slot has no obstacle dynamics behind it, and two such robots back into each other.
+        Slowed as well for each robot it knows of behind it (its leader, what its camera
+        sees), as a sensor facing that way would read the gap between the bodies."""
         p, b = self.params, self.body
         top = p.v_reverse_max
         if top <= 0:
             return 0.0
         rear = b.rear_sensors
-        if not rear:
-            return top
-        return top * min(1.0, max(0.0, min([ir[k] for k in rear]) / b.range_max))
+        if rear:
+            top *= min(1.0, max(0.0, min([ir[k] for k in rear]) / b.range_max))
+        for l, psi in ((leader,) if leader is not None else ()) + seen:
+            c = math.cos(psi - phi)
+            if c < 0.0:  # behind it: backing up closes the gap at |v| (-c)
+                top *= min(1.0, max(0.0, (l - 2.0 * b.radius) / (b.range_max * -c)))
+        return top
 
     def _with_terms(self, u: Inputs, mode: str, f_form, v_d: float):
         """The formation's heading term and desired speed with the plugins' terms added.
@@ -220,6 +230,7 @@ class Controller:
         """(mode, heading term, desired speed, alpha, psi, l) for the row in force."""
         p = self.params
         self._calm = 0.0
+        self._near = p.reverse_near == math.inf
         if u.row is None:
             return "stopped", _zero, 0.0, p.alpha_col, None, None
         leader, dpsi, l_d = u.row
@@ -248,6 +259,9 @@ class Controller:
         if u.leader is None:  # leader silent beyond its hold time: slow down and stop
             return "lost", _zero, 0.0, p.alpha_col, None, None
         l, psi = u.leader
+        if u.leader_phi is not None and not self._near:
+            ex, ey = dyn.slot_offset(l, psi, u.leader_phi, dpsi, l_d)
+            self._near = math.hypot(ex, ey) < p.reverse_near * l_d
         v_ref = p.v_cruise if u.v_ref is None else u.v_ref
         kind = row_kind(leader, dpsi)
         if kind == "column":

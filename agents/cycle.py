@@ -183,8 +183,9 @@ class RobotCycle:
                     v_ref, leader_phi = p.speed, p.phi
         self.fp_count += 1
         search = self.fp_count % FIXED_POINTS_EVERY == 1
+        seen = tuple((d, phi + b) for _, d, b in s.blobs) if self.vision else ()
         out = self.ctl.step(Inputs(phi, s.ir, s.dt, None if s.halt else row, leader, v_ref, target,
-                                   leader_phi, s.t, last_seen),
+                                   leader_phi, s.t, last_seen, seen),
                             fixed_points=search and self.states)
         pose = None if self.vision else m.Pose(s.tick, s.t, self.dr.x, self.dr.y, self.dr.phi,
                                                out.speed)

@@ -52,6 +52,14 @@ class Params:
     v_approach: float = 0.4  # m/s, top speed of the approach to the slot
     slot_align: float = 0.06  # d_align / l_d: where the heading turns from the slot to the leader's
     slot_reverse: float = 0.1  # / l_d: a slot behind and nearer than this is backed into
+    # / l_d: farther from its slot than this a follower never backs up (only the slot's own
+    # last stretch is worth backing blind into), and nowhere does it back into a robot it
+    # knows is behind it (its leader; in vision mode every robot its camera sees). In the
+    # gauntlet's collisions (tuning seeds 1-100 and 1001-1200 alike) a robot backed into one
+    # behind it, mostly while forming from a random start: 7 runs of 800 on the tuning seeds
+    # had a contact with backing anywhere, 3 with 0.5 (685 formed and held, against 689),
+    # 3 with 0.1 (670: a follower ahead of its slot beside its leader looped round to it)
+    reverse_near: float = 0.5
     slot_leave: float = 1.5  # a settled robot leaves its slot at this many d_align (under 10 % of l_d)
     back_band: float = 0.2  # |cos| hysteresis of backing into a slot (0: none)
     arrival_radius: float = 0.05  # m: the lead robot stops this near its target

@@ -690,7 +690,8 @@ _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delt
              "lambda_tar", "leader_timeout", "v_stand", "v_approach", "slot_align",
              "vision_v_noise", "vision_v_heading", "vision_tau_min", "vision_tau_max",
              "vision_hold", "vision_tau_h")
-_NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "arrival_radius")
+_NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "reverse_near",
+                 "arrival_radius")
 _UNIT = ("track",)  # in [0, 1]
 
 
@@ -711,7 +712,7 @@ def _params(p: Any) -> dict:
         elif k == "standing":
             if v not in STANDING:
                 raise ScenarioError(f"{name}: expected one of {', '.join(STANDING)}, got {_short(v)}")
-        elif k == "v_reverse_max" and v == math.inf:
+        elif k in ("v_reverse_max", "reverse_near") and v == math.inf:
             pass  # no limit, as the paper's eq. (4)
         elif k in _UNIT:
             if not 0 <= _number(v, name) <= 1:

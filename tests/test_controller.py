@@ -122,17 +122,22 @@ def test_closed_loop_triangle_from_column_within_30s():
           f"t = {np.argmax(e < 0.15) * 0.02:.1f} s")
 
 
+# 0.1 m ahead of its slot, 1.5 m behind a leader that stands still (heading as the follower)
+NEAR_SLOT = dict(leader=(1.4, 0.0), v_ref=0.0, leader_phi=0.0)
+
+
 def test_backing_up_is_limited_on_paper_sim():
-    """Too close to its leader a follower backs up (eq. (4)), but no faster than the limit
-    of a robot that cannot see behind it."""
+    """Near its slot a follower backs into it, but no faster than the limit of a robot that
+    cannot see behind it; with neither limit, eq. (4) backs a follower 1 m too close to its
+    leader at full speed."""
     c = Controller(P, B, np.random.default_rng(0), v=0.0, with_fixed_points=False)
     for _ in range(200):
-        o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5), leader=(0.5, 0.0), v_ref=0.4))
+        o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5), **NEAR_SLOT))
     assert o.v_des == pytest.approx(-P.v_reverse_max)
     assert o.speed == pytest.approx(-P.v_reverse_max, abs=1e-6)
     from dataclasses import replace
-    c = Controller(replace(P, v_reverse_max=math.inf), B, np.random.default_rng(0),
-                   with_fixed_points=False)
+    c = Controller(replace(P, v_reverse_max=math.inf, reverse_near=math.inf), B,
+                   np.random.default_rng(0), with_fixed_points=False)
     for _ in range(200):
         o = c.step(Inputs(0.0, (0.6,) * 9, 0.02, (1, 0.0, 1.5), leader=(0.5, 0.0), v_ref=0.4))
     assert o.v_des == pytest.approx(-0.4 - 1.0 / P.t_delta)  # the paper's rule
@@ -140,9 +145,9 @@ def test_backing_up_is_limited_on_paper_sim():
 
 
 def test_backing_up_slows_to_a_stop_when_something_is_behind():
-    """The same follower, too close to its leader, with something 5 cm behind it on the
-    sensors mounted beyond 90 degrees (+-120 deg on paper-sim): it backs no faster than
-    that nearness allows, and not at all when the reading is 0."""
+    """The same follower, near its slot, with something 5 cm behind it on the sensors
+    mounted beyond 90 degrees (+-120 deg on paper-sim): it backs no faster than that
+    nearness allows, and not at all when the reading is 0."""
     rear = [i for i, a in enumerate(B.sensor_angles) if math.cos(a) < 0]
     assert rear  # paper-sim looks a little backwards
 
@@ -152,7 +157,7 @@ def test_backing_up_slows_to_a_stop_when_something_is_behind():
             ir[i] = reading
         c = Controller(P, B, np.random.default_rng(0), with_fixed_points=False)
         for _ in range(200):
-            o = c.step(Inputs(0.0, tuple(ir), 0.02, (1, 0.0, 1.5), leader=(0.5, 0.0), v_ref=0.4))
+            o = c.step(Inputs(0.0, tuple(ir), 0.02, (1, 0.0, 1.5), **NEAR_SLOT))
         return o.speed
 
     assert backing(B.range_max) == pytest.approx(-P.v_reverse_max, abs=1e-6)
@@ -175,6 +180,50 @@ def test_far_ahead_of_its_slot_a_follower_waits_rather_than_backing_blind():
 
     assert speed_ahead(3.0, 0.4) == pytest.approx(0.0, abs=1e-9)
     assert speed_ahead(0.12, 0.06) < 0.0
+
+
+def backing_speeds(u: Inputs, steps: int = 200) -> list[float]:
+    """The speeds of a controller held on the same inputs (open loop)."""
+    c = Controller(P, B, np.random.default_rng(0), with_fixed_points=False)
+    return [c.step(u).speed for _ in range(steps)]
+
+
+def test_a_follower_backs_into_its_slot_slowly_with_its_leader_behind_it():
+    """Facing away from a standing leader 0.45 m behind it (15 cm between the bodies, where
+    none of its sensors looks), its slot 0.1 m behind it, toward the leader: it backs into
+    the slot at most as fast as a rear sensor reading that gap would let it."""
+    u = Inputs(math.pi, (B.range_max,) * 9, 0.02, (1, 0.0, 0.35), leader=(0.45, 0.0),
+               v_ref=0.0, leader_phi=0.0)
+    speeds = backing_speeds(u)
+    assert min(speeds) < 0.0  # it still backs into its slot
+    assert min(speeds) >= -P.v_reverse_max * (0.45 - 2 * B.radius) / B.range_max - 1e-9
+
+
+def test_in_vision_a_follower_does_not_back_into_a_robot_its_camera_sees_behind_it():
+    """0.1 m ahead of its slot behind a standing leader it backs into the slot; a robot its
+    camera sees right behind it (5 cm between the bodies) slows that to what a rear sensor
+    would allow, one straight ahead does not."""
+    def slowest(seen):
+        return min(backing_speeds(Inputs(0.0, (B.range_max,) * 9, 0.02, (1, 0.0, 1.5),
+                                         seen=seen, **NEAR_SLOT)))
+
+    assert slowest(((0.9, 0.0),)) == pytest.approx(-P.v_reverse_max, abs=1e-6)
+    assert slowest(((0.35, math.pi),)) == pytest.approx(
+        -P.v_reverse_max * 0.05 / B.range_max, abs=1e-6)
+
+
+def test_far_from_its_slot_a_follower_never_backs_up():
+    """A leader standing 0.5 m ahead of it, the slot 1 m behind it (beyond reverse_near l_d):
+    it turns round to the slot rather than backing toward it blind; 0.1 m from the slot it
+    does back."""
+    def slowest(ahead):
+        return min(backing_speeds(Inputs(0.0, (B.range_max,) * 9, 0.02, (1, 0.0, 1.5),
+                                         leader=(1.5 - ahead, 0.0), v_ref=0.0,
+                                         leader_phi=0.0)))
+
+    assert P.reverse_near * 1.5 < 1.0
+    assert slowest(1.0) >= 0.0
+    assert slowest(0.1) < 0.0
 
 
 def stand_by(params, start, row=(1, math.pi / 4, 1.5), seconds=40.0, dt=0.02):

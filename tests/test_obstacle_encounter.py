@@ -129,7 +129,11 @@ def test_held_off_its_way_by_an_obstacle_a_khepera_drives_on_round_it():
     o = _turned_from_a_box(KP, box)
     assert not o.obstacle  # its heading is clear of the box: eq. (24) is not in force
     assert o.v_des > 0.0 and o.speed > 0.0
-    assert _turned_from_a_box(replace(KP, track_round=False), box).v_des < 0.0  # as before
+    # as before, where it would back up however far from its slot (reverse_near = inf);
+    # 0.3 m from its leader it is farther from its slot than reverse_near allows backing
+    assert _turned_from_a_box(replace(KP, track_round=False, reverse_near=math.inf),
+                              box).v_des < 0.0
+    assert _turned_from_a_box(replace(KP, track_round=False), box).v_des == 0.0
     # in the open the same heading is a robot turning round, which does not drive away
     assert _turned_from_a_box(KP, _ir(KB, {})).v_des <= 0.0
 

@@ -48,7 +48,7 @@ def test_reproduce_quick_runs_every_experiment(tmp_path):
 @pytest.mark.timeout(300)
 def test_reproduce_gives_a_known_experiment_its_verdicts(tmp_path):
     """short-hop, seed 1 (S_hex1 from a line start, 60 s, in one process): the team forms
-    (at 13.8 s, and stays formed to the end: "formed" means the same whether or not it must
+    (at 13.7 s, and stays formed to the end: "formed" means the same whether or not it must
     hold) and no robot touches another, so both its checks and its summary say match. A
     controller that does not hold the formation makes them differ."""
     r = subprocess.run([sys.executable, "-m", "swarm.cli", "reproduce", "--only", "short-hop",
@@ -65,7 +65,7 @@ def test_reproduce_gives_a_known_experiment_its_verdicts(tmp_path):
     checks = {x[3]: x for x in rest}
     print(summary, checks, sep="\n")
     assert sorted(checks) == ["formed_end", "no_collision"], rows
-    assert summary[2:] == ["1", "1 of 1", "1 of 1", "13.8 s / 13.8 s", "match"], summary
+    assert summary[2:] == ["1", "1 of 1", "1 of 1", "13.7 s / 13.7 s", "match"], summary
     assert checks["formed_end"][-1] == "match"
     assert checks["formed_end"][-2].startswith("over the last 10 s good "), checks
     assert checks["no_collision"][-1] == "match" and checks["no_collision"][-2].startswith(

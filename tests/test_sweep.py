@@ -79,9 +79,9 @@ def test_sweep_over_a_value_plots_each_value(tmp_path):
 def test_sweep_formed_columns_and_summary_match_the_recordings(tmp_path):
     """The `formed`, `time_to_formation` and `held_from` columns and the summary's aggregate,
     against times computed by hand from each run's recording (tests/helpers/recordings.py,
-    the report's rule written again). Seeds 1, 3 and 4 of a 20 s triangle form (at 3.24, 3.28 and 3.14 s)
+    the report's rule written again). Seeds 1, 3 and 4 of a 20 s triangle form (at 3.26, 3.30 and 3.42 s)
     and stay formed to the end, so "formed" means the same whether it is "formed once" or
-    "formed and held to the end". The same seeds over 4 s never form (3.14 s + the 1 s hold
+    "formed and held to the end". The same seeds over 4 s never form (3.26 s + the 1 s hold
     > 4 s)."""
     out = tmp_path / "sweep"
     r = _sweep("--n", "3", "--formation", "triangle", "--duration", "20", "--seeds", "1,3,4",
@@ -99,7 +99,7 @@ def test_sweep_formed_columns_and_summary_match_the_recordings(tmp_path):
         assert row["formed"] == "True", row
         assert float(row["time_to_formation"]) == pytest.approx(t0, abs=1e-6), (seed, row)
         assert float(row["held_from"]) == pytest.approx(t0, abs=1e-6), (seed, row)  # no break
-    assert mine == pytest.approx({1: 3.24, 3: 3.28, 4: 3.14}, abs=0.005)  # the docstring's
+    assert mine == pytest.approx({1: 3.26, 3: 3.30, 4: 3.42}, abs=0.005)  # the docstring's
     (agg,) = json.loads((out / "summary.json").read_text())["by_value"]["all"]
     times = sorted(mine.values())
     assert (agg["runs"], agg["formed"], agg["success_rate"]) == (3, 3, 1.0)

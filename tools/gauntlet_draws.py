@@ -7,7 +7,8 @@ in any order. No draw sets a controller parameter: every run uses the platform's
 
 Common to every family: a team of 3-12 robots, a formation drawn from the presets and
 generators that fit its size, a random start in a box (ids not sorted to their slots), a
-team heading and a target direction drawn independently, the target 18-28 m away. Families:
+team heading and a target direction drawn independently, the target 18-28 m away; the run
+lasts SETTLE (40 s) after the lead robot could reach its target, 80 s at least. Families:
 
 - random-start: that alone.
 - posts: 0-8 circles and boxes on the way to the target, none where the team stands at it.
@@ -30,12 +31,18 @@ import zlib
 import numpy as np
 
 from swarm import formation as fm
+from swarm import params
 from swarm.bodies import body
 
 FAMILIES = ("random-start", "posts", "switch", "failure", "crossing", "khepera", "vision",
             "radio-loss")
 GENERATORS = ("column", "line", "wedge", "polygon")
 DURATION = 80.0  # s: the latest event (35-40 s) leaves 40 s and more to form and hold
+# s a run goes on after the last thing that happens to its team (an event, or its lead robot
+# reaching its target at cruise speed): a run that ended as the lead arrived judged teams of
+# 9-12 still closing up behind it (on tuning seeds 1-100, 17 of the 36 posts, switch,
+# random-start and vision runs that failed at 80 s held by this rule's length)
+SETTLE = 40.0
 KHEPERA_SCALE = 0.1  # the paper-sim shapes (1.5 m) at Khepera scale (15 cm, as Sect. 5.2's)
 KHEPERA_DURATION = 150.0  # s: a Khepera cruises at 2 cm/s
 # m between a post's edge and a robot at its final slot: on tuning seeds 1-100, posts within
@@ -91,11 +98,20 @@ def draw_team(rng: np.random.Generator, first_id: int = 1, at=(0.0, 0.0), n_max:
                       "size": [_r(box), _r(box)], "spacing": _r(1.2 * scale), "order": "robots"}}
 
 
+def settled(floor: float, *teams: dict, robot: str = "paper-sim") -> float:
+    """The run's length: SETTLE s after the last lead robot could reach its target (its
+    straight way at the platform's cruise speed), and never under `floor`."""
+    v = params.for_platform(robot, 0.02).v_cruise
+    way = max(math.dist(t["start"]["at"], t["target"]) for t in teams)
+    return max(floor, _r(way / v + SETTLE, 1))
+
+
 def _scenario(team: dict, *more: dict, **top) -> dict:
     """The scenario data; its name says what was drawn ("gauntlet posts 7: wedge-9")."""
     teams = [team, *more]
+    duration = top.pop("duration", None) or settled(DURATION, *teams)
     top["name"] += ": " + "+".join(t.pop("name") for t in teams)
-    return {"duration": DURATION, "dt": 0.02, "clock": "lockstep", "robot": "paper-sim",
+    return {"duration": duration, "dt": 0.02, "clock": "lockstep", "robot": "paper-sim",
             **top, "team": teams}
 
 
@@ -176,7 +192,7 @@ def draw(family: str, seed: int) -> dict:
     if family == "crossing":
         first = draw_team(rng, n_max=8)
         second = crossing(rng, first)
-        return _scenario(first, second, name=name, duration=DURATION + 10.0)
+        return _scenario(first, second, name=name, duration=settled(DURATION + 10.0, first, second))
     team = draw_team(rng)
     if family == "posts":
         return _scenario(team, name=name, obstacle=posts(rng, team))

@@ -80,6 +80,8 @@ class Controller:
     _phi_l_of: int = -1
     _backing: bool = False  # standing: backing into a slot behind it
     _near: bool = False  # within reverse_near l_d of its slot (known: its leader's heading is)
+    # lead robot within lead_hold of its target: the course it holds there (None: farther)
+    _course: float | None = None
     # the obstacle encounter in force: (heading at its start, its force-lets then, age in s);
     # None outside a repulsion range (_turned)
     _met: tuple | None = None
@@ -231,6 +233,7 @@ class Controller:
         p = self.params
         self._calm = 0.0
         self._near = p.reverse_near == math.inf
+        course, self._course = self._course, None  # kept below by a lead robot near its target
         if u.row is None:
             return "stopped", _zero, 0.0, p.alpha_col, None, None
         leader, dpsi, l_d = u.row
@@ -239,7 +242,14 @@ class Controller:
                 return "wander", _zero, p.v_cruise, p.alpha_col, None, None
             dist, psi_t = u.target
             r = p.arrival_radius
-            self.arrived = dist <= (3 * r if self.arrived else r)
+            ahead = dist
+            if dist <= p.lead_hold:
+                # the last stretch on the course it came in on, the target's direction as it
+                # entered: homing on the target to the end turned it as it stopped (a small
+                # miss sideways is a large bearing near it), and the whole shape with it
+                psi_t = self._course = psi_t if course is None else course
+                ahead = dist * math.cos(u.target[1] - psi_t)  # left to go along that course
+            self.arrived = ahead <= (3 * r if self.arrived else r)
             if self.arrived:
                 return "arrived", _zero, 0.0, p.alpha_col, psi_t, dist
             # held off its course by something its sensors see, it slows, by lead_yield: side
@@ -247,7 +257,7 @@ class Controller:
             # one more off course lets the other pass instead of both marching on together.
             # In the open it turns to its target at speed (slowing there held its team back)
             k = p.lead_yield if sees else 0.0
-            v = dyn.v_lead(dist, r, p.v_cruise, p.t_delta)
+            v = dyn.v_lead(ahead, r, p.v_cruise, p.t_delta)
             v *= (1.0 - k) + k * max(0.0, math.cos(u.phi - psi_t))
             return ("lead", lambda ph: dyn.f_target(ph, psi_t, p.lambda_tar), v, p.alpha_col,
                     psi_t, dist)

@@ -63,6 +63,11 @@ class Params:
     slot_leave: float = 1.5  # a settled robot leaves its slot at this many d_align (under 10 % of l_d)
     back_band: float = 0.2  # |cos| hysteresis of backing into a slot (0: none)
     arrival_radius: float = 0.05  # m: the lead robot stops this near its target
+    # m: within this of its target the lead robot holds the course it came in on (the
+    # target's direction there) and stops where the target is abeam or within arrival_radius;
+    # 0: it homes on the target to the end, as the paper's (turning as it stops, a few
+    # centimetres off sideways being a large bearing there, and its team's shape with it)
+    lead_hold: float = 0.0
     # Beyond the paper: in motion, the weight of the slot-tracking terms (agents/dynamics.py
     # v_track) against the row's own, where the leader's heading is known (its broadcast).
     # In the oblique dynamics (6)-(11) a follower off its bearing drifts back at about
@@ -167,6 +172,7 @@ def paper_sim(dt: float = 0.02) -> Params:
         # 0.05, 61 of 72, 2 runs with a contact
         v_reverse_max=0.05,
         standing="slot", v_stand=0.05, v_approach=0.4, arrival_radius=0.05,
+        lead_hold=1.0,
     )
 
 
@@ -187,6 +193,7 @@ def khepera(dt: float = 0.06) -> Params:
         v_reverse_max=0.0025,
         # the paper-sim values scaled by cruise speed (0.02 / 0.4) and by body (6 / 30 cm)
         standing="slot", v_stand=0.0025, v_approach=0.02, arrival_radius=0.01,
+        lead_hold=0.1,  # paper-sim's at the gauntlet's Khepera scale (its shapes at a tenth)
         # paper-sim's scaled by cruise speed; ten 60 ms cycles
         vision_v_noise=0.0004, vision_v_heading=0.0005, vision_tau_min=0.6,
         # IR clipped at 2 cm, six sensors all facing forward (the fields say why)

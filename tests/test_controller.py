@@ -1,5 +1,6 @@
 """One controller step: properties, and a closed loop with no transport."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -327,3 +328,35 @@ def test_a_lead_robot_off_its_course_slows_and_lets_the_other_pass():
     assert v_des(replace(P, lead_yield=0.0), math.radians(80)) == pytest.approx(P.v_cruise)
     with pytest.raises(ValueError, match="params.lead_yield"):
         replace(P, lead_yield=2.0)
+
+
+def _drive_lead_to(params, tx, ty, phi=0.0, seconds=30.0):
+    """A lead robot from the origin to (tx, ty): (distance left, heading, mode) each step."""
+    c = Controller(params, B, np.random.default_rng(1), with_fixed_points=False)
+    x, y, dt, track = 0.0, 0.0, 0.02, []
+    for _ in range(int(seconds / dt)):
+        o = c.step(Inputs(phi, (0.6,) * 9, dt, (0, 0.0, 1.5),
+                          target=(math.hypot(tx - x, ty - y), math.atan2(ty - y, tx - x))))
+        x, y = x + o.speed * math.cos(phi) * dt, y + o.speed * math.sin(phi) * dt
+        phi += o.omega * dt
+        track.append((math.hypot(tx - x, ty - y), phi, o.mode, math.atan2(ty - y, tx - x)))
+    return track
+
+
+def test_a_lead_robot_holds_its_course_on_the_last_stretch():
+    """Within lead_hold of its target the lead robot keeps the course it came in on and stops
+    with the target abeam or reached: it does not turn round (and its team's shape with it)
+    to home on a target a few centimetres to its side."""
+    # turned away at the start: still swinging onto the target as it comes within 1 m
+    track = _drive_lead_to(P, 1.6, 0.9, phi=-0.6)
+    k = next(i for i, t in enumerate(track) if t[0] <= P.lead_hold)
+    course = track[k][3]  # the target's direction as it came within lead_hold
+    assert track[-1][2] == "arrived"
+    assert abs(wrap(track[-1][1] - course)) < 0.05
+    assert track[-1][0] < 0.1
+    # homing to the end, as the paper's, it turns on the last centimetres instead
+    homing = _drive_lead_to(dataclasses.replace(P, lead_hold=0.0), 1.6, 0.9, phi=-0.6)
+    k = next(i for i, t in enumerate(homing) if t[0] <= P.lead_hold)
+    print(f"heading at the stop off the course at 1 m: held {wrap(track[-1][1] - course):+.3f} "
+          f"rad, homing {wrap(homing[-1][1] - homing[k][3]):+.3f} rad; "
+          f"stopped {track[-1][0] * 100:.1f} cm and {homing[-1][0] * 100:.1f} cm off")

@@ -13,7 +13,7 @@ import numpy as np
 
 from agents import dynamics as dyn
 from agents.controller import Controller, Inputs
-from agents.sighting import LeaderTrack, place
+from agents.sighting import LeaderTrack, place, shape_heading, slot_offsets
 from swarm import messages as m
 from swarm import plugins
 from swarm import scenario as sc
@@ -70,6 +70,10 @@ class RobotCycle:
         self.fp_count = 0
         self.ctl_dt = scenario.dt
         self.state_key: tuple | None = None  # (mode, leader, obstacle) of the last state sent
+        # vision: every robot's slot relative to the lead's (sighting.slot_offsets), and the
+        # rows of S they were placed from
+        self._offsets: dict[int, tuple[float, float]] = {}
+        self._offsets_of: dict | None = None
 
     def _params(self, dt: float):
         return for_platform(self.sc.robot, round(dt, 6), **self.sc.params)
@@ -113,12 +117,7 @@ class RobotCycle:
         past their slots; but S gives every robot the target and its own slot, which say
         when the lead slows. Ahead of its slot the follower takes the lead for nearer the
         target than it is and slows the more; behind it, sooner at cruise speed."""
-        rows = team["rows"]
-        ox = oy = 0.0  # this robot's place relative to the lead, in the lead's frame
-        rid, hops = self.id, 0
-        while rid in rows and rows[rid][0] != 0 and hops < len(rows):  # (S has no cycles)
-            lid, dpsi, l_d = rows[rid]
-            ox, oy, rid, hops = ox - l_d * math.cos(dpsi), oy + l_d * math.sin(dpsi), lid, hops + 1
+        ox, oy = self.offsets(team).get(self.id, (0.0, 0.0))  # its slot from the lead's
         c, si = math.cos(phi), math.sin(phi)
         lx = self.dr.x - (c * ox - si * oy)
         ly = self.dr.y - (si * ox + c * oy)
@@ -130,6 +129,32 @@ class RobotCycle:
             # follower past its place puts the lead past the target, which is no way to go)
             dist = max(0.0, c * (tx - lx) + si * (ty - ly))
         return dyn.v_lead(dist, q.arrival_radius, q.v_cruise, q.t_delta)
+
+    def offsets(self, team: dict) -> dict[int, tuple[float, float]]:
+        """The team's slots relative to its lead's, placed once for each S."""
+        rows = team["rows"]
+        if self._offsets_of is not rows:
+            self._offsets_of, self._offsets = rows, slot_offsets(rows)
+        return self._offsets
+
+    def _team_heading(self, team: dict, t: float, phi: float) -> float:
+        """Vision: the heading a standing leader is taken to face (`phi`: its track's).
+        A camera sees no turning on the spot, so a track holds the heading its robot last
+        drove in, and a settled robot still turns a tenth of a radian from that to its own
+        leader's heading: its followers stood placed in a frame it had left. But so turns
+        every settled robot, its leader to its own, and a standing team faces one way: the
+        way that turns S's slots onto where the camera sees the team's standing robots
+        (sighting.shape_heading), fitted on two or more of them besides this one (whose own
+        error would fit itself away); with fewer, the track's heading."""
+        hold = self.ctl.params.vision_hold + 1e-9
+        offsets = self.offsets(team)
+        pairs = []
+        for rid in team["rows"]:
+            tr = self.tracks.get(rid)
+            if (tr is not None and rid != self.id and rid in offsets and t - tr.t <= hold
+                    and tr.speed() == 0.0):
+                pairs.append((offsets[rid], (tr.x, tr.y)))
+        return shape_heading(pairs) if len(pairs) >= 2 else phi
 
     def finish(self, s: m.Sensors, team, row, p: m.Pose | None):
         """The rest of the cycle, with the leader's broadcast `p` if `needs_leader`:
@@ -154,6 +179,8 @@ class RobotCycle:
                         x, y = tr.predict(s.t)  # unseen a while: carried on its track
                         leader = dr.towards(x, y)
                         v_ref, leader_phi = tr.speed(), tr.heading
+                        if v_ref == 0.0 and leader_phi is not None:
+                            leader_phi = self._team_heading(team, s.t, leader_phi)
                         if v_ref is not None and leader_phi is not None and team["target"]:
                             v_ref = min(v_ref, self._lead_speed(team, leader_phi))
                     else:

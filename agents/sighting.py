@@ -60,6 +60,12 @@ HEADING_OUT = 20.0
 # at its top reverse speed is measured at it give or take the noise (or rounding, by an exact
 # camera), and read as driving forwards it turns its heading, and every slot placed by it,
 # round by pi
+# how far out of the speed's noise a speed must stand to be told at all (and at least
+# v_heading): a standing leader read as creeping at its noise (a centimetre a second behind
+# a noisy camera) weighed the paper's terms into its follower's standing dynamics by as much
+# (dyn.standing_weight), and turned the follower off its leader's heading, unseen by its own
+# followers
+STILL_OUT = 3.0  # times the speed's noise
 BACK_OUT = 5.0  # times the speed's noise
 BACK_SLACK = 1.05  # times v_back
 
@@ -99,6 +105,7 @@ class LeaderTrack:
     tau_h: float = 0.0  # s: the heading is read off the velocity averaged over this long
     hvx: float = 0.0
     hvy: float = 0.0
+    noise: float = 0.0  # m/s, the speed's noise (std per axis) at the time constant in use
 
     def update(self, leader: int, t: float, px: float, py: float) -> None:
         """A sighting of `leader` at (px, py) at time t; another leader starts a new track."""
@@ -129,8 +136,8 @@ class LeaderTrack:
             self.var += k * ((ex * ex + ey * ey) / 2 - self.var)
             sigma = math.sqrt(self.var)
             self.tau = time_constant(sigma, dt, self.v_noise, self.tau_min, self.tau_max)
+            self.noise = noise = speed_noise(sigma, dt, self.tau)
             if self.settled(t):
-                noise = speed_noise(sigma, dt, self.tau)
                 self._turn(max(self.v_heading, HEADING_OUT * noise),
                            self.v_back * BACK_SLACK + BACK_OUT * noise)
         self.n, self.t = self.n + 1, t
@@ -166,5 +173,40 @@ class LeaderTrack:
         if not self.settled(self.t):
             return None
         if self.heading is None:
-            return math.hypot(self.vx, self.vy)
-        return self.vx * math.cos(self.heading) + self.vy * math.sin(self.heading)
+            v = math.hypot(self.vx, self.vy)
+        else:
+            v = self.vx * math.cos(self.heading) + self.vy * math.sin(self.heading)
+        return 0.0 if abs(v) < max(self.v_heading, STILL_OUT * self.noise) else v
+
+
+def slot_offsets(rows: dict) -> dict[int, tuple[float, float]]:
+    """Each robot's slot relative to the lead robot's position, in the lead's frame (x ahead),
+    through the chain of rows {id: (leader, dpsi, l)} (leader 0: the lead); a robot whose
+    chain does not reach the lead is left out."""
+    out: dict[int, tuple[float, float]] = {}
+    for rid in rows:
+        ox = oy = 0.0
+        cur, hops = rid, 0
+        while cur in rows and rows[cur][0] != 0 and hops <= len(rows):
+            lid, dpsi, l_d = rows[cur]
+            ox, oy, cur, hops = ox - l_d * math.cos(dpsi), oy + l_d * math.sin(dpsi), lid, hops + 1
+        if cur in rows and rows[cur][0] == 0:
+            out[rid] = (ox, oy)
+    return out
+
+
+def shape_heading(pairs) -> float:
+    """The heading of a team's frame: the turn that best lays the slots (x, y in the lead's
+    frame, `slot_offsets`) onto the places seen, in least squares, for pairs
+    ((slot_x, slot_y), (x, y)) of two or more robots (as formation.shape_error fits it)."""
+    n = len(pairs)
+    sx = sum(o[0] for o, _ in pairs) / n
+    sy = sum(o[1] for o, _ in pairs) / n
+    px = sum(p[0] for _, p in pairs) / n
+    py = sum(p[1] for _, p in pairs) / n
+    cross = dot = 0.0
+    for (ox, oy), (x, y) in pairs:
+        ax, ay, bx, by = ox - sx, oy - sy, x - px, y - py
+        cross += ax * by - ay * bx
+        dot += ax * bx + ay * by
+    return math.atan2(cross, dot)

@@ -143,3 +143,94 @@ def test_a_leader_backing_at_its_top_reverse_speed_is_not_turned_round():
                 flips += 1
         assert flips == 0, f"noisy={noisy}"
         assert tr.heading == pytest.approx(0.0, abs=0.2)
+
+
+def test_a_leader_standing_before_a_noisy_camera_reads_as_standing():
+    """Sect. 5.3's errors on a leader that drives 4 m and stops 1.5 m abeam a still follower:
+    once stopped, the speed told is 0 nearly always, not the filter's noise (a centimetre a second,
+    which weighed the paper's terms into a follower's standing dynamics and turned it);
+    while it drives, its speed."""
+    import numpy as np
+
+    rng = np.random.default_rng(5)
+    tr = track()
+    y, moving, standing = -4.0, [], []
+    for k in range(1500):
+        y += (0.4 if k < 500 else 0.0) * DT
+        d, b = vision_reading((0.0, 0.0, 0.0), (1.5, y, math.pi / 2), rng)
+        tr.update(1, k * DT, *place(0.0, 0.0, 0.0, d, b))
+        if 300 <= k < 500:
+            moving.append(tr.speed())
+        elif k >= 1000:
+            standing.append(tr.speed())
+    assert min(moving) > 0.3
+    assert tr.noise > 0.001
+    # beyond three standard deviations of the speed's noise now and then, as noise goes
+    assert standing.count(0.0) >= 0.98 * len(standing)
+
+
+def test_slot_offsets_follow_the_chain_from_the_lead():
+    from agents.sighting import slot_offsets
+
+    # 1 leads; 2 a column 1.5 m behind it; 3 at 1.5 m beside-behind 2 (dpsi pi/2: abeam left)
+    rows = {1: (0, 0.0, 0.0), 2: (1, 0.0, 1.5), 3: (2, math.pi / 2, 1.5), 4: (9, 0.0, 1.0)}
+    out = slot_offsets(rows)
+    assert out[1] == (0.0, 0.0)
+    assert out[2] == pytest.approx((-1.5, 0.0))
+    assert out[3] == pytest.approx((-1.5, 1.5))
+    assert 4 not in out  # its leader is not in the team
+
+
+def test_shape_heading_finds_the_turn_of_the_slots():
+    from agents.sighting import shape_heading
+
+    slots = [(0.0, 0.0), (-1.5, 0.0), (-1.5, 1.5), (-3.0, -1.0)]
+    for th in (0.3, -2.9, math.pi / 2):
+        c, s = math.cos(th), math.sin(th)
+        seen = [(4.0 + c * x - s * y, -2.0 + s * x + c * y) for x, y in slots]
+        assert shape_heading(list(zip(slots, seen, strict=True))) == pytest.approx(th)
+
+
+def test_a_standing_vision_follower_places_its_leader_by_the_team_seen():
+    """A follower whose standing leader's track holds a heading 0.2 rad off the way the team
+    stands (the leader turned on the spot after it stopped) takes the team's heading from
+    where it sees the standing robots, fitted to S; it takes its track's with fewer than
+    two of them in sight."""
+    import dataclasses
+
+    from agents.cycle import RobotCycle
+    from swarm import messages as m
+    from swarm import scenario as sc
+
+    s = dataclasses.replace(sc.default(4, "column-4", 60.0), sensing="vision", clock="lockstep")
+    team = {"lead": 1, "target": (50.0, 0.0), "name": "column-4",
+            "rows": {1: (0, 0.0, 0.0), 2: (1, 0.0, 1.5), 3: (2, 0.0, 1.5), 4: (3, 0.0, 1.5)}}
+    th = 0.4  # the team faces this way; robot 4 stands in its slot, 4.5 m behind the lead
+    c, si = math.cos(th), math.sin(th)
+    place_of = {rid: (10.0 - 1.5 * (rid - 1) * c, 5.0 - 1.5 * (rid - 1) * si) for rid in team["rows"]}
+
+    def follower(seen: tuple[int, ...]) -> float:
+        rc = RobotCycle(4, s, states=False)
+        rc.dr.x, rc.dr.y, rc.dr.phi = place_of[4][0], place_of[4][1], th
+        for rid in seen:  # each drove in at th - 0.2 and then stood
+            tr = rc.tracks[rid] = track()
+            x0, y0 = place_of[rid]
+            for k in range(400):
+                back = 0.4 * max(0.0, 100 - k) * DT  # driving up until k = 100, then still
+                tr.update(rid, k * DT, x0 - back * math.cos(th - 0.2),
+                          y0 - back * math.sin(th - 0.2))
+        got = []
+        rc.ctl.step = lambda u, fixed_points=None: got.append(u) or _still()
+        sensors = m.Sensors(400, 400 * DT, DT, (0.6,) * len(rc.body.sensor_angles),
+                            (0.0, 0.0), (), 1, False)
+        rc.finish(sensors, team, team["rows"][4], None)
+        return got[0].leader_phi
+
+    assert follower((3, 2, 1)) == pytest.approx(th, abs=1e-6)  # the team fitted: th
+    assert follower((3,)) == pytest.approx(th - 0.2, abs=1e-3)  # its leader alone: the track's
+
+
+def _still():
+    from agents.controller import Output
+
+    return Output(0.0, 0.0, 0.0, 0.0, "column", False, 0.0, 0.0, None, None)

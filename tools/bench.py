@@ -406,7 +406,55 @@ def table(res: dict) -> str:
     return "\n".join(lines)
 
 
+# what the bench's processes import, compiled once before anything is timed
+WARM_IMPORTS = ("numpy, zenoh, msgspec, msgpack, mcap.reader, swarm.cli.__main__, agents.robot, "
+                "agents.host, world.world, swarm.supervisor.supervisor, swarm.engine.inproc, "
+                "swarm.recording, swarm.cli.router")
+
+
+class CachedBytecode:
+    """While the bench runs, every process it starts reads compiled modules, as a user's
+    Python does (it writes them beside the sources, and pip compiles an installed package's
+    at install): an environment with PYTHONDONTWRITEBYTECODE set had each `swarm` process
+    compile the swarm's sources anew at every start, while the peer's, installed by pip,
+    came compiled. Modules compile into a folder of the bench's own (PYTHONPYCACHEPREFIX,
+    unless one is set), warmed up once before anything is timed; the environment is put
+    back after."""
+
+    def __enter__(self):
+        import subprocess
+        import tempfile
+
+        self.saved = {k: os.environ.get(k) for k in ("PYTHONDONTWRITEBYTECODE",
+                                                      "PYTHONPYCACHEPREFIX")}
+        self.folder = None
+        os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+        if not os.environ.get("PYTHONPYCACHEPREFIX"):
+            self.folder = tempfile.mkdtemp(prefix="swarm-bench-pyc-")
+            os.environ["PYTHONPYCACHEPREFIX"] = self.folder
+        subprocess.run([sys.executable, "-c", f"import {WARM_IMPORTS}"], capture_output=True,
+                       timeout=300)
+        return os.environ["PYTHONPYCACHEPREFIX"]
+
+    def __exit__(self, *exc):
+        import shutil
+
+        for k, v in self.saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        if self.folder:
+            shutil.rmtree(self.folder, ignore_errors=True)
+        return False
+
+
 def main(args: argparse.Namespace) -> int:
+    with CachedBytecode():
+        return _main(args)
+
+
+def _main(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
@@ -421,7 +469,7 @@ def main(args: argparse.Namespace) -> int:
     args.window = args.window or (4.0 if quick else 10.0)
     lock_n = args.lockstep_n or (QUICK_LOCKSTEP_N if quick else LOCKSTEP_N)
     real_n = args.realtime_n or (QUICK_REALTIME_N if quick else REALTIME_N)
-    res: dict = {"machine": machine(), "options": {
+    res: dict = {"machine": {**machine(), "bytecode": "compiled once, then cached"}, "options": {
         "quick": quick, "window_s": args.window, "warmup_s": args.warmup, "dt": DT,
         "lockstep_n": lock_n, "realtime_n": real_n, "record": not args.no_record}}
     t0 = time.monotonic()

@@ -84,6 +84,8 @@ def run(steps: int = 3000, n: int = 6) -> dict:
     if where is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(where), env.get("PYTHONPATH", "")])
     env["MPLBACKEND"] = "Agg"
+    # once untimed, as ours are warmed: its modules compile where bytecode is cached
+    timed([sys.executable, "-c", LOOP, "2", str(n)], env)
     out, wall, cpu = timed([sys.executable, "-c", LOOP, str(steps), str(n)], env)
     if out.returncode != 0:
         raise RuntimeError(f"the Robotarium loop failed: {out.stderr.strip().splitlines()[-1:]}")

@@ -390,15 +390,14 @@ def test_the_foxglove_windows_are_the_jsons():
 
 
 def test_the_vision_prose_is_its_sweeps():
-    """docs/paper.md names the hexagon runs that fail with and without the camera's errors,
-    and the one's mean error over its last 10 s, as the kept sweep has them."""
+    """docs/paper.md says every hexagon run holds with and without the camera's errors, as
+    the kept sweep has them."""
     runs = kept("vision/hexagon.json")["runs"]
-    failed = {r["vision.noise"]: r for r in runs if r["held_from"] is None or r["collisions"]}
-    assert False not in failed, "the page says every exact-camera seed holds"
-    r = failed[True]
-    assert [x["seed"] for x in runs if x["vision.noise"] and x["held_from"] is None] == [r["seed"]]
-    assert_quotes("docs/paper.md", f"with them, seed {r['seed']} does not hold to the end",
-                  f"the mean error over the last 10 s {r['error_last_10s']:.3f} m")
+    failed = [(r["vision.noise"], r["seed"]) for r in runs
+              if r["held_from"] is None or r["collisions"]]
+    assert not failed, f"the page says every seed holds; these do not: {failed}"
+    assert_quotes("docs/paper.md", "With the camera's errors and without, every hexagon seed "
+                  "forms and holds to the end.")
 
 
 def test_the_robot_memory_prose_is_its_bench_json():

@@ -56,16 +56,16 @@ def time_constant(sigma: float, dt: float, v_noise: float, tau_min: float,
 # heading: at twenty standard deviations that direction is within 3 deg, and a still
 # leader's noise never gets there (exp(-200) on the speed's two axes)
 HEADING_OUT = 20.0
-# how far above v_back a speed must stand to be read as forwards for certain: a leader backing
-# at its top reverse speed is measured at it give or take the noise (or rounding, by an exact
-# camera), and read as driving forwards it turns its heading, and every slot placed by it,
-# round by pi
 # how far out of the speed's noise a speed must stand to be told at all (and at least
 # v_heading): a standing leader read as creeping at its noise (a centimetre a second behind
 # a noisy camera) weighed the paper's terms into its follower's standing dynamics by as much
 # (dyn.standing_weight), and turned the follower off its leader's heading, unseen by its own
 # followers
 STILL_OUT = 3.0  # times the speed's noise
+# how far above v_back a speed must stand to be read as forwards for certain: a leader backing
+# at its top reverse speed is measured at it give or take the noise (or rounding, by an exact
+# camera), and read as driving forwards it turns its heading, and every slot placed by it,
+# round by pi
 BACK_OUT = 5.0  # times the speed's noise
 BACK_SLACK = 1.05  # times v_back
 

@@ -698,10 +698,10 @@ _UNIT = ("track",)  # in [0, 1]
 def _params(p: Any) -> dict:
     from dataclasses import fields
 
-
     if not isinstance(p, dict):
         raise ScenarioError(f"params: expected a table, got {_short(p)}")
     known = {f.name for f in fields(Params)}
+    switches = {f.name for f in fields(Params) if f.type in ("bool", bool)}
     for k, v in p.items():
         name = f"params.{k}"
         if k not in known:
@@ -712,6 +712,9 @@ def _params(p: Any) -> dict:
         elif k == "standing":
             if v not in STANDING:
                 raise ScenarioError(f"{name}: expected one of {', '.join(STANDING)}, got {_short(v)}")
+        elif k in switches:
+            if not isinstance(v, bool):
+                raise ScenarioError(f"{name}: expected true or false, got {_short(v)}")
         elif k in ("v_reverse_max", "reverse_near") and v == math.inf:
             pass  # no limit, as the paper's eq. (4)
         elif k in _UNIT:

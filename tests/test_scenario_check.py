@@ -201,6 +201,8 @@ BAD = [
     ("params unknown", BASE + "[params]\nspeed = 1.0\n", "params.speed: unknown parameter"),
     ("params line rule", BASE + '[params]\nline_rule = "fast"\n',
      "params.line_rule: expected paper or invariant"),
+    ("params switch a number", BASE + "[params]\nblind_contact = 1\n",
+     "params.blind_contact: expected true or false, got 1"),
 ]
 
 
@@ -490,3 +492,10 @@ def test_formation_file_wherever_a_formation_name_is(tmp_path):
                       "tcp/127.0.0.1:7447")
     assert "--n" not in kids
     assert kids[kids.index("--formation") + 1] == str((Path.cwd() / "tri.toml").resolve())
+
+
+def test_a_switch_parameter_takes_true_and_false(tmp_path):
+    """The platform's switches (blind_contact, track_round) are true / false in a file, as
+    docs/scenarios.md gives them; a number there is refused above."""
+    on = sc.load(write(tmp_path, BASE + "[params]\nblind_contact = true\ntrack_round = false\n"))
+    assert on.params == {"blind_contact": True, "track_round": False}

@@ -95,17 +95,25 @@ class Controller:
         than the step itself; the robot asks for them every few cycles."""
         p, b = self.params, self.body
         r_min = b.range_min if p.blind_contact else 0.0
-        lets = dyn.obstacle_forcelets(u.ir, b.sensor_angles, p, b.radius, b.sensor_width,
-                                      b.range_max, r_min)
+        ir, angles = u.ir, b.sensor_angles
+        if p.gap_width > 0:
+            ir, angles = dyn.with_gaps(ir, angles, b.radius, b.range_max,
+                                       p.gap_width * b.diameter)
+        lets = dyn.obstacle_forcelets(ir, angles, p, b.radius, b.sensor_width, b.range_max,
+                                      r_min)
         u_obs = dyn.u_obstacles(u.phi, u.phi, lets) if lets else 0.0
         in_obs = bool(lets) and u_obs > 0
-        d_min = min(d for d in u.ir if d < b.range_max - 1e-9) if lets else b.range_max
+        d_min = min(d for d in ir if d < b.range_max - 1e-9) if lets else b.range_max
 
         mode, f_form, v_d, alpha, psi, l = self._formation(u, bool(lets))
         if self.terms and mode not in ("stopped", "arrived"):
             f_form, v_d = self._with_terms(u, mode, f_form, v_d)
         if in_obs:  # eq. (22): the obstacle term dominates the velocity
             v_d, alpha = dyn.v_obstacle(d_min, p.t2c_obs, r_min), p.alpha_obs
+        elif lets and p.guard_ahead > 0:
+            v_s = dyn.v_ahead(ir, angles, b.range_max, p.guard_ahead * p.t2c_obs, r_min)
+            if v_s < v_d:
+                v_d, alpha = v_s, p.alpha_obs
 
         q = p.q_wander if mode == "wander" else p.q_stoch
         # settled on its slot a robot sits at an attractor with nowhere to go: the noise, there

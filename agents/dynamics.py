@@ -124,6 +124,46 @@ def obstacle_forcelets(ranges, sensor_angles, p: Params, radius: float, sensor_w
     return out
 
 
+@cython.locals(radius=cython.double, range_max=cython.double, width=cython.double,
+               i=cython.int, j=cython.int, n=cython.int, di=cython.double, dj=cython.double,
+               ax=cython.double, ay=cython.double, bx=cython.double, by=cython.double,
+               mx=cython.double, my=cython.double, best=cython.double, bx_=cython.double,
+               by_=cython.double)
+def with_gaps(ranges, sensor_angles, radius: float, range_max: float, width: float):
+    """(ranges, angles): the readings, and where the way ahead passes between two things the
+    sensors see closer together than `width`, one more reading: of the wall that opening is
+    taken for, at its middle, its distance from the rim (the nearest such opening's).
+
+    A sensor sees along its axis from the rim, at (R + d_s)(cos theta_s, sin theta_s) in
+    the robot's frame; between two hits on either side of the heading closer together than
+    the robot is wide it cannot pass. Seen as two force-lets beside the heading, the two
+    sides' repulsion cancelled, the potential (25) stayed negative and (24) never slowed
+    the robot: one drove into the gap between a box and a post, on a box corner that no
+    sensor's ray met, and stayed wedged there."""
+    n = len(ranges)
+    best = math.inf
+    bx_ = by_ = 0.0
+    for i in range(n):
+        if sensor_angles[i] >= 0.0 or ranges[i] >= range_max - 1e-9:
+            continue
+        di = radius + ranges[i]
+        ax, ay = di * cos(sensor_angles[i]), di * sin(sensor_angles[i])
+        for j in range(n):
+            if sensor_angles[j] <= 0.0 or ranges[j] >= range_max - 1e-9:
+                continue
+            dj = radius + ranges[j]
+            bx, by = dj * cos(sensor_angles[j]), dj * sin(sensor_angles[j])
+            if (bx - ax) * (bx - ax) + (by - ay) * (by - ay) >= width * width:
+                continue
+            mx, my = (ax + bx) / 2, (ay + by) / 2
+            if mx > 0.0 and mx * mx + my * my < best:
+                best, bx_, by_ = mx * mx + my * my, mx, my
+    if best == math.inf:
+        return ranges, sensor_angles
+    return (tuple(ranges) + (max(0.0, math.hypot(bx_, by_) - radius),),
+            tuple(sensor_angles) + (atan2(by_, bx_),))
+
+
 def f_obstacles(phi, phi_now: float, forcelets):
     """Eqs. (19)-(20) at heading(s) phi, for force-lets erected at heading phi_now."""
     if isinstance(phi, np.ndarray):
@@ -209,6 +249,25 @@ def v_obstacle(d_min: float, t2c: float, range_min: float = 0.0) -> float:
     obstruction may be touching, obstacle_forcelets; v = range_min / t2c, 2.9 mm/s for a
     Khepera, pushed a robot on into a box it was already against)."""
     return max(0.0, d_min - range_min) / t2c
+
+
+@cython.locals(range_max=cython.double, t2c=cython.double, range_min=cython.double,
+               d=cython.double, theta=cython.double, c=cython.double, v=cython.double)
+@cython.returns(cython.double)
+def v_ahead(ranges, sensor_angles, range_max: float, t2c: float, range_min: float = 0.0
+            ) -> float:
+    """Eq. (24) along each sensor that looks ahead: at path velocity v an obstruction seen
+    at theta_s closes at v cos(theta_s), so v <= (d_s - range_min) / (t2c cos(theta_s)) keeps
+    the time to contact t2c with each. Eq. (22) applies (24) only inside a repulsion range;
+    outside it (the potential (25) summed over the sensors being negative) a robot turning
+    towards a standing one beside its heading drove into it at up to 0.7 m/s. inf where no
+    sensor ahead sees anything."""
+    v = math.inf
+    for d, theta in zip(ranges, sensor_angles, strict=True):
+        c = cos(theta)
+        if d < range_max - 1e-9 and c > 1e-9:
+            v = min(v, max(0.0, d - range_min) / (t2c * c))
+    return v
 
 
 @cython.ccall

@@ -101,6 +101,17 @@ class Params:
     # 1-4, first formed at 11.4, 17.6, 19.7, 10.3 s without it; never, never, 85.1, 10.3 s
     # with it).
     blind_contact: bool = False
+    # Beyond the paper: outside a repulsion range too, a time to contact of guard_ahead x
+    # t2c_obs is kept with whatever each sensor ahead sees, along that sensor (agents/
+    # dynamics.py v_ahead). Without it a robot turning towards a standing robot beside its
+    # heading drove into it (the gauntlet's report seeds: 5 of 8 runs with a contact were of
+    # this kind). 0: off.
+    guard_ahead: float = 0.25
+    # Beyond the paper: an opening narrower than this many body diameters between two things
+    # the sensors see is taken for a wall between them (agents/dynamics.py with_gaps): a
+    # robot drove into the gap between a box and a post, its two sides' force-lets
+    # cancelling, and stayed wedged there. 0: off.
+    gap_width: float = 1.25
     # Beyond the paper: with slot tracking on, where the sensors see something and the
     # heading is more than 90 deg off the tracking velocity, the row's own speed (forward
     # only) replaces tracking's (negative) one (agents/controller.py _tracking). On for the
@@ -139,7 +150,8 @@ class Params:
                              f"got {self.standing!r}")
         for name, lo, hi in (("track", 0.0, 1.0), ("lead_yield", 0.0, 1.0),
                              ("back_band", 0.0, 0.99), ("slot_leave", 1.0, math.inf),
-                             ("track_tau", 0.0, math.inf)):
+                             ("track_tau", 0.0, math.inf), ("gap_width", 0.0, math.inf),
+                             ("guard_ahead", 0.0, math.inf)):
             x = getattr(self, name)
             if not lo <= x <= hi:
                 raise ValueError(f"params.{name}: must be in [{lo:g}, {hi:g}], got {x!r}")

@@ -691,7 +691,7 @@ _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delt
              "vision_v_noise", "vision_v_heading", "vision_tau_min", "vision_tau_max",
              "vision_hold", "vision_tau_h")
 _NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "reverse_near",
-                 "arrival_radius", "lead_hold")
+                 "arrival_radius", "lead_hold", "gap_width", "guard_ahead")
 _UNIT = ("track",)  # in [0, 1]
 
 

@@ -203,6 +203,7 @@ BAD = [
      "params.line_rule: expected paper or invariant"),
     ("params switch a number", BASE + "[params]\nblind_contact = 1\n",
      "params.blind_contact: expected true or false, got 1"),
+    ("params gap negative", BASE + "[params]\ngap_width = -1.0\n", "params.gap_width: must be >= 0"),
 ]
 
 

@@ -369,6 +369,11 @@ if hasattr(threading, "_register_atexit"):
     threading._register_atexit(_close_open_buses)
 
 
+# sessions this process has opened: zenoh's runtime threads start with the first, and a
+# process forked after it has none of them (swarm/cli/forking.py forks only before)
+sessions_opened = 0
+
+
 class Bus:
     """One zenoh session and everything declared on it. Use as a context manager."""
 
@@ -387,6 +392,8 @@ class Bus:
         config = make_config(mode, connect=self.endpoints, lease_ms=lease_ms, user=user,
                              password=password, extra=extra,
                              connect_timeout_ms=int(connect_timeout * 1000))
+        global sessions_opened
+        sessions_opened += 1
         try:
             self._session = zenoh.open(config)
         except zenoh.ZError as e:
@@ -673,6 +680,8 @@ def run_router(listen: str | Iterable[str], lease_ms: int = 1000,
         raise BusError("a router needs at least one endpoint to listen on")
     config = make_config("router", listen=endpoints, connect=connect, lease_ms=lease_ms,
                          extra=extra)
+    global sessions_opened
+    sessions_opened += 1
     try:
         session = zenoh.open(config)
     except zenoh.ZError as e:

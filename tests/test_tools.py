@@ -333,7 +333,7 @@ def test_replay_stops_cleanly_on_ctrl_c(synth, router, spawn):
 def supervisor_of(pid: int) -> int | None:
     for task in Path(f"/proc/{pid}/task").iterdir():
         for child in (task / "children").read_text().split():
-            cmd = Path(f"/proc/{child}/cmdline").read_bytes().split(b"\0")
+            cmd = Path(f"/proc/{child}/cmdline").read_bytes().replace(b"\0", b" ").split()
             if b"supervisor" in cmd:
                 return int(child)
     return None

@@ -57,7 +57,8 @@ def children(pid: int) -> list[int]:
 
 
 def role(pid: int) -> str | None:
-    cmd = (_read(f"/proc/{pid}/cmdline") or "").split("\0")
+    # a forked robot's command line is set as one string (swarm/cli/forking.py)
+    cmd = (_read(f"/proc/{pid}/cmdline") or "").replace("\0", " ").split()
     if "swarm.bus" in cmd or "router" in cmd:
         return "router"
     for r in ("robot", "world", "supervisor"):
@@ -261,7 +262,7 @@ def stray(marker: str) -> list[int]:
     pids = []
     for entry in os.listdir("/proc"):
         if entry.isdigit() and int(entry) != os.getpid():
-            cmd = _read(f"/proc/{entry}/cmdline") or ""
+            cmd = (_read(f"/proc/{entry}/cmdline") or "").replace("\0", " ")
             if marker in cmd:
                 pids.append(int(entry))
     for pid in pids:

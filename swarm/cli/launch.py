@@ -130,14 +130,26 @@ class Children:
         return p
 
     def spawn_robots(self, ids, k: int, common: list[str]) -> list[str]:
-        """The robots, k to a process (`swarm robot --ids`, agents/host.py); their names."""
+        """The robots, k to a process (`swarm robot --ids`, agents/host.py); their names.
+        Forked from this process where that is safe (swarm/cli/forking.py), else spawned."""
+        from swarm.cli import forking
+
         names = []
         for group in hosts(ids, k):
             if len(group) == 1:
                 name, which = f"robot {group[0]}", ["--id", str(group[0])]
             else:
                 name, which = f"robots {_ranges(group)}", ["--ids", _ranges(group)]
-            self.spawn(name, ["swarm.cli", "robot", *which, *common], user=f"robot-{group[0]}")
+            user = f"robot-{group[0]}"
+            if forking.usable():
+                env = {}
+                if self.secrets is not None:
+                    from swarm.secure import CRED_ENV
+
+                    env[CRED_ENV] = str(self.secrets.credentials(user))
+                self.procs[name] = forking.fork(["robot", *which, *common], env)
+            else:
+                self.spawn(name, ["swarm.cli", "robot", *which, *common], user=user)
             names.append(name)
         return names
 

@@ -12,7 +12,8 @@ import pytest
 from swarm import kernel
 
 # runs that go through every part of the kernel: obstacles and contacts, a kill, a
-# formation change, sensor noise (every one of these four gauntlet draws has contacts)
+# formation change, sensor noise. With the contact guards (params.guard_ahead, gap_width)
+# these draws touch nothing, so two of them run without the guards, as they had contacts
 DIGEST = textwrap.dedent("""
     import hashlib, json, sys
     from swarm import kernel
@@ -21,10 +22,12 @@ DIGEST = textwrap.dedent("""
     from tools.gauntlet_draws import draw
 
     out = {}
-    for family, seed, ticks in (("posts", 1067, 1500), ("failure", 1098, 1500),
-                                ("switch", 1129, 1500), ("khepera", 1113, 600)):
+    for family, seed, ticks, guards in (("posts", 1067, 1500, False), ("failure", 1098, 1500, True),
+                                        ("switch", 1129, 1500, True), ("khepera", 1113, 600, False)):
         data = draw(family, seed)
         data["seed"] = seed
+        if not guards:
+            data.setdefault("params", {}).update(guard_ahead=0.0, gap_width=0.0)
         loop, h = InProc(sc.from_dict(data)), hashlib.sha256()
         for _ in range(ticks):
             h.update(loop.tick())

@@ -31,7 +31,10 @@ def test_a_reading_at_range_min_stops_the_robot():
     touching, and eq. (24) gives 0, not range_min / t2c (2.9 mm/s, with which R3 crept into
     its box). `blind_contact` is the Khepera's default."""
     assert KB.range_min > 0 and KP.blind_contact and not P.blind_contact
-    c = Controller(KP, KB, np.random.default_rng(0), v=0.02, with_fixed_points=False)
+    # both hits lie closer together than the robot is wide: with gap_width the opening
+    # between them is a reading of its own, nearer than either (tests/test_contact_guard.py)
+    kp = replace(KP, gap_width=0.0)
+    c = Controller(kp, KB, np.random.default_rng(0), v=0.02, with_fixed_points=False)
     ir = _ir(KB, {-10: KB.range_min, 10: KB.range_min})
     o = c.step(Inputs(0.0, ir, 0.06, (0, 0.0, 0.0), target=(1.0, 0.0)))
     assert o.obstacle and o.v_des == 0.0
@@ -94,7 +97,7 @@ def test_facing_an_obstacle_its_sensors_cannot_turn_from_the_robot_turns_away():
 def test_the_encounter_term_is_zero_where_the_robot_has_not_turned():
     """Back at the heading where its encounter began, the robot steps exactly as eqs. (19)
     and (21) say, whatever it did in between (no noise here)."""
-    kp = replace(KP, q_stoch=0.0)
+    kp = replace(KP, q_stoch=0.0, gap_width=0.0)  # eqs. (19), (21) alone: no gap reading
     ir = _ir(KB, {-10: 0.03, 10: 0.025, 45: 0.04})
     lets = dyn.obstacle_forcelets(ir, KB.sensor_angles, kp, KB.radius, KB.sensor_width,
                                   KB.range_max, KB.range_min)

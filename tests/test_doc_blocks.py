@@ -226,7 +226,8 @@ def test_the_failures_page_is_its_jsons():
                   f"{fd['sigkill_lost_p50_ms']} ms, p99 {fd['sigkill_lost_p99_ms']} ms",
                   f"(lease {fd['lease_ms']} ms) | declared lost after {fd['sigstop_lost_ms']} ms")
     for name, r in lf.items():  # each row of the table, its numbers as the JSON has them
-        back = "never above it" if r["max_after"] < 0.15 else f"{r['settled_at']:.1f} s"
+        back = ("never above it" if r["max_after"] < 0.15 else
+                "never" if r["settled_at"] is None else f"{r['settled_at']:.1f} s")
         row = next(ln for ln in (ROOT / "docs" / "failures.md").read_text().splitlines()
                    if ln.startswith(f"| `{name}` |"))
         assert row.endswith(f"| {r['mean_before']:.3f} m | {r['max_after_20s']:.3f} m | "
@@ -240,13 +241,14 @@ def test_the_failures_page_is_its_jsons():
     assert (ra["last_s"][0]["6"][:2], hex3["last_s"][0]["6"][:2]) == ([5, 0.7854], [4, -0.7854])
     assert (ra["last_s"][0]["3"][2], hex3["last_s"][0]["3"][2]) == (2.121, 2.12)
     assert late["5"][0] == 1 and late["6"][0] == 5
+    # "does not re-form": reshape's worst is its last sample, and it never settles
+    assert lf["reshape"]["settled_at"] is None and lf["reshape"]["max_after_t"] == 79.98
     assert_quotes("docs/failures.md",
                   f"({ra['max_after_20s']:.3f} against {hex3['max_after_20s']:.3f} m at worst",
                   f"both new S come at t = {ra['s_changes'][0]:.2f} s",
                   f"rises again, to {lf['reshape']['max_after']:.3f} m at t = "
-                  f"{lf['reshape']['max_after_t']:.1f} s, and is back under 0.15 m only at "
-                  f"{lf['reshape']['settled_at']:.1f} s, where S_penta's is at "
-                  f"{lf['penta']['settled_at']:.1f} s",
+                  f"{lf['reshape']['max_after_t']:.1f} s, the end, and never comes back under "
+                  "0.15 m", f"where S_penta's is back under it at {lf['penta']['settled_at']:.1f} s",
                   f"lifts the error to {body['max_after']:.3f} m near t = {body['max_after_t']:.1f} s",
                   f"leader ({late['5'][2]:.2f} m, {math.degrees(late['5'][1]):.1f} deg)")
 

@@ -56,9 +56,14 @@ def children(pid: int) -> list[int]:
     return out
 
 
+def cmdline(pid: int | str) -> list[str]:
+    """pid's command line, word by word ([] if it is gone). A forked robot's is set as one
+    string (swarm/cli/forking.py), a spawned one's is NUL-separated: both split alike."""
+    return (_read(f"/proc/{pid}/cmdline") or "").replace("\0", " ").split()
+
+
 def role(pid: int) -> str | None:
-    # a forked robot's command line is set as one string (swarm/cli/forking.py)
-    cmd = (_read(f"/proc/{pid}/cmdline") or "").replace("\0", " ").split()
+    cmd = cmdline(pid)
     if "swarm.bus" in cmd or "router" in cmd:
         return "router"
     for r in ("robot", "world", "supervisor"):
@@ -262,8 +267,7 @@ def stray(marker: str) -> list[int]:
     pids = []
     for entry in os.listdir("/proc"):
         if entry.isdigit() and int(entry) != os.getpid():
-            cmd = (_read(f"/proc/{entry}/cmdline") or "").replace("\0", " ")
-            if marker in cmd:
+            if marker in " ".join(cmdline(entry)):
                 pids.append(int(entry))
     for pid in pids:
         try:

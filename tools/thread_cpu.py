@@ -45,8 +45,7 @@ def role(pid: int) -> str | None:
     """What swarm process pid is ('robot 3', 'world', ...), or None for another one."""
     r = bench_swarm.role(pid)
     if r == "robot":
-        args = (Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
-                .replace("\0", " ").split())
+        args = bench_swarm.cmdline(pid)
         if "--id" in args[:-1]:
             return f"robot {args[args.index('--id') + 1]}"
     return r

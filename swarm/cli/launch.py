@@ -119,15 +119,20 @@ class Children:
     def spawn(self, name: str, argv: list[str], stdout=subprocess.DEVNULL,
               user: str | None = None) -> subprocess.Popen:
         """Start a child; under --secure it logs in as `user` (swarm/bus.py reads the file)."""
-        env = None
-        if self.secrets is not None and user is not None:
-            from swarm.secure import CRED_ENV
-
-            env = {**os.environ, CRED_ENV: str(self.secrets.credentials(user))}
+        login = self._login(user)
+        env = {**os.environ, **login} if login else None
         p = subprocess.Popen([PY, "-m", *argv], stdout=stdout, stdin=subprocess.DEVNULL,
                              start_new_session=True, preexec_fn=_die_with_parent, env=env)
         self.procs[name] = p
         return p
+
+    def _login(self, user: str | None) -> dict[str, str]:
+        """The environment a child needs to log in as `user` under --secure, else none."""
+        if self.secrets is None or user is None:
+            return {}
+        from swarm.secure import CRED_ENV
+
+        return {CRED_ENV: str(self.secrets.credentials(user))}
 
     def spawn_robots(self, ids, k: int, common: list[str]) -> list[str]:
         """The robots, k to a process (`swarm robot --ids`, agents/host.py); their names.
@@ -142,12 +147,7 @@ class Children:
                 name, which = f"robots {_ranges(group)}", ["--ids", _ranges(group)]
             user = f"robot-{group[0]}"
             if forking.usable():
-                env = {}
-                if self.secrets is not None:
-                    from swarm.secure import CRED_ENV
-
-                    env[CRED_ENV] = str(self.secrets.credentials(user))
-                self.procs[name] = forking.fork(["robot", *which, *common], env)
+                self.procs[name] = forking.fork(["robot", *which, *common], self._login(user))
             else:
                 self.spawn(name, ["swarm.cli", "robot", *which, *common], user=user)
             names.append(name)

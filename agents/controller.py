@@ -80,6 +80,10 @@ class Controller:
     _phi_l_of: int = -1
     _backing: bool = False  # standing: backing into a slot behind it
     _near: bool = False  # within reverse_near l_d of its slot (known: its leader's heading is)
+    # s it has stood turned away from a slot it may not back to, its sensors seeing something
+    # (_tracking), and the same as of the last step
+    _held: float = 0.0
+    _held_was: float = 0.0
     # lead robot within lead_hold of its target: the course it holds there (None: farther)
     _course: float | None = None
     # the obstacle encounter in force: (heading at its start, its force-lets then, age in s);
@@ -241,6 +245,7 @@ class Controller:
         p = self.params
         self._calm = 0.0
         self._near = p.reverse_near == math.inf
+        self._held_was, self._held = self._held, 0.0  # kept on by _tracking alone
         course, self._course = self._course, None  # kept below by a lead robot near its target
         if u.row is None:
             return "stopped", _zero, 0.0, p.alpha_col, None, None
@@ -317,7 +322,11 @@ class Controller:
         `track_round` (the Khepera's default: it backs blind, no sensor facing back) the
         row's own speed holds there, forward only, which drives round the obstacle as the
         paper's robots do (eq. (22) still slows it inside a repulsion range): R3 of
-        khepera-line-obstacle, turned away from its box, backed into it at v_reverse_max."""
+        khepera-line-obstacle, turned away from its box, backed into it at v_reverse_max.
+        Without it, a robot farther from its slot than reverse_near may not back, and stands
+        to turn round; where what it sees holds its heading from turning it would stand there
+        for good (a survivor re-planned behind the failed lead's body, leader-failure-reshape),
+        so after `round_after` seconds held so it too drives on at the row's speed."""
         p = self.params
         l, psi = u.leader
         phi_l = self._smoothed_leader_phi(u)
@@ -334,8 +343,13 @@ class Controller:
             return (1.0 - k) * f_paper(ph) + k * dyn.f_column(ph, psi_v, lam)
 
         along = math.cos(u.phi - psi_v)
-        if p.track_round and sees and along < 0.0:
-            return f, max(0.0, v_paper)
+        if sees and along < 0.0:
+            if p.track_round:
+                return f, max(0.0, v_paper)
+            if not self._near:  # it may not back: it stands to turn round
+                self._held = self._held_was + u.dt
+                if self._held_was > p.round_after:
+                    return f, max(0.0, v_paper)
         return f, (1.0 - k) * v_paper + k * v_v * along
 
     def _smoothed_leader_phi(self, u: Inputs) -> float:

@@ -115,12 +115,25 @@ class Params:
     # Beyond the paper: with slot tracking on, where the sensors see something and the
     # heading is more than 90 deg off the tracking velocity, the row's own speed (forward
     # only) replaces tracking's (negative) one (agents/controller.py _tracking). On for the
-    # Khepera: R3, turned away from its box, backed blind into it (v_reverse_max, no rear
-    # sensors; 347-422 collision ticks a seed without it). Off for paper-sim, whose rear
-    # sensors stop its backing: there, teams crossing each other drove on at the row's speed
-    # beside the other team (gauntlet tuning seeds 1-40, crossing: draws 14, 20 and 30 formed
-    # and held without it, not with it).
+    # Khepera: R3, turned away from
+    # its box, backed blind into it (v_reverse_max, no rear sensors; 347-422 collision
+    # ticks a seed without it). Off for paper-sim, whose rear sensors stop its backing:
+    # there, teams crossing each other drove on at the row's speed beside the other team
+    # (gauntlet tuning seeds 1-40, crossing: draws 14, 20 and 30 formed and held without
+    # it, not with it).
     track_round: bool = False
+    # s: without track_round, a follower farther than reverse_near from a slot behind it may
+    # not back, and stands to turn round; one that has stood so this long with its sensors
+    # seeing something drives on at the row's speed (forward only) as track_round has it,
+    # as what it sees may be what holds its heading. A survivor re-planned behind the failed
+    # lead's body (leader-failure-reshape) stood beside the body, the body holding it from
+    # turning round, to the end of the run: 1 of 10 seeds re-formed, 10 of 10 with this.
+    # Gauntlet tuning seeds 1-40, the seven paper-sim families: 271 of 280 formed and held
+    # with it as without (231 runs the same to the tick; failure 18 and vision 15 now hold,
+    # switch 32's column-11 and radio-loss 4's twelve end just off). At once (0): 271 as
+    # well, but crossing teams drove on beside each other (40 -> 38) and random-start's p50
+    # rose from 18.7 to 22.6 s. inf: it stands for good.
+    round_after: float = 3.0
     # Vision mode (beyond the paper): a follower estimates its leader's velocity from the
     # camera's sightings placed by its own odometry (agents/sighting.py). The filter's time
     # constant, in [vision_tau_min, vision_tau_max], is set by the camera's error, measured,

@@ -691,7 +691,7 @@ _POSITIVE = ("beta1", "beta2", "lambda_col", "lambda_lin", "lambda_obl", "t_delt
              "vision_v_noise", "vision_v_heading", "vision_tau_min", "vision_tau_max",
              "vision_hold", "vision_tau_h")
 _NON_NEGATIVE = ("q_stoch", "q_wander", "v_reverse_max", "slot_reverse", "reverse_near",
-                 "arrival_radius", "lead_hold", "gap_width", "guard_ahead")
+                 "arrival_radius", "lead_hold", "gap_width", "guard_ahead", "round_after")
 _UNIT = ("track",)  # in [0, 1]
 
 
@@ -715,8 +715,8 @@ def _params(p: Any) -> dict:
         elif k in switches:
             if not isinstance(v, bool):
                 raise ScenarioError(f"{name}: expected true or false, got {_short(v)}")
-        elif k in ("v_reverse_max", "reverse_near") and v == math.inf:
-            pass  # no limit, as the paper's eq. (4)
+        elif k in ("v_reverse_max", "reverse_near", "round_after") and v == math.inf:
+            pass  # no limit, as the paper's eq. (4); round_after: it stands for good
         elif k in _UNIT:
             if not 0 <= _number(v, name) <= 1:
                 raise ScenarioError(f"{name}: must be in [0, 1], got {v!r}")

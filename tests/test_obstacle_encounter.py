@@ -141,6 +141,36 @@ def test_held_off_its_way_by_an_obstacle_a_khepera_drives_on_round_it():
     assert _turned_from_a_box(KP, _ir(KB, {})).v_des <= 0.0
 
 
+def _beside_the_failed_lead(params, ir, seconds: float):
+    """Robot 2 of leader-failure-reshape seed 1, 6 s after the lead failed: re-planned
+    behind robot 3 (2.1 m off, 32 deg right of the world's x axis), its heading 97 deg right
+    of it, the failed lead's body 0.17 m off its left side. Its output after `seconds`."""
+    c = Controller(params, B, np.random.default_rng(0), with_fixed_points=False)
+    for _ in range(round(seconds / 0.02)):
+        o = c.step(Inputs(-1.69, ir, 0.02, (3, 0.94, 1.5), leader=(2.13, -0.56),
+                          v_ref=P.v_cruise, leader_phi=0.0))
+    return o
+
+
+def test_a_follower_held_from_turning_round_to_its_slot_drives_round_what_holds_it():
+    """Its slot is behind it, farther than reverse_near: it may not back there, and stands to
+    turn round; the body on its left holds its heading from turning that way. It stood so to
+    the end of the run (robot 2 and its follower 14 m off at 80 s, 1 of 10 seeds re-formed).
+    Held for round_after, it drives on, forward, which turns the body behind it."""
+    assert not P.track_round and 0 < P.round_after < 10
+    body_left = _ir(B, {60: 0.25, 90: 0.18})
+    o = _beside_the_failed_lead(P, body_left, P.round_after - 1.0)
+    assert not o.obstacle and o.v_des == 0.0  # standing to turn round, as a robot in the open
+    o = _beside_the_failed_lead(P, body_left, P.round_after + 1.0)
+    assert not o.obstacle and o.v_des > 0.0 and o.speed > 0.0
+    assert _beside_the_failed_lead(replace(P, round_after=math.inf), body_left, 10.0).v_des == 0.0
+    # in the open it turns round where it stands, however long that takes
+    assert _beside_the_failed_lead(P, _ir(B, {}), P.round_after + 1.0).v_des <= 0.0
+    # and it backs where reverse_near lets it, as before
+    assert _beside_the_failed_lead(replace(P, reverse_near=math.inf), body_left,
+                                   P.round_after + 1.0).v_des < 0.0
+
+
 def _end_of(name: str, seed: int):
     """A shipped scenario run to its end in one process: (collision events, the team's last
     S as a Formation, the live robots' true poses at the end)."""
@@ -160,12 +190,14 @@ def _end_of(name: str, seed: int):
 
 
 @pytest.mark.parametrize("name, seed", [("khepera-line-obstacle.toml", 1),
-                                        ("leader-failure-hex3-body.toml", 5)])
+                                        ("leader-failure-hex3-body.toml", 5),
+                                        ("leader-failure-reshape.toml", 1)])
 def test_the_team_goes_round_the_obstacle_and_ends_formed(name, seed):
-    """The two runs of issue 23, to their ends: khepera-line-obstacle (every seed touched the
-    box from about 22 s on, 0.45 m off at 60 s) and leader-failure-hex3-body seed 5 (robot 6
-    stood beside the failed lead's body, 3.18 m off at 80 s). Now neither touches anything
-    and both end formed, shape and all."""
+    """The runs of issue 23, to their ends: khepera-line-obstacle (every seed touched the
+    box from about 22 s on, 0.45 m off at 60 s), leader-failure-hex3-body seed 5 (robot 6
+    stood beside the failed lead's body, 3.18 m off at 80 s) and leader-failure-reshape
+    seed 1 (robot 2 stood there, its slot behind it, 14 m off at 80 s). Now none touches
+    anything and each ends formed, shape and all."""
     from swarm.formation import shape_good, team_good
 
     hits, f, poses = _end_of(name, seed)

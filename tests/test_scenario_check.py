@@ -230,14 +230,16 @@ def test_the_table_covers_many_distinct_fields():
 
 def test_good_variants_of_the_bad_ones_load(tmp_path):
     """The checks are not too eager: touching bodies, a robot next to an obstacle, a target by
-    a moving obstacle, concave polygons, a collinear extra vertex, an infinite reverse speed."""
+    a moving obstacle, concave polygons, a collinear extra vertex, an infinite reverse speed
+    and an endless wait to drive round."""
     ok = (base(start='start = { layout = "line", spacing = 0.3 }')
           + circle("[0.0, 1.5]", "0.35") + circle("[10.0, 0.0]", "0.5", "velocity = [0.0, 0.2]\n")
           + poly("[[5, 0], [7, 0], [7, 1], [6, 1], [6, 2], [5, 2]]")
           + poly("[[18, 0], [19, 0], [20, 0], [19, 1]]")
-          + "[params]\nv_reverse_max = inf\n")
+          + "[params]\nv_reverse_max = inf\nround_after = inf\n")
     s = sc.load(write(tmp_path, ok))
     assert len(s.obstacles) == 4 and s.params["v_reverse_max"] == math.inf
+    assert s.params["round_after"] == math.inf
 
 
 def cli(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:

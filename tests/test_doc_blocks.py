@@ -241,14 +241,14 @@ def test_the_failures_page_is_its_jsons():
     assert (ra["last_s"][0]["6"][:2], hex3["last_s"][0]["6"][:2]) == ([5, 0.7854], [4, -0.7854])
     assert (ra["last_s"][0]["3"][2], hex3["last_s"][0]["3"][2]) == (2.121, 2.12)
     assert late["5"][0] == 1 and late["6"][0] == 5
-    # "does not re-form": reshape's worst is its last sample, and it never settles
-    assert lf["reshape"]["settled_at"] is None and lf["reshape"]["max_after_t"] == 79.98
+    # "is back under 0.15 m at ...": reshape re-forms, later than S_penta
+    assert lf["reshape"]["settled_at"] > lf["penta"]["settled_at"] and lf["reshape"]["end"] < 0.15
     assert_quotes("docs/failures.md",
                   f"({ra['max_after_20s']:.3f} against {hex3['max_after_20s']:.3f} m at worst",
                   f"both new S come at t = {ra['s_changes'][0]:.2f} s",
-                  f"rises again, to {lf['reshape']['max_after']:.3f} m at t = "
-                  f"{lf['reshape']['max_after_t']:.1f} s, the end, and never comes back under "
-                  "0.15 m", f"where S_penta's is back under it at {lf['penta']['settled_at']:.1f} s",
+                  f"error peaks at {lf['reshape']['max_after']:.3f} m as the new S comes and is "
+                  f"back under 0.15 m at {lf['reshape']['settled_at']:.1f} s",
+                  f"S_penta's is at {lf['penta']['settled_at']:.1f} s",
                   f"lifts the error to {body['max_after']:.3f} m near t = {body['max_after_t']:.1f} s",
                   f"leader ({late['5'][2]:.2f} m, {math.degrees(late['5'][1]):.1f} deg)")
 

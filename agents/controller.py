@@ -45,6 +45,9 @@ class Inputs:
     seen: tuple = ()
 
 
+_COS_AHEAD = math.cos(math.radians(35.0))  # the sensors _ahead_clear looks at
+
+
 @dataclass(slots=True)
 class Output:
     speed: float  # path velocity v, m/s (the command)
@@ -348,9 +351,18 @@ class Controller:
                 return f, max(0.0, v_paper)
             if not self._near:  # it may not back: it stands to turn round
                 self._held = self._held_was + u.dt
-                if self._held_was > p.round_after:
+                if self._held_was > p.round_after and self._ahead_clear(u.ir):
                     return f, max(0.0, v_paper)
         return f, (1.0 - k) * v_paper + k * v_v * along
+
+    def _ahead_clear(self, ir) -> bool:
+        """Nothing read by the sensors within 35 deg of the heading: what holds a robot from
+        turning round is beside it, and driving on is for going round that. Driving on at
+        what stood ahead, a robot jammed among its team crept into one 13 deg off its heading,
+        whose body came nearer than that sensor's ray read (gauntlet tuning failure 56)."""
+        b = self.body
+        return all(d >= b.range_max - 1e-9 for d, a in zip(ir, b.sensor_angles, strict=True)
+                   if math.cos(a) > _COS_AHEAD)
 
     def _smoothed_leader_phi(self, u: Inputs) -> float:
         """The leader's heading through a first-order filter of time constant track_tau.

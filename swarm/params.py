@@ -124,10 +124,13 @@ class Params:
     track_round: bool = False
     # s: without track_round, a follower farther than reverse_near from a slot behind it may
     # not back, and stands to turn round; one that has stood so this long with its sensors
-    # seeing something drives on at the row's speed (forward only) as track_round has it,
-    # as what it sees may be what holds its heading. A survivor re-planned behind the failed
-    # lead's body (leader-failure-reshape) stood beside the body, the body holding it from
-    # turning round, to the end of the run: 1 of 10 seeds re-formed, 10 of 10 with this.
+    # seeing something beside it, nothing within 35 deg of its heading, drives on at the
+    # row's speed (forward only) as track_round has it, as what it sees may be what holds
+    # its heading. With something ahead too, a robot jammed among its team crept into one
+    # 13 deg off its heading (tuning failure 56, 444 contact ticks; none with the rule). A
+    # survivor re-planned behind the failed lead's body (leader-failure-reshape) stood
+    # beside the body, the body holding it from turning round, to the end of the run: 1 of
+    # 10 seeds re-formed, 10 of 10 with this.
     # Gauntlet tuning seeds 1-40, the seven paper-sim families: 271 of 280 formed and held
     # with it as without (231 runs the same to the tick; failure 18 and vision 15 now hold,
     # switch 32's column-11 and radio-loss 4's twelve end just off). At once (0): 271 as

@@ -164,6 +164,10 @@ def test_a_follower_held_from_turning_round_to_its_slot_drives_round_what_holds_
     o = _beside_the_failed_lead(P, body_left, P.round_after + 1.0)
     assert not o.obstacle and o.v_des > 0.0 and o.speed > 0.0
     assert _beside_the_failed_lead(replace(P, round_after=math.inf), body_left, 10.0).v_des == 0.0
+    # with something ahead as well it stands: driving on is for going round what is beside it
+    # (a robot jammed among its team crept into one 13 deg off its heading)
+    also_ahead = _ir(B, {60: 0.25, 90: 0.18, 0: 0.55})
+    assert _beside_the_failed_lead(P, also_ahead, P.round_after + 1.0).v_des == 0.0
     # in the open it turns round where it stands, however long that takes
     assert _beside_the_failed_lead(P, _ir(B, {}), P.round_after + 1.0).v_des <= 0.0
     # and it backs where reverse_near lets it, as before

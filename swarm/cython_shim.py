@@ -3,9 +3,33 @@ not installed (swarm/kernel.py): its type names and decorators, which then do no
 compiled module never reaches it; with Cython installed, its own pure-Python shadow answers."""
 
 compiled = False
-double = float
-int = int  # noqa: A001 - the names are Cython's
+
+
+class _Scalar(type):
+    """A C type's name that can also be subscripted, as `cython.double[:, ::1]` (a typed
+    memoryview) is in a declaration."""
+
+    def __getitem__(cls, item):
+        return cls
+
+
+class double(float, metaclass=_Scalar):  # noqa: N801 - the names are Cython's
+    pass
+
+
+class Py_ssize_t(int, metaclass=_Scalar):  # noqa: N801
+    pass
+
+
+int = int  # noqa: A001
 bint = bool
+
+
+def boundscheck(flag):
+    return lambda f: f
+
+
+wraparound = boundscheck
 
 
 def ccall(f):

@@ -266,3 +266,45 @@ def test_vision_readings_match_the_single_reading():
     d, b = vision_readings(poses, [1, 2, 0])
     for i, j in enumerate([1, 2, 0]):
         assert (d[i], b[i]) == pytest.approx(vision_reading(poses[i], poses[j]))
+
+
+def _world(seed: int, n: int):
+    """Robots crowded among boxes and posts, some inside them and some touching each other."""
+    rng = np.random.default_rng(seed)
+    obs = [Obstacle("rect", center=tuple(rng.uniform(-3, 3, 2)), size=tuple(rng.uniform(0.2, 2, 2)))
+           for _ in range(3)]
+    obs += [Obstacle("circle", center=tuple(rng.uniform(-3, 3, 2)), radius=float(rng.uniform(0.1, 0.8)))
+            for _ in range(3)]
+    segs, circs = geometry(obs, 0.0)
+    box = 0.5 * math.sqrt(n)
+    poses = np.column_stack([rng.uniform(-box, box, (n, 2)), rng.uniform(-math.pi, math.pi, n)])
+    poses[1] = poses[0] + [0.3, 0.0, 0.0]  # rims touching (paper-sim's r = 0.15)
+    poses[2] = [segs[0, 0], segs[0, 1], 0.3]  # on a box's corner
+    return poses, segs, circs
+
+
+@pytest.mark.parametrize("platform", ["paper-sim", "khepera", "gusmao"])
+@pytest.mark.parametrize("n", [7, 150])
+def test_the_kernels_ray_loop_reads_numpys_numbers_bit_for_bit(platform, n):
+    """_cast_scalar (the compiled kernel's, run here as whatever this install has) against
+    _cast_numpy (plain Python's), signed zeros and all: each robot's every sensor."""
+    from world import neighbours
+    from world import sensors as sen
+
+    b = body(platform)
+    for seed in range(4):
+        poses, segs, circs = _world(seed, n)
+        if platform == "khepera":
+            poses[:, :2] *= 0.08
+        cx, cy, phi = poses[:, 0].copy(), poses[:, 1].copy(), poses[:, 2].copy()
+        r, reach, k = b.radius, b.range_max, 3
+        key = (tuple(b.sensor_angles), b.sensor_width, r, k)
+        pairs = None
+        if n > neighbours.DENSE_MAX:
+            rj, ri = neighbours.close_pairs(cx, cy, r + reach + r, self_pairs=False)[::-1]
+            pairs = (rj, np.searchsorted(ri, np.arange(n + 1)))
+        for s, c in ((segs, circs), (np.zeros((0, 4)), np.zeros((0, 3)))):
+            a = sen._cast_scalar(cx, cy, phi, sen._rays_rw(*key), k, r, reach, s, c, True, pairs)
+            want = sen._cast_numpy(cx, cy, phi, sen._rays(*key), k, r, reach, s, c, True, pairs)
+            assert (want < reach).mean() > 0.02  # robots and obstacles seen
+            assert a.tobytes() == want.tobytes()

@@ -15,6 +15,17 @@ import functools
 import numpy as np
 
 from swarm.bodies import Body
+
+try:
+    import cython
+except ImportError:  # plain Python, no Cython installed: its decorators, doing nothing
+    from swarm import cython_shim as cython
+
+if cython.compiled:  # C's own: the functions numpy's and Python's math call, the same numbers
+    from cython.cimports.libc.math import INFINITY, cos, sin, sqrt
+else:
+    from math import cos, sin, sqrt
+    from math import inf as INFINITY
 from world import neighbours
 from world.kinematics import wrap_angle
 from world.obstacles import inside_solids, loop_bounds
@@ -96,6 +107,25 @@ def _rays(angles: tuple[float, ...], width: float, r: float, k: int):
     return out
 
 
+@functools.lru_cache(maxsize=64)
+def _rays_rw(angles: tuple[float, ...], width: float, r: float, k: int):
+    """`_rays` as writeable arrays, which is what a compiled loop takes (a typed memoryview
+    of a read-only array is refused); only `_cast_scalar` has them, and only reads them."""
+    return tuple(np.array(a) for a in _rays(angles, width, r, k))
+
+
+def _writeable(a: np.ndarray) -> np.ndarray:
+    return a if a.flags.writeable else a.copy()
+
+
+def _mounts(cx, cy, phi, rays, k):
+    """(x, y), (m, S) each: where each sensor sits, its first ray's start (as `_cast_numpy`
+    computes the rays' starts, the same numbers)."""
+    cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    mc, ms = rays[0][::k], rays[1][::k]
+    return cx[:, None] + cphi * mc - sphi * ms, cy[:, None] + sphi * mc + cphi * ms
+
+
 def _pair_min(rows, vals, n):
     """(n, Q) row-wise minimum of vals (P, Q) grouped by rows (P,), which must be sorted;
     inf where a row has no pairs."""
@@ -128,6 +158,190 @@ def _buried(cx, cy, mx, my, r, segments):
     return out
 
 
+_NONE = np.zeros(0)
+
+
+@cython.cfunc
+@cython.inline
+@cython.locals(ox=cython.double, oy=cython.double, dx=cython.double, dy=cython.double,
+               ax=cython.double, ay=cython.double, bx=cython.double, by=cython.double,
+               ex=cython.double, ey=cython.double, denom=cython.double, wx=cython.double,
+               wy=cython.double, t=cython.double, s=cython.double)
+@cython.returns(cython.double)
+def _segment_hit(ox, oy, dx, dy, ax, ay, bx, by):
+    """`_segment_hits` of one ray and one segment, its arithmetic step for step."""
+    ex, ey = bx - ax, by - ay
+    denom = dx * ey - dy * ex
+    if not denom * denom > 1e-24 * (ex * ex + ey * ey):  # (no division by 0 either)
+        return INFINITY
+    wx, wy = ax - ox, ay - oy
+    t = (wx * ey - wy * ex) / denom
+    s = (wx * dy - wy * dx) / denom
+    if s >= -_EPS_S and s <= 1 + _EPS_S and t >= -1e-12:
+        return t if t >= 0.0 else 0.0  # np.maximum(t, 0.0), -0.0 and all
+    return INFINITY
+
+
+@cython.cfunc
+@cython.inline
+@cython.locals(ox=cython.double, oy=cython.double, dx=cython.double, dy=cython.double,
+               cx=cython.double, cy=cython.double, r=cython.double, max_range=cython.double,
+               fx=cython.double, fy=cython.double, b=cython.double, c=cython.double,
+               disc=cython.double, t=cython.double)
+@cython.returns(cython.double)
+def _circle_hit(ox, oy, dx, dy, cx, cy, r, max_range):
+    """`_circle_hits` of one ray and one disc, its arithmetic step for step."""
+    fx, fy = ox - cx, oy - cy
+    b = fx * dx + fy * dy
+    c = fx * fx + fy * fy - r * r
+    disc = b * b - c
+    if c < -_EPS_IN * r * r:
+        return 0.0
+    t = -b - sqrt(disc if disc >= 0.0 else 0.0)
+    if disc >= -_EPS_IN * r * r and t >= -1e-12 and t <= max_range:
+        return t if t >= 0.0 else 0.0
+    return INFINITY
+
+
+@cython.boundscheck(False)
+@cython.wraparound(False)
+@cython.locals(cx=cython.double[:], cy=cython.double[:], phi=cython.double[:],
+               mc=cython.double[:], ms=cython.double[:], rc=cython.double[:],
+               rs=cython.double[:], seg=cython.double[:, :], circ=cython.double[:, :],
+               seg_mx=cython.double[:], seg_my=cython.double[:], seg_reach=cython.double[:],
+               pair_start=cython.Py_ssize_t[:], pair_j=cython.Py_ssize_t[:],
+               o=cython.double[:, :], k=cython.Py_ssize_t, r=cython.double,
+               reach=cython.double, exclude_self=cython.bint, m=cython.Py_ssize_t,
+               nq=cython.Py_ssize_t, g=cython.Py_ssize_t, nc=cython.Py_ssize_t,
+               i=cython.Py_ssize_t, j=cython.Py_ssize_t, q=cython.Py_ssize_t,
+               a=cython.Py_ssize_t, ns=cython.Py_ssize_t, nd=cython.Py_ssize_t,
+               dense=cython.bint, cp=cython.double, sp=cython.double, ox=cython.double,
+               oy=cython.double, dx=cython.double, dy=cython.double, t=cython.double,
+               h=cython.double, ddx=cython.double, ddy=cython.double, dist=cython.double,
+               near_seg=cython.Py_ssize_t[:], near_disc=cython.Py_ssize_t[:],
+               robot_reach=cython.double, rr=cython.double)
+def _cast_scalar(cx, cy, phi, rays, k, r, reach, segments, circles, exclude_self, pairs):
+    """(m, S) of `_cast_numpy` one ray and one solid at a time, with the same broad phase and
+    the same arithmetic on each (ray, solid): the same numbers, bit for bit. Compiled, it
+    skips numpy's cost of each small array, which dominates a tick of a few robots."""
+    mc, ms, rc, rs = rays
+    m, nq = cx.shape[0], mc.shape[0]
+    out = np.empty((m, nq // k))
+    o = out
+    seg, circ = segments, circles
+    g, nc = seg.shape[0], circ.shape[0]
+    seg_mx = seg_my = seg_reach = _NONE
+    if g:  # the broad phase's numbers of each edge, as `_cast_numpy` has them
+        sg = np.asarray(segments)
+        e_x, e_y = sg[:, 2] - sg[:, 0], sg[:, 3] - sg[:, 1]
+        seg_mx, seg_my = (sg[:, 0] + sg[:, 2]) / 2, (sg[:, 1] + sg[:, 3]) / 2
+        seg_reach = r + reach + np.sqrt(e_x * e_x + e_y * e_y) / 2
+    robot_reach = r + reach + r
+    dense = pairs is None
+    if not dense:
+        pair_j, pair_start = pairs
+    near_seg = np.empty(g, np.intp)
+    near_disc = np.empty(nc + m, np.intp)  # < nc: an obstacle's disc; nc + j: robot j's
+    for i in range(m):
+        ns = 0
+        for j in range(g):
+            ddx, ddy, dist = cx[i] - seg_mx[j], cy[i] - seg_my[j], seg_reach[j]
+            if ddx * ddx + ddy * ddy <= dist * dist:
+                near_seg[ns] = j
+                ns += 1
+        nd = 0
+        for j in range(nc):
+            ddx, ddy, dist = cx[i] - circ[j, 0], cy[i] - circ[j, 1], r + reach + circ[j, 2]
+            if ddx * ddx + ddy * ddy <= dist * dist:
+                near_disc[nd] = j
+                nd += 1
+        if dense:
+            for j in range(m):
+                if exclude_self and j == i:
+                    continue
+                ddx, ddy = cx[i] - cx[j], cy[i] - cy[j]
+                if ddx * ddx + ddy * ddy <= robot_reach * robot_reach:
+                    near_disc[nd] = nc + j
+                    nd += 1
+        else:
+            for a in range(pair_start[i], pair_start[i + 1]):
+                near_disc[nd] = nc + pair_j[a]
+                nd += 1
+        cp, sp = cos(phi[i]), sin(phi[i])
+        for q in range(nq):
+            ox = cx[i] + cp * mc[q] - sp * ms[q]
+            oy = cy[i] + sp * mc[q] + cp * ms[q]
+            dx = cp * rc[q] - sp * rs[q]
+            dy = sp * rc[q] + cp * rs[q]
+            t = INFINITY
+            for a in range(ns):
+                j = near_seg[a]
+                h = _segment_hit(ox, oy, dx, dy, seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3])
+                t = t if t <= h else h
+            rr = INFINITY
+            for a in range(nd):
+                j = near_disc[a]
+                if j < nc:
+                    h = _circle_hit(ox, oy, dx, dy, circ[j, 0], circ[j, 1], circ[j, 2], reach)
+                else:
+                    h = _circle_hit(ox, oy, dx, dy, cx[j - nc], cy[j - nc], r, reach)
+                rr = rr if rr <= h else h
+            t = t if t <= rr else rr
+            t = t if t <= reach else reach
+            if q % k == 0:
+                o[i, q // k] = t
+            elif not o[i, q // k] <= t:
+                o[i, q // k] = t
+    return out
+
+
+def _cast_numpy(cx, cy, phi, rays, k, r, reach, segments, circles, exclude_self, pairs):
+    """(m, S): each sensor's nearest hit among the obstacles and the other robots' discs, or
+    reach, over its k rays (`pairs`: the robots' near pairs where there are too many robots
+    for the dense matrix, as (j, start of each robot's run in j))."""
+    m = len(cx)
+    s_count = len(rays[0]) // k
+    # Rays by the angle-addition formulas: two trig calls per robot, not per ray.
+    cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
+    mc, ms, rc, rs = rays
+    ox, oy = cx[:, None] + cphi * mc - sphi * ms, cy[:, None] + sphi * mc + cphi * ms  # (n', Q)
+    dx, dy = cphi * rc - sphi * rs, sphi * rc + cphi * rs
+
+    # Broad phase: anything hit lies within r + range_max of the robot's centre, so only
+    # (robot, edge) and (robot, disc) pairs whose bounding circles come that close are cast.
+    t_seg = np.full(ox.shape, np.inf)
+    if len(segments):
+        mx, my = (segments[:, 0] + segments[:, 2]) / 2, (segments[:, 1] + segments[:, 3]) / 2
+        ex, ey = segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1]
+        i, j = np.nonzero(_within(cx, cy, mx, my, r + reach + np.sqrt(ex * ex + ey * ey) / 2))
+        t_seg = _pair_min(i, _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :]),
+                          m)
+    discs = np.vstack([circles, np.column_stack([cx, cy, np.full(m, r)])])
+    if pairs is None:  # a few robots: every disc against every robot at once
+        near = _within(cx, cy, discs[:, 0], discs[:, 1], r + reach + discs[:, 2])
+        if exclude_self:
+            near[np.arange(m), len(circles) + np.arange(m)] = False
+        i, j = np.nonzero(near)
+    else:  # the obstacles' discs all against all (they are few), the robots' near pairs
+        i, j = np.nonzero(_within(cx, cy, circles[:, 0], circles[:, 1],
+                                  r + reach + circles[:, 2]))
+        rj, start = pairs
+        ri = np.repeat(np.arange(m), np.diff(start))
+        if len(ri):
+            i, j = np.concatenate([i, ri]), np.concatenate([j, rj + len(circles)])
+            by = np.lexsort((j, i))  # by robot, then disc: as the matrix's nonzero() has them
+            i, j = i[by], j[by]
+    if len(i):
+        t_disc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :],
+                                           reach), m)
+        t_seg = np.minimum(t_seg, t_disc)
+    return np.minimum(t_seg, reach).reshape(m, s_count, k).min(axis=2)
+
+
+# compiled, one ray at a time; plain Python, numpy's arrays (a loop in Python is slower)
+_cast = _cast_scalar if cython.compiled else _cast_numpy
+
+
 def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor: int = 3,
                 exclude_self: bool = True, active=None) -> np.ndarray:
     """(N, S) IR ranges of every robot, in metres from its rim, in [range_min, range_max].
@@ -152,44 +366,18 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
         idx = np.flatnonzero(np.asarray(active, bool).reshape(n))
         cx, cy, phi = poses[idx, 0], poses[idx, 1], poses[idx, 2]
     m = len(cx)
-
-    # Rays by the angle-addition formulas: two trig calls per robot, not per ray.
-    cphi, sphi = np.cos(phi)[:, None], np.sin(phi)[:, None]
-    mc, ms, rc, rs = _rays(tuple(body.sensor_angles), body.sensor_width, r, k)
-    ox, oy = cx[:, None] + cphi * mc - sphi * ms, cy[:, None] + sphi * mc + cphi * ms  # (n', Q)
-    dx, dy = cphi * rc - sphi * rs, sphi * rc + cphi * rs
-
-    # Broad phase: anything hit lies within r + range_max of the robot's centre, so only
-    # (robot, edge) and (robot, disc) pairs whose bounding circles come that close are cast.
-    t_seg = np.full(ox.shape, np.inf)
-    if len(segments):
-        mx, my = (segments[:, 0] + segments[:, 2]) / 2, (segments[:, 1] + segments[:, 3]) / 2
-        ex, ey = segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1]
-        i, j = np.nonzero(_within(cx, cy, mx, my, r + reach + np.sqrt(ex * ex + ey * ey) / 2))
-        t_seg = _pair_min(i, _segment_hits(ox[i], oy[i], dx[i], dy[i], segments[j][:, None, :]),
-                          m)
-    discs = np.vstack([circles, np.column_stack([cx, cy, np.full(m, r)])])
-    if m <= neighbours.DENSE_MAX:  # a few robots: every disc against every robot at once
-        near = _within(cx, cy, discs[:, 0], discs[:, 1], r + reach + discs[:, 2])
-        if exclude_self:
-            near[np.arange(m), len(circles) + np.arange(m)] = False
-        i, j = np.nonzero(near)
-    else:  # the obstacles' discs all against all (they are few), the robots' near pairs
-        i, j = np.nonzero(_within(cx, cy, circles[:, 0], circles[:, 1],
-                                  r + reach + circles[:, 2]))
-        ri, rj = neighbours.close_pairs(cx, cy, r + reach + r, self_pairs=not exclude_self)
-        if len(ri):
-            i, j = np.concatenate([i, ri]), np.concatenate([j, rj + len(circles)])
-            by = np.lexsort((j, i))  # by robot, then disc: as the matrix's nonzero() has them
-            i, j = i[by], j[by]
-    if len(i):
-        t_disc = _pair_min(i, _circle_hits(ox[i], oy[i], dx[i], dy[i], discs[j][:, None, :],
-                                           reach), m)
-        t_seg = np.minimum(t_seg, t_disc)
-
-    d = np.minimum(t_seg, reach).reshape(m, s_count, k).min(axis=2)
+    key = (tuple(body.sensor_angles), body.sensor_width, r, k)
+    rays = _rays_rw(*key) if cython.compiled else _rays(*key)
+    if cython.compiled:
+        cx, cy, phi = _writeable(cx), _writeable(cy), _writeable(phi)
+        segments, circles = _writeable(segments), _writeable(circles)
+    pairs = None
+    if m > neighbours.DENSE_MAX:
+        rj, ri = neighbours.close_pairs(cx, cy, r + reach + r, self_pairs=not exclude_self)[::-1]
+        pairs = (rj, np.searchsorted(ri, np.arange(m + 1)))
+    d = _cast(cx, cy, phi, rays, k, r, reach, segments, circles, exclude_self, pairs)
     if len(segments):  # no solid to be buried in otherwise
-        d[_buried(cx, cy, ox[:, ::k], oy[:, ::k], r, segments)] = 0.0
+        d[_buried(cx, cy, *_mounts(cx, cy, phi, rays, k), r, segments)] = 0.0
     d = np.clip(d, body.range_min, reach)
     if rng is not None and body.noise > 0:
         z = rng.standard_normal(d.shape)  # drawn for every reading, so the stream is stable

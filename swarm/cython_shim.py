@@ -21,6 +21,10 @@ class Py_ssize_t(int, metaclass=_Scalar):  # noqa: N801
     pass
 
 
+class uchar(int, metaclass=_Scalar):  # noqa: N801
+    pass
+
+
 int = int  # noqa: A001
 bint = bool
 

@@ -210,3 +210,44 @@ def test_encoder_counts_are_the_odometry_summed():
         w.step(np.array([0.3, 0.2]), np.array([0.1 * math.sin(k / 7), -0.2]))
         total += w.odom
     assert np.allclose(w.enc, total, atol=1e-12) and abs(w.enc[0, 0]) > 0.3
+
+
+@pytest.mark.parametrize("platform", ["paper-sim", "khepera"])
+def test_the_kernels_robot_loop_moves_as_numpy_does(platform):
+    """free_step (the compiled kernel's one robot at a time, run here as whatever this install
+    has) against saturate + unicycle_step: the same numbers bit for bit; and where it says
+    nobody touches anything, resolve_contacts indeed changes nothing."""
+    from swarm.bodies import body
+    from world.kinematics import free_step, resolve_contacts, saturate
+    from world.obstacles import Obstacle, geometry
+
+    b = body(platform)
+    outcomes = set()
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(1, 12))
+        scale = b.radius / 0.15
+        obs = [Obstacle("rect", center=tuple(rng.uniform(-3, 3, 2) * scale),
+                        size=tuple(rng.uniform(0.2, 1.5, 2) * scale)),
+               Obstacle("circle", center=tuple(rng.uniform(-3, 3, 2) * scale),
+                        radius=float(rng.uniform(0.1, 0.5) * scale))]
+        segs, circs = geometry(obs[: int(rng.integers(0, 3))], 0.0)
+        box = rng.uniform(0.3, 2.0) * np.sqrt(n) * scale
+        poses = np.column_stack([rng.uniform(-box, box, (n, 2)), rng.uniform(-np.pi, np.pi, n)])
+        speed = rng.uniform(-1.5, 1.5, n) * b.max_speed
+        omega = rng.normal(0, 3, n)
+        here = rng.random(n) > 0.15
+        dt = float(rng.uniform(0.02, 0.3))
+        want_v, want_w = saturate(speed, omega, b.wheel_base, b.max_speed)
+        want = unicycle_step(poses, want_v, want_w, dt)
+        want[~here] = poses[~here]
+        v, w, new = np.empty(n), np.empty(n), np.empty((n, 3))
+        clear = free_step(poses, speed, omega, dt, b.wheel_base, b.max_speed, b.radius, segs,
+                          circs, here.view(np.uint8), v, w, new)
+        assert v.tobytes() == want_v.tobytes() and w.tobytes() == want_w.tobytes()
+        assert new.tobytes() == want.tobytes()
+        if clear:
+            out, hit = resolve_contacts(poses, new, b.radius, segs, circs, active_mask=here)
+            assert not hit.any() and out.tobytes() == new.tobytes()
+        outcomes.add(clear)
+    assert outcomes == {True, False}

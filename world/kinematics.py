@@ -10,7 +10,22 @@ import numpy as np
 from world import neighbours
 from world.obstacles import disc_clearance, pairwise_clearance
 
+try:
+    import cython
+except ImportError:  # plain Python, no Cython installed: its decorators, doing nothing
+    from swarm import cython_shim as cython
+
+if cython.compiled:  # C's own: the functions numpy's and Python's math call, the same numbers
+    from cython.cimports.libc.math import INFINITY, cos, fabs, sin, sqrt
+else:
+    from math import cos, fabs, sin, sqrt
+    from math import inf as INFINITY
+
 _TOL = 1e-12  # m; a gap that shrinks by less than this is not a new collision
+# compiled, the world steps its robots one at a time (free_step) where it is cheaper than
+# numpy's arrays; as plain Python a loop would be slower, and the arrays are used
+SCALAR = bool(cython.compiled)
+TWO_PI = 2 * np.pi
 
 
 def wrap_angle(a):
@@ -133,3 +148,95 @@ def resolve_contacts(old, new, radius: float, segments, circles, active_mask=Non
         out[ai[back], :2] = old[ai[back], :2]
         moved &= ~back
         gap = gaps(out[ai, :2])
+
+
+@cython.boundscheck(False)
+@cython.wraparound(False)
+@cython.locals(poses=cython.double[:, :], speed=cython.double[:], omega=cython.double[:],
+               here=cython.uchar[:], seg=cython.double[:, :], circ=cython.double[:, :],
+               v=cython.double[:], w=cython.double[:], new=cython.double[:, :],
+               dt=cython.double, wheel_base=cython.double, max_speed=cython.double,
+               radius=cython.double, n=cython.Py_ssize_t, g=cython.Py_ssize_t,
+               nc=cython.Py_ssize_t, i=cython.Py_ssize_t, j=cython.Py_ssize_t,
+               active=cython.Py_ssize_t, half=cython.double, vl=cython.double,
+               vr=cython.double, fastest=cython.double, scale=cython.double,
+               phi=cython.double, a=cython.double, px=cython.double, py=cython.double,
+               gap=cython.double, best=cython.double, ax=cython.double, ay=cython.double,
+               bx=cython.double, by=cython.double, ex=cython.double, ey=cython.double,
+               wx=cython.double, wy=cython.double, ee=cython.double, u=cython.double,
+               qx=cython.double, qy=cython.double, q=cython.double, side=cython.double,
+               wind=cython.int, dx=cython.double, dy=cython.double, c=cython.double,
+               pi=cython.double, two_pi=cython.double)
+def free_step(poses, speed, omega, dt, wheel_base, max_speed, radius, segments, circles, here,
+              v, w, new):
+    """`saturate` and `unicycle_step` of every robot into v, w and new (the robots not
+    `here` left where they are), one robot at a time and with the same arithmetic: the same
+    numbers. True when no robot here touches an obstacle or another robot here at its new
+    place, so that `resolve_contacts` would leave every move as it is; False when it must
+    look (it is then called on these very numbers)."""
+    n, g, nc = poses.shape[0], segments.shape[0], circles.shape[0]
+    seg, circ = segments, circles
+    pi, two_pi = np.pi, TWO_PI
+    active = 0
+    for i in range(n):
+        half = wheel_base / 2 * omega[i]
+        vl, vr = speed[i] - half, speed[i] + half
+        fastest = fabs(vl) if fabs(vl) >= fabs(vr) else fabs(vr)
+        if fastest > max_speed:
+            scale = max_speed / (fastest if fastest >= 1e-300 else 1e-300)
+        else:
+            scale = 1.0
+        v[i], w[i] = speed[i] * scale, omega[i] * scale
+        if not here[i]:
+            new[i, 0], new[i, 1], new[i, 2] = poses[i, 0], poses[i, 1], poses[i, 2]
+            continue
+        active += 1
+        phi = poses[i, 2]
+        new[i, 0] = poses[i, 0] + v[i] * cos(phi) * dt
+        new[i, 1] = poses[i, 1] + v[i] * sin(phi) * dt
+        a = pi - (phi + w[i] * dt)
+        new[i, 2] = pi - a % two_pi  # wrap_angle
+    for i in range(n):  # disc_clearance at the new places: only its sign counts here
+        if not here[i]:
+            continue
+        px, py = new[i, 0], new[i, 1]
+        gap = INFINITY
+        if g:
+            best, wind = INFINITY, 0
+            for j in range(g):
+                ax, ay, bx, by = seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3]
+                ex, ey = bx - ax, by - ay
+                wx, wy = px - ax, py - ay
+                ee = ex * ex + ey * ey
+                ee = ee if ee >= 1e-300 else 1e-300
+                u = (wx * ex + wy * ey) / ee
+                u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)  # squared below: no -0.0 shows
+                qx, qy = wx - u * ex, wy - u * ey
+                q = qx * qx + qy * qy
+                best = best if best <= q else q
+                side = (bx - ax) * (py - ay) - (by - ay) * (px - ax)
+                if ay <= py and by > py and side > 0:
+                    wind += 1
+                elif by <= py and ay > py and side < 0:
+                    wind -= 1
+            gap = -sqrt(best) if wind != 0 else sqrt(best)
+        if nc:
+            best = INFINITY
+            for j in range(nc):
+                dx, dy = px - circ[j, 0], py - circ[j, 1]
+                c = sqrt(dx * dx + dy * dy) - circ[j, 2]
+                best = best if best <= c else c
+            gap = gap if gap <= best else best
+        if gap - radius < 0:
+            return False
+    if active < 2:
+        return True
+    for i in range(n):  # pairwise_clearance of the robots here
+        if not here[i]:
+            continue
+        for j in range(i + 1, n):
+            if here[j]:
+                dx, dy = new[i, 0] - new[j, 0], new[i, 1] - new[j, 1]
+                if sqrt(dx * dx + dy * dy) - 2 * radius < 0:
+                    return False
+    return True

@@ -12,10 +12,17 @@ from swarm import messages as m
 from swarm.bodies import body
 from swarm.scenario import Scenario
 from world import kinematics as kin
+from world import neighbours
 from world import obstacles as obs
 from world import sensors as sen
 
 INFO_EVERY = 250  # ticks between two world info messages
+
+
+def _floats(a) -> np.ndarray:
+    """a as a writeable float array, which the compiled kernel's loops take."""
+    a = np.asarray(a, float)
+    return a if a.flags.writeable else a.copy()
 
 class WorldSim:
     def __init__(self, scenario: Scenario):
@@ -88,19 +95,29 @@ class WorldSim:
 
     def step(self, speed: np.ndarray, omega: np.ndarray) -> list[int]:
         """Move every robot by its command over this tick's dt; return the ids that collided."""
-        dt = self.dt
-        v, w = kin.saturate(np.asarray(speed, float), np.asarray(omega, float),
-                            self.body.wheel_base, self.body.max_speed)
-        new = kin.unicycle_step(self.poses, v, w, dt)
+        dt, b, n = self.dt, self.body, len(self.ids)
         t_next = self.t + dt
         segs, circs = self.geometry(t_next)
         here = self.present
         everyone = bool(here.all())
-        if not everyone:
-            new[~here] = self.poses[~here]
-        new, hit = kin.resolve_contacts(self.poses, new, self.body.radius, segs, circs,
-                                        active_mask=None if everyone else here)
-        touched = bool(hit.any())
+        clear = False
+        if kin.SCALAR and n <= neighbours.DENSE_MAX:
+            v, w, new = np.empty(n), np.empty(n), np.empty((n, 3))
+            clear = kin.free_step(self.poses, _floats(speed), _floats(omega), dt, b.wheel_base,
+                                  b.max_speed, b.radius, _floats(segs), _floats(circs),
+                                  here.view(np.uint8), v, w, new)
+        else:
+            v, w = kin.saturate(np.asarray(speed, float), np.asarray(omega, float),
+                                b.wheel_base, b.max_speed)
+            new = kin.unicycle_step(self.poses, v, w, dt)
+            if not everyone:
+                new[~here] = self.poses[~here]
+        if clear:  # what resolve_contacts gives where nobody touches anything
+            hit, touched = None, False
+        else:
+            new, hit = kin.resolve_contacts(self.poses, new, b.radius, segs, circs,
+                                            active_mask=None if everyone else here)
+            touched = bool(hit.any())
         ds_true = v * dt
         if touched:  # a robot held back moved only as far as it got
             moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])

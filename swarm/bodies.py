@@ -6,14 +6,14 @@ erects one force-let per sensor), so it lives in `swarm/`, not in `agents/` or `
 
 from __future__ import annotations
 
-import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from swarm import plugins
 
 
-@dataclass(frozen=True)
+# slots: an attribute of a slotted class is read several times faster than one of a dict
+@dataclass(frozen=True, slots=True)
 class Body:
     name: str
     diameter: float  # m
@@ -32,14 +32,16 @@ class Body:
     # travelled; world/kinematics.py odometry): what a scenario's `odometry_drift` defaults to
     odometry_drift: tuple[float, float] = (0.0, 0.0)
 
-    @property
-    def radius(self) -> float:
-        return self.diameter / 2
+    # derived, set once: a controller reads them several times a cycle, and a property's call
+    # cost more than the rest of what it reads
+    radius: float = field(init=False)
+    # the sensors that look backwards (mounted beyond 90 degrees), by index
+    rear_sensors: tuple[int, ...] = field(init=False)
 
-    @functools.cached_property
-    def rear_sensors(self) -> tuple[int, ...]:
-        """The sensors that look backwards (mounted beyond 90 degrees), by index."""
-        return tuple(k for k, a in enumerate(self.sensor_angles) if math.cos(a) < -1e-9)
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius", self.diameter / 2)
+        object.__setattr__(self, "rear_sensors", tuple(
+            k for k, a in enumerate(self.sensor_angles) if math.cos(a) < -1e-9))
 
 
 def _deg(*a: float) -> tuple[float, ...]:

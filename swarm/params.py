@@ -16,7 +16,9 @@ from functools import lru_cache
 from swarm import plugins
 
 
-@dataclass(frozen=True)
+# slots: the controller reads a dozen of these a cycle, each several times faster than from
+# an instance dict
+@dataclass(frozen=True, slots=True)
 class Params:
     beta1: float  # 1/s, maximal obstacle repulsion strength (lambda_obs at contact)
     beta2: float  # m, decay length of the repulsion with distance

@@ -64,7 +64,7 @@ class Output:
     repellers: tuple[float, ...] = ()
 
 
-@dataclass
+@dataclass(slots=True)  # its state is read and written a few dozen times a step
 class Controller:
     params: Params
     body: Body

@@ -32,6 +32,8 @@ POSE_WINDOW = 8  # broadcasts of a leader kept: the newest heard one among them 
 class DeadReckoning:
     """Pose from odometry alone, from the known start pose (Sect. 5.2)."""
 
+    __slots__ = ("x", "y", "phi")  # read and written every cycle: slots, not a dict
+
     def __init__(self, x: float, y: float, phi: float):
         self.x, self.y, self.phi = x, y, phi
 

@@ -220,7 +220,15 @@ def test_a_standing_vision_follower_places_its_leader_by_the_team_seen():
                 tr.update(rid, k * DT, x0 - back * math.cos(th - 0.2),
                           y0 - back * math.sin(th - 0.2))
         got = []
-        rc.ctl.step = lambda u, fixed_points=None: got.append(u) or _still()
+        class Recording:  # the cycle's controller, keeping what it is asked
+            def step(self, u, fixed_points=None):
+                got.append(u)
+                return _still()
+
+            def __getattr__(self, name):
+                return getattr(real, name)
+
+        real, rc.ctl = rc.ctl, Recording()
         sensors = m.Sensors(400, 400 * DT, DT, (0.6,) * len(rc.body.sensor_angles),
                             (0.0, 0.0), (), 1, False)
         rc.finish(sensors, team, team["rows"][4], None)

@@ -218,7 +218,7 @@ def test_the_kernels_robot_loop_moves_as_numpy_does(platform):
     has) against saturate + unicycle_step: the same numbers bit for bit; and where it says
     nobody touches anything, resolve_contacts indeed changes nothing."""
     from swarm.bodies import body
-    from world.kinematics import free_step, resolve_contacts, saturate
+    from world.kinematics import free_odometry, free_step, resolve_contacts, saturate
     from world.obstacles import Obstacle, geometry
 
     b = body(platform)
@@ -250,4 +250,12 @@ def test_the_kernels_robot_loop_moves_as_numpy_does(platform):
             out, hit = resolve_contacts(poses, new, b.radius, segs, circs, active_mask=here)
             assert not hit.any() and out.tobytes() == new.tobytes()
         outcomes.add(clear)
+        # the odometry of that move, drift and all, and the encoders' sums
+        drift = (float(rng.uniform(-0.05, 0.05)), float(rng.uniform(-0.1, 0.1)))
+        enc0 = rng.normal(0, 5, (n, 2))
+        ds, dphi = odometry(v * dt, wrap_angle(new[:, 2] - poses[:, 2]), None, *drift)
+        want_odom, want_enc = np.column_stack([ds, dphi]), enc0 + np.column_stack([ds, dphi])
+        odom, enc = np.empty((n, 2)), enc0.copy()
+        free_odometry(poses, new, v, dt, *drift, odom, enc)
+        assert odom.tobytes() == want_odom.tobytes() and enc.tobytes() == want_enc.tobytes()
     assert outcomes == {True, False}

@@ -240,3 +240,25 @@ def free_step(poses, speed, omega, dt, wheel_base, max_speed, radius, segments, 
                 if sqrt(dx * dx + dy * dy) - 2 * radius < 0:
                     return False
     return True
+
+
+@cython.boundscheck(False)
+@cython.wraparound(False)
+@cython.locals(old=cython.double[:, :], new=cython.double[:, :], v=cython.double[:],
+               odom=cython.double[:, :], enc=cython.double[:, :], dt=cython.double,
+               scale_err=cython.double, bias=cython.double, i=cython.Py_ssize_t,
+               ds_true=cython.double, a=cython.double, pi=cython.double,
+               two_pi=cython.double, grow=cython.double)
+def free_odometry(old, new, v, dt, scale_err, bias, odom, enc):
+    """`odometry` of a tick where nobody was held back (each moved v dt), into odom, and
+    added to the encoder counts enc: wrap_angle, odometry and the sum one robot at a time,
+    with their arithmetic (scale error and heading bias; no noise)."""
+    pi, two_pi = np.pi, TWO_PI
+    grow = 1.0 + scale_err
+    for i in range(old.shape[0]):
+        ds_true = v[i] * dt
+        a = pi - (new[i, 2] - old[i, 2])
+        odom[i, 0] = ds_true * grow
+        odom[i, 1] = (pi - a % two_pi) + bias * fabs(ds_true)
+        enc[i, 0] += odom[i, 0]
+        enc[i, 1] += odom[i, 1]

@@ -118,15 +118,19 @@ class WorldSim:
             new, hit = kin.resolve_contacts(self.poses, new, b.radius, segs, circs,
                                             active_mask=None if everyone else here)
             touched = bool(hit.any())
-        ds_true = v * dt
-        if touched:  # a robot held back moved only as far as it got
-            moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
-            ds_true = np.where(hit, np.sign(v) * moved, ds_true)
-        dphi_true = kin.wrap_angle(new[:, 2] - self.poses[:, 2])
         scale_err, bias = self.sc.drift
-        ds, dphi = kin.odometry(ds_true, dphi_true, self.rng_odom, scale_err, bias)
-        self.odom = np.column_stack([ds, dphi])
-        self.enc += self.odom
+        if clear:
+            self.odom = np.empty((n, 2))
+            kin.free_odometry(self.poses, new, v, dt, scale_err, bias, self.odom, self.enc)
+        else:
+            ds_true = v * dt
+            if touched:  # a robot held back moved only as far as it got
+                moved = np.hypot(new[:, 0] - self.poses[:, 0], new[:, 1] - self.poses[:, 1])
+                ds_true = np.where(hit, np.sign(v) * moved, ds_true)
+            dphi_true = kin.wrap_angle(new[:, 2] - self.poses[:, 2])
+            ds, dphi = kin.odometry(ds_true, dphi_true, self.rng_odom, scale_err, bias)
+            self.odom = np.column_stack([ds, dphi])
+            self.enc += self.odom
         self.poses, self.speed = new, np.where(hit, 0.0, v) if touched else v
         self.t, self.tick = t_next, self.tick + 1
         self.dt = self._next_dt()

@@ -28,6 +28,13 @@ SCALAR = bool(cython.compiled)
 TWO_PI = 2 * np.pi
 
 
+def loop_array(a) -> np.ndarray:
+    """a as a writeable float array, which is what a compiled loop takes (a typed memoryview
+    of a read-only array is refused); copied only where it is read-only."""
+    a = np.asarray(a, float)
+    return a if a.flags.writeable else a.copy()
+
+
 def wrap_angle(a):
     """Angles wrapped to (-pi, pi]."""
     return np.pi - np.mod(np.pi - np.asarray(a, float), 2 * np.pi)

@@ -15,6 +15,9 @@ import functools
 import numpy as np
 
 from swarm.bodies import Body
+from world import neighbours
+from world.kinematics import loop_array, wrap_angle
+from world.obstacles import inside_solids, loop_bounds
 
 try:
     import cython
@@ -26,9 +29,6 @@ if cython.compiled:  # C's own: the functions numpy's and Python's math call, th
 else:
     from math import cos, sin, sqrt
     from math import inf as INFINITY
-from world import neighbours
-from world.kinematics import wrap_angle
-from world.obstacles import inside_solids, loop_bounds
 
 _EPS_S = 1e-9  # slack along an edge, so a ray through a shared corner cannot slip between
 _EPS_IN = 1e-9  # relative; a start point this close to a circle counts as on it, not in it
@@ -112,10 +112,6 @@ def _rays_rw(angles: tuple[float, ...], width: float, r: float, k: int):
     """`_rays` as writeable arrays, which is what a compiled loop takes (a typed memoryview
     of a read-only array is refused); only `_cast_scalar` has them, and only reads them."""
     return tuple(np.array(a) for a in _rays(angles, width, r, k))
-
-
-def _writeable(a: np.ndarray) -> np.ndarray:
-    return a if a.flags.writeable else a.copy()
 
 
 def _mounts(cx, cy, phi, rays, k):
@@ -369,8 +365,8 @@ def ir_readings(poses, body: Body, segments, circles, rng=None, rays_per_sensor:
     key = (tuple(body.sensor_angles), body.sensor_width, r, k)
     rays = _rays_rw(*key) if cython.compiled else _rays(*key)
     if cython.compiled:
-        cx, cy, phi = _writeable(cx), _writeable(cy), _writeable(phi)
-        segments, circles = _writeable(segments), _writeable(circles)
+        cx, cy, phi = loop_array(cx), loop_array(cy), loop_array(phi)
+        segments, circles = loop_array(segments), loop_array(circles)
     pairs = None
     if m > neighbours.DENSE_MAX:
         rj, ri = neighbours.close_pairs(cx, cy, r + reach + r, self_pairs=not exclude_self)[::-1]

@@ -18,12 +18,6 @@ from world import sensors as sen
 
 INFO_EVERY = 250  # ticks between two world info messages
 
-
-def _floats(a) -> np.ndarray:
-    """a as a writeable float array, which the compiled kernel's loops take."""
-    a = np.asarray(a, float)
-    return a if a.flags.writeable else a.copy()
-
 class WorldSim:
     def __init__(self, scenario: Scenario):
         self.sc = scenario
@@ -35,11 +29,12 @@ class WorldSim:
         self.speed = np.zeros(len(self.ids))
         self.obstacles = obs.parse_obstacles(list(scenario.obstacles))
         # obstacles that never move: the arena of t = 0 is the arena of every tick (the same
-        # numbers: a centre plus 0.0 * t), so it is flattened once, not twice a tick
+        # numbers: a centre plus 0.0 * t), so it is flattened once, not twice a tick. Left
+        # writeable, as the compiled loops take their arrays (kin.loop_array would copy a
+        # read-only one twice a tick); nothing writes them
         self._still = None
         if all(o.velocity == (0.0, 0.0) for o in self.obstacles):
             segs, circs = obs.geometry(self.obstacles, 0.0)
-            segs.flags.writeable = circs.flags.writeable = False
             self._still = (segs, circs), tuple(tuple(map(float, o.center_at(0.0)))
                                                for o in self.obstacles)
         seed = scenario.seed
@@ -103,9 +98,9 @@ class WorldSim:
         clear = False
         if kin.SCALAR and n <= neighbours.DENSE_MAX:
             v, w, new = np.empty(n), np.empty(n), np.empty((n, 3))
-            clear = kin.free_step(self.poses, _floats(speed), _floats(omega), dt, b.wheel_base,
-                                  b.max_speed, b.radius, _floats(segs), _floats(circs),
-                                  here.view(np.uint8), v, w, new)
+            clear = kin.free_step(self.poses, kin.loop_array(speed), kin.loop_array(omega), dt,
+                                  b.wheel_base, b.max_speed, b.radius, kin.loop_array(segs),
+                                  kin.loop_array(circs), here.view(np.uint8), v, w, new)
         else:
             v, w = kin.saturate(np.asarray(speed, float), np.asarray(omega, float),
                                 b.wheel_base, b.max_speed)
